@@ -1,0 +1,37 @@
+# grimgep: setup, main job, tests. Everything goes into a virtual environment in the checkout.
+PYTHON ?= python3
+VENV ?= .venv
+PY := $(VENV)/bin/python
+PIP := $(PY) -m pip
+# CPU build of torch, installed before anything that depends on torch (it lies on this disk).
+TORCH ?= torch==2.13.0
+STAMP := $(VENV)/.grimgep-installed
+
+.PHONY: setup run test test-slow bench clean-venv
+
+$(STAMP): pyproject.toml Makefile
+	$(PYTHON) -m venv $(VENV)
+	$(PIP) install -q --upgrade pip
+	$(PIP) install -q "$(TORCH)"
+	$(PIP) install -q -e ".[test]"
+	touch $(STAMP)
+
+setup: $(STAMP)
+
+## The main job on its built-in default.
+run: setup
+	$(VENV)/bin/grimgep rollout
+
+## The fast test suite (what CI runs).
+test: setup
+	$(PY) -m pytest -q
+
+## Slow learning checks, marked `slow`.
+test-slow: setup
+	$(PY) -m pytest -q -m slow
+
+bench: setup
+	$(PY) benchmarks/bench_playground.py
+
+clean-venv:
+	rm -rf $(VENV)

@@ -1,0 +1,381 @@
+"""PlaygroundRGB: the paper's 2D three-room environment with an action-induced TV distractor.
+
+Layout (top-down, each room is the square ``[-1, 1]^2`` in its own coordinates)::
+
+    +--------+--------+--------+
+    |   TV   | Start  | Object |
+    |       ==        ==       |     == : door openings, |y| < DOOR_HALF
+    |        |        |        |
+    +--------+--------+--------+
+
+The agent always starts in the Start room. Only the current room is observed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, Sequence
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+# Room indices and names.
+START, OBJECT, TV = 0, 1, 2
+ROOM_NAMES: tuple[str, ...] = ("start", "object", "tv")
+#: Ground-truth goal categories, in the order used by :func:`category_index`.
+CATEGORIES: tuple[str, ...] = ("start", "object", "tv_off", "tv_on")
+
+WALL = 0.08  # wall thickness, world units
+DOOR_HALF = 0.3  # half-height of a door opening
+GRIPPER_HALF = 0.15
+OBJECT_HALF = 0.12
+TV_HALF = np.array([0.22, 0.16])
+GRASP_RADIUS = 0.2  # L-inf distance gripper-object centre under which closing grasps
+INNER = 1.0 - WALL  # free space is [-INNER, INNER]^2
+
+#: Object-room layout at reset: object 0 west, object 1 east (far from every test goal).
+INITIAL_OBJECTS = np.array([[-0.6, 0.0], [0.6, 0.0]])
+INITIAL_TV = np.array([0.0, 0.45])
+#: The five goal locations of the Object-room test set.
+GOAL_LOCATIONS: dict[str, tuple[float, float]] = {
+    "centre": (0.0, 0.0),
+    "NW": (-0.55, 0.55),
+    "NE": (0.55, 0.55),
+    "SW": (-0.55, -0.55),
+    "SE": (0.55, -0.55),
+}
+SUCCESS_TOLERANCE = 0.2  # L-inf distance for an object (or the gripper) to count as in place
+
+# Colours (RGB uint8).
+FLOOR = {START: (200, 200, 200), OBJECT: (222, 205, 160), TV: (120, 110, 150)}
+#: Background colours the TV room takes at random while the TV is on.
+TV_ON_BACKGROUNDS = ((230, 60, 60), (60, 200, 80), (60, 90, 230), (240, 220, 40), (230, 120, 220))
+WALL_COLOUR = (40, 40, 40)
+OBJECT_COLOURS = ((200, 30, 30), (30, 60, 200))
+GRIPPER_OPEN = (20, 150, 20)
+GRIPPER_CLOSED = (250, 140, 0)
+TV_FRAME = (15, 15, 15)
+TV_SCREEN_OFF = (0, 0, 0)
+TV_SCREEN_ON = (250, 250, 250)
+
+
+@dataclasses.dataclass
+class PlaygroundState:
+    """Full ground-truth state of PlaygroundRGB (for analysis and goal rendering only).
+
+    Positions are in the coordinates of their room, each room being ``[-1, 1]^2``.
+    """
+
+    room: int = START
+    gripper: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(2))  # (2,)
+    closed: bool = False
+    objects: np.ndarray = dataclasses.field(default_factory=lambda: INITIAL_OBJECTS.copy())  # (2, 2)
+    held: int = -1  # index of the grasped object, -1 for none
+    tv_on: bool = False
+    tv_pos: np.ndarray = dataclasses.field(default_factory=lambda: INITIAL_TV.copy())  # (2,)
+    tv_background: int = -1  # index into TV_ON_BACKGROUNDS while on, -1 while off
+
+    def copy(self) -> "PlaygroundState":
+        return dataclasses.replace(
+            self, gripper=self.gripper.copy(), objects=self.objects.copy(), tv_pos=self.tv_pos.copy()
+        )
+
+    @property
+    def category(self) -> str:
+        return category_of(self.room, self.tv_on)
+
+
+def category_of(room: int, tv_on: bool) -> str:
+    """Ground-truth goal category of a state: ``start``, ``object``, ``tv_off`` or ``tv_on``."""
+    if room == TV:
+        return "tv_on" if tv_on else "tv_off"
+    return ROOM_NAMES[room]
+
+
+def category_index(category: str) -> int:
+    return CATEGORIES.index(category)
+
+
+# ----------------------------------------------------------------------------- evaluation
+
+
+def _stack(states: Sequence[PlaygroundState]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """rooms (N,), grippers (N, 2), objects (N, 2, 2)."""
+    rooms = np.fromiter((s.room for s in states), dtype=np.int64, count=len(states))
+    grippers = np.stack([s.gripper for s in states]) if states else np.zeros((0, 2))
+    objects = np.stack([s.objects for s in states]) if states else np.zeros((0, 2, 2))
+    return rooms, grippers, objects
+
+
+def reached_batch(goals: Sequence[PlaygroundState], finals: Sequence[PlaygroundState]) -> np.ndarray:
+    """Whether each final state reaches its goal, as a float array (N,) of 0/1.
+
+    A goal in the Object room is reached when the final state is in the Object room and both
+    objects are within L-inf :data:`SUCCESS_TOLERANCE` of their goal positions. A goal in any
+    other room (the Start-room test set) is reached when the final state is in that room and the
+    gripper is within the same tolerance of the goal's gripper position.
+    """
+    if len(goals) != len(finals):
+        raise ValueError(f"got {len(goals)} goals but {len(finals)} final states; pass one final state per goal")
+    g_room, g_grip, g_obj = _stack(goals)
+    f_room, f_grip, f_obj = _stack(finals)
+    same_room = g_room == f_room
+    objects_ok = np.all(np.abs(g_obj - f_obj) <= SUCCESS_TOLERANCE, axis=(1, 2))
+    gripper_ok = np.all(np.abs(g_grip - f_grip) <= SUCCESS_TOLERANCE, axis=1)
+    ok = same_room & np.where(g_room == OBJECT, objects_ok, gripper_ok)
+    return ok.astype(np.float64)
+
+
+def reached(goal: PlaygroundState, final: PlaygroundState) -> float:
+    """Single-pair version of :func:`reached_batch`: 1.0 if ``final`` reaches ``goal``, else 0.0."""
+    if final.room != goal.room:
+        return 0.0
+    if goal.room == OBJECT:
+        return float(np.all(np.abs(goal.objects - final.objects) <= SUCCESS_TOLERANCE))
+    return float(np.all(np.abs(goal.gripper - final.gripper) <= SUCCESS_TOLERANCE))
+
+
+def object_test_states() -> list[PlaygroundState]:
+    """The paper's 25 Object-room goals: 5 locations for each object, Cartesian product.
+
+    Gripper at the room centre and open. Ordered as ``(loc_obj0, loc_obj1)`` over
+    :data:`GOAL_LOCATIONS` in its order.
+    """
+    locs = list(GOAL_LOCATIONS.values())
+    return [
+        PlaygroundState(room=OBJECT, objects=np.array([a, b], dtype=np.float64))
+        for a in locs
+        for b in locs
+    ]
+
+
+def start_test_states() -> list[PlaygroundState]:
+    """25 Start-room goals: the gripper (open) on a 5x5 grid over ``[-0.7, 0.7]^2``."""
+    grid = np.linspace(-0.7, 0.7, 5)
+    return [PlaygroundState(room=START, gripper=np.array([x, y])) for y in grid[::-1] for x in grid]
+
+
+TEST_SETS = {"object": object_test_states, "start": start_test_states}
+
+
+# ----------------------------------------------------------------------------- rendering
+
+
+class _Renderer:
+    """Vectorised numpy renderer: precomputed room backgrounds, entities drawn by slicing."""
+
+    def __init__(self, height: int, width: int):
+        self.h, self.w = height, width
+        self.backgrounds: dict[tuple[int, int], np.ndarray] = {}
+        for room in (START, OBJECT, TV):
+            self.backgrounds[(room, -1)] = self._background(room, FLOOR[room])
+        for k, colour in enumerate(TV_ON_BACKGROUNDS):
+            self.backgrounds[(TV, k)] = self._background(TV, colour)
+
+    def _rows(self, y0: float, y1: float) -> tuple[int, int]:
+        """World y-interval (y up) to a pixel row slice, at least one pixel."""
+        r0 = int(np.floor((1.0 - y1) * 0.5 * self.h))
+        r1 = int(np.ceil((1.0 - y0) * 0.5 * self.h))
+        r0, r1 = max(r0, 0), min(r1, self.h)
+        return r0, max(r1, r0 + 1)
+
+    def _cols(self, x0: float, x1: float) -> tuple[int, int]:
+        c0 = int(np.floor((x0 + 1.0) * 0.5 * self.w))
+        c1 = int(np.ceil((x1 + 1.0) * 0.5 * self.w))
+        c0, c1 = max(c0, 0), min(c1, self.w)
+        return c0, max(c1, c0 + 1)
+
+    def _rect(self, img: np.ndarray, cx: float, cy: float, hx: float, hy: float, colour) -> None:
+        r0, r1 = self._rows(cy - hy, cy + hy)
+        c0, c1 = self._cols(cx - hx, cx + hx)
+        img[r0:r1, c0:c1] = colour
+
+    def _background(self, room: int, floor) -> np.ndarray:
+        img = np.empty((self.h, self.w, 3), np.uint8)
+        img[:] = floor
+        t = max(1, int(round(WALL * 0.5 * self.h)))
+        img[:t], img[-t:], img[:, :t], img[:, -t:] = WALL_COLOUR, WALL_COLOUR, WALL_COLOUR, WALL_COLOUR
+        d0, d1 = self._rows(-DOOR_HALF, DOOR_HALF)
+        if room in (START, OBJECT):  # west door
+            img[d0:d1, :t] = floor
+        if room in (START, TV):  # east door
+            img[d0:d1, -t:] = floor
+        img.setflags(write=False)
+        return img
+
+    def render(self, s: PlaygroundState) -> np.ndarray:
+        bg = self.backgrounds[(s.room, s.tv_background if s.room == TV else -1)]
+        img = bg.copy()
+        if s.room == OBJECT:
+            for k in (0, 1):
+                self._rect(img, s.objects[k, 0], s.objects[k, 1], OBJECT_HALF, OBJECT_HALF, OBJECT_COLOURS[k])
+        elif s.room == TV:
+            x, y = s.tv_pos
+            self._rect(img, x, y, TV_HALF[0], TV_HALF[1], TV_FRAME)
+            screen = TV_SCREEN_ON if s.tv_on else TV_SCREEN_OFF
+            self._rect(img, x, y, TV_HALF[0] - 0.06, TV_HALF[1] - 0.06, screen)
+        gx, gy = s.gripper
+        g = GRIPPER_HALF
+        if s.closed:  # a filled square
+            self._rect(img, gx, gy, g * 0.75, g * 0.75, GRIPPER_CLOSED)
+        else:  # a "U": a square with its upper middle showing the background again
+            self._rect(img, gx, gy, g, g, GRIPPER_OPEN)
+            r0, r1 = self._rows(gy - g * 0.3, gy + g)
+            c0, c1 = self._cols(gx - g * 0.4, gx + g * 0.4)
+            img[r0:r1, c0:c1] = bg[r0:r1, c0:c1]
+        return img
+
+
+# ----------------------------------------------------------------------------- the env
+
+
+class PlaygroundRGBEnv(gym.Env):
+    """## Description
+    The 2D *PlaygroundRGB* of the GRIMGEP paper: three rooms (TV | Start | Object) seen from
+    above, one room at a time. A gripper moves, closes and opens. The Object room holds two
+    movable objects (the learnable part); the TV room holds a TV, an action-induced distractor:
+    closing the gripper over it turns it on, and while it is on its position and the room's
+    background colour (one of 5) are randomised every step.
+
+    ## Action space
+    `Box(-1, 1, (3,), float32)`: `dx, dy` (scaled by `max_step`) and close/open (closed when `> 0`).
+    Closing (open -> closed) with the gripper within L-inf 0.2 of an object grasps the nearest;
+    a grasped object follows the gripper while it stays closed and is released on opening or when
+    the gripper leaves the room (objects never leave the Object room). Closing over the TV turns
+    it on for the rest of the episode. Walking through a door opening (|y| < 0.3 on a wall that
+    has one) moves the gripper into the adjacent room.
+
+    ## Observation space
+    `Box(0, 255, (height, width, 3), uint8)`: the top-down view of the current room
+    (default 48x48). Walls are dark with door gaps, the open gripper is a green "U", the
+    closed gripper an orange square, objects are red and blue squares, the TV a black frame with
+    a black (off) or white (on) screen.
+
+    ## Rewards and episodes
+    Reward is always 0: goals are images chosen by the agent. Episodes last 50 steps
+    (`max_episode_steps` of the registration); the env itself never terminates.
+
+    ## Ground truth (analysis only, never an observation)
+    `info` holds `room`, `gripper`, `closed`, `objects`, `tv_on` and the goal `category`
+    (`start`, `object`, `tv_off`, `tv_on`). `get_state()` / `set_state(state)` return and
+    restore a :class:`PlaygroundState`; `render_state(state)` draws one without changing the env.
+
+    ## Test sets
+    `test_states("object")`: the paper's 25 Object-room goals; `test_states("start")`: 25
+    Start-room gripper positions. `evaluate(goals, finals)` scores them (batched).
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+
+    def __init__(
+        self,
+        height: int = 48,
+        width: int = 48,
+        max_step: float = 0.15,
+        render_mode: str | None = None,
+    ):
+        if height < 8 or width < 8:
+            raise ValueError(f"observation size {height}x{width} is too small; use at least 8x8 (default 48x48)")
+        if not 0 < max_step <= 1:
+            raise ValueError(f"max_step must be in (0, 1], got {max_step}")
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.height, self.width, self.max_step = height, width, max_step
+        self.render_mode = render_mode
+        self.action_space = spaces.Box(-1.0, 1.0, (3,), np.float32)
+        self.observation_space = spaces.Box(0, 255, (height, width, 3), np.uint8)
+        self._renderer = _Renderer(height, width)
+        self._state = PlaygroundState()
+        self._obs = self._renderer.render(self._state)
+
+    # -- ground truth ---------------------------------------------------------------------
+    def get_state(self) -> PlaygroundState:
+        return self._state.copy()
+
+    def set_state(self, state: PlaygroundState) -> np.ndarray:
+        """Restore ``state``; returns the observation it shows."""
+        self._state = state.copy()
+        self._obs = self._renderer.render(self._state)
+        return self._obs.copy()
+
+    def render_state(self, state: PlaygroundState) -> np.ndarray:
+        return self._renderer.render(state)
+
+    @staticmethod
+    def test_states(name: str = "object") -> list[PlaygroundState]:
+        if name not in TEST_SETS:
+            raise ValueError(f"unknown test set {name!r}; choose one of {sorted(TEST_SETS)}")
+        return TEST_SETS[name]()
+
+    @staticmethod
+    def evaluate(goals: Sequence[PlaygroundState], finals: Sequence[PlaygroundState]) -> np.ndarray:
+        return reached_batch(goals, finals)
+
+    categories = CATEGORIES
+
+    def _info(self) -> dict[str, Any]:
+        s = self._state
+        return {
+            "room": ROOM_NAMES[s.room],
+            "gripper": s.gripper.copy(),
+            "closed": s.closed,
+            "objects": s.objects.copy(),
+            "tv_on": s.tv_on,
+            "category": s.category,
+        }
+
+    # -- dynamics ---------------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        self._state = PlaygroundState()
+        self._obs = self._renderer.render(self._state)
+        return self._obs, self._info()
+
+    def _randomise_tv(self, s: PlaygroundState) -> None:
+        lim = INNER - TV_HALF
+        s.tv_pos = self.np_random.uniform(-lim, lim)
+        s.tv_background = int(self.np_random.integers(len(TV_ON_BACKGROUNDS)))
+
+    def step(self, action):
+        a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
+        if a.shape != (3,):
+            raise ValueError(f"action must have shape (3,), got {a.shape}")
+        s = self._state
+        lo = -INNER + GRIPPER_HALF * 0.5
+        pos = s.gripper + self.max_step * a[:2]
+        # Doors: crossing the east/west wall inside the opening changes room.
+        in_door = abs(pos[1]) < DOOR_HALF
+        new_room = s.room
+        if in_door and pos[0] > -lo and s.room in (START, TV):
+            new_room = OBJECT if s.room == START else START
+            pos[0] -= 2 * INNER
+        elif in_door and pos[0] < lo and s.room in (START, OBJECT):
+            new_room = TV if s.room == START else START
+            pos[0] += 2 * INNER
+        if new_room != s.room:
+            s.room, s.held = new_room, -1
+        s.gripper = np.clip(pos, lo, -lo)
+
+        was_closed, s.closed = s.closed, bool(a[2] > 0)
+        if not s.closed:
+            s.held = -1
+        elif not was_closed:  # closing event
+            if s.room == OBJECT:
+                dist = np.max(np.abs(s.objects - s.gripper), axis=1)  # (2,)
+                k = int(np.argmin(dist))
+                if dist[k] <= GRASP_RADIUS:
+                    s.held = k
+            elif s.room == TV and not s.tv_on:
+                if np.all(np.abs(s.tv_pos - s.gripper) <= TV_HALF + GRIPPER_HALF * 0.5):
+                    s.tv_on = True
+        if s.held >= 0:
+            olim = INNER - OBJECT_HALF
+            s.objects[s.held] = np.clip(s.gripper, -olim, olim)
+        if s.tv_on:
+            self._randomise_tv(s)
+        self._obs = self._renderer.render(s)  # a fresh array every step
+        return self._obs, 0.0, False, False, self._info()
+
+    def render(self):
+        return self._obs.copy()

@@ -1,0 +1,214 @@
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import grimgep
+from grimgep.envs import playground as pg
+from grimgep.envs.playground import PlaygroundRGBEnv, PlaygroundState
+
+
+@pytest.mark.parametrize("env_id", [e for e in grimgep.ENV_IDS if "Playground" in e])
+def test_check_env_registered(env_id):
+    env = gym.make(env_id)
+    check_env(env.unwrapped, skip_render_check=False)
+    assert env.spec.max_episode_steps == 50
+
+
+def test_check_env_with_render_mode_and_size():
+    env = PlaygroundRGBEnv(height=64, width=40, render_mode="rgb_array")
+    check_env(env)
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == (64, 40, 3) and obs.dtype == np.uint8
+    assert np.array_equal(env.render(), obs)
+
+
+def rollout(seed, actions):
+    env = gym.make("grimgep/PlaygroundRGB-v0")
+    obs, _ = env.reset(seed=seed)
+    frames = [obs]
+    for a in actions:
+        obs, *_ = env.step(a)
+        frames.append(obs)
+    return np.stack(frames)
+
+
+def test_seeded_determinism_and_truncation():
+    actions = np.random.default_rng(3).uniform(-1, 1, (50, 3)).astype(np.float32)
+    assert np.array_equal(rollout(7, actions), rollout(7, actions))
+    env = gym.make("grimgep/PlaygroundRGB-v0")
+    env.reset(seed=0)
+    for t in range(50):
+        *_, term, trunc, _ = env.step(actions[t])
+        assert not term
+        assert trunc == (t == 49)
+
+
+def make_in(state: PlaygroundState, seed=0) -> PlaygroundRGBEnv:
+    env = PlaygroundRGBEnv()
+    env.reset(seed=seed)
+    env.set_state(state)
+    return env
+
+
+def test_tv_on_frames_change_tv_off_frames_do_not():
+    env = make_in(PlaygroundState(room=pg.TV, gripper=pg.INITIAL_TV.copy()))
+    still = np.array([0.0, 0.0, -1.0], np.float32)
+    a, *_ = env.step(still)
+    b, *_ = env.step(still)
+    assert np.array_equal(a, b)  # TV off, nothing moved: identical frames
+    on, *_, info = env.step(np.array([0, 0, 1], np.float32))  # close over the TV
+    assert info["tv_on"] and info["category"] == "tv_on"
+    frames = [on] + [env.step(still)[0] for _ in range(10)]
+    changed = [not np.array_equal(x, y) for x, y in zip(frames, frames[1:])]
+    assert all(changed)
+    # background colours cycle through the fixed set of 5
+    def dominant(f):
+        colours, counts = np.unique(f.reshape(-1, 3), axis=0, return_counts=True)
+        return tuple(int(c) for c in colours[np.argmax(counts)])
+
+    assert {dominant(f) for f in frames} <= set(pg.TV_ON_BACKGROUNDS)
+
+
+def test_closing_away_from_tv_does_not_turn_it_on():
+    env = make_in(PlaygroundState(room=pg.TV, gripper=np.array([0.0, -0.7])))
+    *_, info = env.step(np.array([0, 0, 1], np.float32))
+    assert not info["tv_on"] and info["category"] == "tv_off"
+
+
+def test_grasp_and_carry():
+    start = PlaygroundState(room=pg.OBJECT, gripper=pg.INITIAL_OBJECTS[0].copy())
+    env = make_in(start)
+    _, _, _, _, info = env.step(np.array([0, 0, 1], np.float32))  # close over object 0
+    assert env.get_state().held == 0
+    for _ in range(3):
+        _, _, _, _, info = env.step(np.array([1, 1, 1], np.float32))
+    expected = pg.INITIAL_OBJECTS[0] + 3 * 0.15
+    np.testing.assert_allclose(info["objects"][0], expected)
+    np.testing.assert_allclose(info["objects"][1], pg.INITIAL_OBJECTS[1])  # untouched
+    _, _, _, _, info = env.step(np.array([1, 0, -1], np.float32))  # open: release
+    np.testing.assert_allclose(info["objects"][0], expected)
+    assert env.get_state().held == -1
+    # carried objects stay inside the room
+    env.set_state(PlaygroundState(room=pg.OBJECT, gripper=pg.INITIAL_OBJECTS[1].copy()))
+    env.step(np.array([0, 0, 1], np.float32))
+    for _ in range(20):
+        _, _, _, _, info = env.step(np.array([1, 1, 1], np.float32))
+    assert np.all(np.abs(info["objects"]) <= pg.INNER - pg.OBJECT_HALF + 1e-9)
+
+
+def test_closed_gripper_moving_over_object_does_not_grasp():
+    env = make_in(PlaygroundState(room=pg.OBJECT, gripper=np.array([-0.6, 0.6]), closed=True))
+    for _ in range(4):
+        env.step(np.array([0, -1, 1], np.float32))
+    assert env.get_state().held == -1
+
+
+@pytest.mark.parametrize(
+    "room,dx,expected",
+    [(pg.START, 1, "object"), (pg.START, -1, "tv"), (pg.OBJECT, -1, "start"), (pg.TV, 1, "start")],
+)
+def test_doors_change_room(room, dx, expected):
+    env = make_in(PlaygroundState(room=room))
+    rooms = []
+    for _ in range(10):
+        *_, info = env.step(np.array([dx, 0, -1], np.float32))
+        rooms.append(info["room"])
+    assert rooms[-1] == expected
+    assert rooms[0] == pg.ROOM_NAMES[room]
+
+
+def test_walls_block_outside_doors():
+    env = make_in(PlaygroundState(room=pg.START, gripper=np.array([0.0, 0.7])))
+    for _ in range(15):
+        *_, info = env.step(np.array([1, 0, -1], np.float32))
+    assert info["room"] == "start"
+    assert info["gripper"][0] < pg.INNER
+
+
+def test_object_room_has_no_east_door_and_tv_no_west_door():
+    for room, dx in ((pg.OBJECT, 1), (pg.TV, -1)):
+        env = make_in(PlaygroundState(room=room))
+        for _ in range(15):
+            *_, info = env.step(np.array([dx, 0, -1], np.float32))
+        assert info["room"] == pg.ROOM_NAMES[room]
+
+
+def test_object_test_set():
+    env = gym.make("grimgep/PlaygroundRGB-v0").unwrapped
+    goals = env.test_states("object")
+    assert len(goals) == 25
+    assert len({tuple(g.objects.ravel()) for g in goals}) == 25
+    for g in goals:
+        assert g.room == pg.OBJECT and not g.closed and np.all(g.gripper == 0)
+        img = env.render_state(g)
+        assert img.shape == (48, 48, 3)
+    np.testing.assert_array_equal(env.evaluate(goals, goals), np.ones(25))
+    initial = [PlaygroundState()] * 25
+    np.testing.assert_array_equal(env.evaluate(goals, initial), np.zeros(25))
+    # the initial Object-room layout reaches none of them either
+    np.testing.assert_array_equal(env.evaluate(goals, [PlaygroundState(room=pg.OBJECT)] * 25), np.zeros(25))
+
+
+def test_start_test_set():
+    goals = PlaygroundRGBEnv.test_states("start")
+    assert len(goals) == 25
+    np.testing.assert_array_equal(pg.reached_batch(goals, goals), np.ones(25))
+    centre = [PlaygroundState()] * 25
+    assert pg.reached_batch(goals, centre).sum() == 1  # only the centre goal
+
+
+def test_unknown_test_set_errors():
+    with pytest.raises(ValueError, match="choose one of"):
+        PlaygroundRGBEnv.test_states("kitchen")
+
+
+def test_batched_evaluation_matches_single():
+    rng = np.random.default_rng(0)
+    goals = PlaygroundRGBEnv.test_states("object") + PlaygroundRGBEnv.test_states("start")
+    finals = []
+    for g in goals:
+        f = g.copy()
+        f.room = int(rng.choice([g.room, rng.integers(3)]))
+        f.objects = f.objects + rng.uniform(-0.3, 0.3, (2, 2))
+        f.gripper = f.gripper + rng.uniform(-0.3, 0.3, 2)
+        finals.append(f)
+    batched = pg.reached_batch(goals, finals)
+    single = np.array([pg.reached(g, f) for g, f in zip(goals, finals)])
+    np.testing.assert_array_equal(batched, single)
+    assert 0 < batched.sum() < len(goals)  # the check is not vacuous
+    with pytest.raises(ValueError, match="one final state per goal"):
+        pg.reached_batch(goals, finals[:-1])
+
+
+def test_info_categories_match_state():
+    env = gym.make("grimgep/PlaygroundRGB-v0")
+    env.reset(seed=1)
+    rng = np.random.default_rng(1)
+    seen = set()
+    for _ in range(2000):
+        *_, info = env.step(rng.uniform(-1, 1, 3).astype(np.float32))
+        s = env.unwrapped.get_state()
+        assert info["category"] == pg.category_of(s.room, s.tv_on) == s.category
+        assert info["room"] == pg.ROOM_NAMES[s.room]
+        seen.add(info["category"])
+    assert {"start", "object", "tv_off"} <= seen
+
+
+def test_set_state_roundtrip_renders_same_image():
+    env = make_in(PlaygroundState())
+    rng = np.random.default_rng(2)
+    for _ in range(30):
+        obs, *_ = env.step(rng.uniform(-1, 1, 3).astype(np.float32))
+    s = env.get_state()
+    other = PlaygroundRGBEnv()
+    other.reset(seed=99)
+    np.testing.assert_array_equal(other.set_state(s), obs)
+    np.testing.assert_array_equal(other.render_state(s), obs)
+
+
+def test_bad_arguments():
+    with pytest.raises(ValueError, match="too small"):
+        PlaygroundRGBEnv(height=4)
+    with pytest.raises(ValueError, match="max_step"):
+        PlaygroundRGBEnv(max_step=0)
