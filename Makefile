@@ -20,7 +20,7 @@ setup: $(STAMP)
 
 ## The main job on its built-in default.
 run: setup
-	$(VENV)/bin/grimgep rollout
+	$(VENV)/bin/grimgep train quick
 
 ## The fast test suite (what CI runs).
 test: setup
@@ -31,7 +31,10 @@ test-slow: setup
 	$(PY) -m pytest -q -m slow
 
 bench: setup
+	$(PIP) install -q -e ".[test,bench]"
 	$(PY) benchmarks/bench_playground.py
+	$(PY) benchmarks/bench_sac.py
+	$(PY) benchmarks/bench_epoch.py --preset paper
 
 clean-venv:
 	rm -rf $(VENV)

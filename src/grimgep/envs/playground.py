@@ -28,8 +28,8 @@ CATEGORIES: tuple[str, ...] = ("start", "object", "tv_off", "tv_on")
 
 WALL = 0.08  # wall thickness, world units
 DOOR_HALF = 0.3  # half-height of a door opening
-GRIPPER_HALF = 0.15
-OBJECT_HALF = 0.12
+GRIPPER_HALF = 0.25
+OBJECT_HALF = 0.2
 TV_HALF = np.array([0.22, 0.16])
 GRASP_RADIUS = 0.2  # L-inf distance gripper-object centre under which closing grasps
 INNER = 1.0 - WALL  # free space is [-INNER, INNER]^2

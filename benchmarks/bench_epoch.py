@@ -1,0 +1,50 @@
+"""Wall time of one training epoch of a preset, split by phase, on this machine.
+
+Run: ``.venv/bin/python benchmarks/bench_epoch.py --preset paper --sampler onlinerig``
+
+Builds the preset's Trainer, fills the buffer with its warm-up rollouts (the warm-up's VAE
+training is cut to a few batches: it is a one-off cost, not part of an epoch), then times
+epochs as if at ``--at-epoch`` (10 = Skew-Fit's steady schedule of 200 VAE batches, 0 = the
+first 10 epochs' 1000 batches). Evaluation is excluded (it runs every ``eval_every`` epochs).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import pathlib
+import tempfile
+import time
+
+from grimgep import config as config_mod
+from grimgep.train import Trainer
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__)
+    p.add_argument("--preset", default="paper", choices=sorted(config_mod.PRESETS))
+    p.add_argument("--sampler", default="onlinerig")
+    p.add_argument("--at-epoch", type=int, default=10)
+    p.add_argument("--epochs", type=int, default=1)
+    args = p.parse_args()
+    cfg = config_mod.PRESETS[args.preset]()
+    cfg.sampler = dataclasses.replace(cfg.sampler, name=args.sampler, alpha=-0.5 if args.sampler != "onlinerig" else -1.0)
+    cfg.vae_schedule.warmup = 5
+    cfg.eval_every = 10**9
+    with tempfile.TemporaryDirectory() as d:
+        tr = Trainer(cfg, pathlib.Path(d))
+        tr.progress = False
+        t0 = time.perf_counter()
+        tr.warmup()
+        print(f"warm-up rollouts ({cfg.warmup_steps} steps, {tr.buffer.n_states} states): {time.perf_counter() - t0:.1f} s")
+        tr.epoch = args.at_epoch
+        for _ in range(args.epochs):
+            t0 = time.perf_counter()
+            row = tr.run_epoch()
+            total = time.perf_counter() - t0
+            print(f"preset {args.preset}, sampler {args.sampler}, epoch {row['epoch']}: {total:.1f} s "
+                  f"(rollout {row['time_rollout']:.1f}, VAE+refresh {row['time_vae']:.1f}, SAC {row['time_sac']:.1f})")
+
+
+if __name__ == "__main__":
+    main()

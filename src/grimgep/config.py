@@ -1,0 +1,207 @@
+"""Typed, validated training configuration and the named presets (`paper`, `quick`)."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import pathlib
+from typing import Any
+
+from grimgep.buffer import HERConfig
+from grimgep.clustering import ClusteringConfig
+from grimgep.grim import GrimConfig
+from grimgep.sac import SACConfig
+from grimgep.samplers import SamplerConfig
+from grimgep.vae import VAEConfig
+
+
+@dataclasses.dataclass
+class VAEScheduleConfig:
+    """Gradient batches of the reward VAE per epoch (Skew-Fit's schedule by default)."""
+
+    warmup: int = 1000
+    """Batches trained once after the warm-up rollouts, before RL starts."""
+    early: int = 1000
+    """Batches per epoch while epoch < early_until."""
+    early_until: int = 10
+    """End (exclusive) of the early phase."""
+    mid: int = 200
+    """Batches per epoch while early_until <= epoch < mid_until."""
+    mid_until: int = 300
+    """End (exclusive) of the middle phase."""
+    late: int = 200
+    """Batches every late_every-th epoch afterwards."""
+    late_every: int = 3
+    """Period of the late phase."""
+
+    def batches(self, epoch: int) -> int:
+        if epoch < self.early_until:
+            return self.early
+        if epoch < self.mid_until:
+            return self.mid
+        return self.late if epoch % self.late_every == 0 else 0
+
+    def validate(self) -> None:
+        if min(self.warmup, self.early, self.mid, self.late) < 0 or self.late_every <= 0:
+            raise ValueError("VAE schedule batch counts must be >= 0 and late_every > 0")
+
+
+@dataclasses.dataclass
+class TrainConfig:
+    """One training run of an IMGEP (optionally GRIMGEP-wrapped) agent."""
+
+    env_id: str = "grimgep/PlaygroundRGB-v0"
+    """Gymnasium id of the environment."""
+    image_size: int = 48
+    """Observation height and width."""
+    test_sets: tuple[str, ...] = ("object", "start")
+    """Test sets of the env to evaluate on; the first is the headline `test_success`."""
+    seed: int = 0
+    """Seed of everything (numpy generator, torch generators, env resets)."""
+    epochs: int = 1000
+    """Training epochs."""
+    warmup_steps: int = 10_000
+    """Random-action env steps filling the buffer before training."""
+    goals_per_epoch: int = 10
+    """Goals (episodes, run as one vector of envs) per epoch."""
+    sac_updates_per_epoch: int = 1000
+    """SAC gradient steps per epoch."""
+    start_exploration: int = 10
+    """Epochs of uniform goal sampling before the sampler's priorities are used."""
+    eval_every: int = 10
+    """Evaluate on the test sets every this many epochs (and at the last epoch)."""
+    eval_parallel: int = 25
+    """Envs stepped together during evaluation (one test goal each)."""
+    checkpoint_every: int = 10
+    """Checkpoint every this many epochs (and at the last epoch)."""
+    buffer_capacity: int = 100_000
+    """States kept in the replay buffer."""
+    device: str = "auto"
+    """`auto` (CUDA when available), `cpu`, `cuda`, `cuda:1`..."""
+    torch_threads: int = 0
+    """torch intra-op threads on CPU (0: torch's default)."""
+    sampler: SamplerConfig = dataclasses.field(default_factory=SamplerConfig)
+    """Goal sampler of the underlying IMGEP."""
+    vae: VAEConfig = dataclasses.field(default_factory=VAEConfig)
+    """Reward VAE."""
+    vae_schedule: VAEScheduleConfig = dataclasses.field(default_factory=VAEScheduleConfig)
+    """Reward VAE training schedule."""
+    sac: SACConfig = dataclasses.field(default_factory=SACConfig)
+    """Goal-conditioned SAC."""
+    her: HERConfig = dataclasses.field(default_factory=HERConfig)
+    """HER relabelling fractions."""
+    cluster_sampling: str = "lp"
+    """GRIMGEP (`grim-*` samplers): clusters drawn by learning progress (`lp`) or uniformly (`uni`, GRIM-UNI)."""
+    grim: GrimConfig = dataclasses.field(default_factory=GrimConfig)
+    """GRIMGEP's hyperparameters (used by `grim-*` samplers)."""
+
+    def validate(self) -> None:
+        for name in ("image_size", "epochs", "goals_per_epoch", "eval_every", "eval_parallel", "checkpoint_every",
+                     "buffer_capacity"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+        for name in ("warmup_steps", "sac_updates_per_epoch", "start_exploration", "torch_threads"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
+        if not self.test_sets:
+            raise ValueError("test_sets must name at least one test set of the env")
+        self.sampler.validate()
+        if self.cluster_sampling not in ("lp", "uni"):
+            raise ValueError(f"cluster_sampling must be 'lp' or 'uni', got {self.cluster_sampling!r}")
+        self.grim.validate()
+        self.vae.validate()
+        self.vae_schedule.validate()
+        self.sac.validate()
+        self.her.validate()
+
+
+def paper() -> TrainConfig:
+    """The paper's values (RIG / Skew-Fit Visual Door hyperparameters): a GPU config."""
+    return TrainConfig()
+
+
+def quick() -> TrainConfig:
+    """Reduced config that learns Start-room goals on a 2-core CPU in minutes."""
+    return TrainConfig(
+        epochs=150,
+        warmup_steps=2000,
+        sac_updates_per_epoch=200,
+        eval_every=5,
+        checkpoint_every=10,
+        buffer_capacity=20_000,
+        vae_schedule=VAEScheduleConfig(warmup=400, early=100, early_until=10, mid=25, mid_until=300, late=25),
+        # beta 20 with this few VAE batches collapses the posterior on PlaygroundRGB (KL ~0.005
+        # after 35 epochs: the reward carries no information); beta 2 keeps the gripper in the latents.
+        vae=VAEConfig(beta=2.0),
+        sac=SACConfig(batch_size=256),
+        grim=GrimConfig(clustering=ClusteringConfig(vae_batches_per_epoch=50, fit_max_states=2000,
+                                                    aic_candidates=(1, 3, 5, 7, 9, 11))),
+    )
+
+
+def tiny() -> TrainConfig:
+    """Seconds-long config for tests and smoke runs (learns nothing)."""
+    return TrainConfig(
+        epochs=2,
+        warmup_steps=100,
+        goals_per_epoch=2,
+        sac_updates_per_epoch=3,
+        start_exploration=1,
+        eval_every=1,
+        checkpoint_every=1,
+        buffer_capacity=2000,
+        vae_schedule=VAEScheduleConfig(warmup=2, early=2, mid=1, late=1),
+        vae=VAEConfig(batch_size=16),
+        sac=SACConfig(batch_size=32, hidden_sizes=(32, 32)),
+        sampler=SamplerConfig(start_skew_epoch=0, skew_num_samples=2),
+        grim=GrimConfig(clustering=ClusteringConfig(vae_batches_per_epoch=2, fit_max_states=200,
+                                                    aic_candidates=(1, 3), gmm_max_iter=20)),
+    )
+
+
+PRESETS = {"paper": paper, "quick": quick, "tiny": tiny}
+
+
+#: (dataclass, field) -> the dataclass of a nested config, for rebuilding from JSON.
+SUBCONFIGS: dict[tuple[type, str], type] = {
+    (TrainConfig, "sampler"): SamplerConfig,
+    (TrainConfig, "vae"): VAEConfig,
+    (TrainConfig, "vae_schedule"): VAEScheduleConfig,
+    (TrainConfig, "sac"): SACConfig,
+    (TrainConfig, "her"): HERConfig,
+    (TrainConfig, "grim"): GrimConfig,
+    (GrimConfig, "clustering"): ClusteringConfig,
+    (ClusteringConfig, "vae"): VAEConfig,
+}
+
+
+def to_dict(cfg: Any) -> dict:
+    return dataclasses.asdict(cfg)
+
+
+def from_dict(d: dict) -> TrainConfig:
+    """Rebuild a :class:`TrainConfig` from its JSON dict (tuples restored)."""
+
+    def build(cls, data):
+        kwargs = {}
+        for f in dataclasses.fields(cls):
+            if f.name not in data:
+                continue
+            v = data[f.name]
+            sub = SUBCONFIGS.get((cls, f.name))
+            if sub is not None:
+                v = build(sub, v)
+            elif isinstance(v, list):
+                v = tuple(v)
+            kwargs[f.name] = v
+        return cls(**kwargs)
+
+    return build(TrainConfig, d)
+
+
+def save(cfg: TrainConfig, path: pathlib.Path) -> None:
+    path.write_text(json.dumps(to_dict(cfg), indent=2, default=str) + "\n")
+
+
+def load(path: pathlib.Path) -> TrainConfig:
+    return from_dict(json.loads(path.read_text()))

@@ -1,0 +1,210 @@
+"""GRIMGEP: learning-progress-guided masking of any underlying goal sampler.
+
+Each epoch (paper, Algorithm 2 in blue, appendix B):
+1. the clustering component trains its embedder and refits a GMM on the stored states, and
+   labels every stored state;
+2. the ALP estimation component recomputes the performance ``-||z(last) - z(goal)||`` of every
+   attempted (goal, last state) pair with the underlying explorer's *current* reward VAE,
+   assigns the goals to clusters, averages per cluster and epoch, keeps the last ``window``
+   epochs, and takes ``ALP = |mean(first half) - mean(second half)|``;
+3. for every goal to sample, the bandit draws a cluster (``0.8 ALP^T / sum ALP^T + 0.2 / C``,
+   or uniformly for GRIM-UNI) and the goal is drawn from the underlying sampler's distribution
+   masked to that cluster (:func:`grimgep.alp.sample_in_clusters`, batched).
+
+The same sampling replaces ``p_imgep`` everywhere: exploration goals, HER replacement goals
+and the reward VAE's training batches.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Callable
+
+import numpy as np
+import torch
+
+from grimgep import alp as alp_math
+from grimgep.clustering import EMBEDDERS, ClusteringConfig, fit_gmm
+from grimgep.samplers import categorical_sample
+
+
+@dataclasses.dataclass
+class GrimConfig:
+    """GRIMGEP's hyperparameters (paper values by default)."""
+
+    temperature: float = 5.0
+    """T: the bandit's exponent on ALP."""
+    uniform_share: float = 0.2
+    """Share of the bandit's probability spread uniformly over clusters."""
+    window: int = 50
+    """l: epochs kept in each cluster's performance history."""
+    clustering: ClusteringConfig = dataclasses.field(default_factory=ClusteringConfig)
+    """Embedder and GMM."""
+
+    def validate(self) -> None:
+        if self.temperature < 0 or not 0 <= self.uniform_share <= 1 or self.window < 2:
+            raise ValueError("grim temperature must be >= 0, uniform_share in [0, 1], window >= 2")
+        self.clustering.validate()
+
+
+class PerformanceHistory:
+    """Every attempted goal: its image, the episode's last state, the epoch (growing arrays)."""
+
+    def __init__(self, image_shape):
+        self.goals = np.zeros((0, *image_shape), np.uint8)  # (P, H, W, 3)
+        self.lasts = np.zeros((0, *image_shape), np.uint8)  # (P, H, W, 3)
+        self.epochs = np.zeros(0, np.int64)  # (P,)
+        self.goal_cache: np.ndarray | None = None  # (P, F) embedder features, if it caches
+        self.n = 0
+
+    def add(self, goals: np.ndarray, lasts: np.ndarray, epoch: int, cache: np.ndarray | None) -> None:
+        k = len(goals)
+        if self.n + k > len(self.goals):  # amortised growth
+            cap = max(2 * len(self.goals), self.n + k, 64)
+            self.goals = _grow(self.goals, cap)
+            self.lasts = _grow(self.lasts, cap)
+            self.epochs = _grow(self.epochs, cap)
+            if cache is not None:
+                self.goal_cache = _grow(np.zeros((0, cache.shape[1]), np.float32) if self.goal_cache is None
+                                        else self.goal_cache, cap)
+        sl = slice(self.n, self.n + k)
+        self.goals[sl], self.lasts[sl], self.epochs[sl] = goals, lasts, epoch
+        if cache is not None:
+            self.goal_cache[sl] = cache
+        self.n += k
+
+    def state_dict(self) -> dict:
+        n = self.n
+        return {"goals": self.goals[:n], "lasts": self.lasts[:n], "epochs": self.epochs[:n],
+                "goal_cache": None if self.goal_cache is None else self.goal_cache[:n]}
+
+    def load_state_dict(self, d: dict) -> None:
+        self.goals, self.lasts, self.epochs = d["goals"].copy(), d["lasts"].copy(), d["epochs"].copy()
+        self.goal_cache = None if d["goal_cache"] is None else d["goal_cache"].copy()
+        self.n = len(self.epochs)
+
+
+def _grow(a: np.ndarray, cap: int) -> np.ndarray:
+    out = np.zeros((cap, *a.shape[1:]), a.dtype)
+    out[: len(a)] = a
+    return out
+
+
+class Grimgep:
+    """The GRIMGEP wrapper's state: clustering, per-state labels, ALPs, bandit probabilities."""
+
+    def __init__(self, cfg: GrimConfig, mode: str, capacity: int, image_shape, device: torch.device, seed: int):
+        cfg.validate()
+        if mode not in ("lp", "uni"):
+            raise ValueError(f"cluster sampling must be 'lp' or 'uni', got {mode!r}")
+        self.cfg, self.mode = cfg, mode
+        self.embedder = EMBEDDERS[cfg.clustering.embedder](cfg.clustering, capacity, image_shape, device, seed + 2)
+        self.history = PerformanceHistory(image_shape)
+        self.labels = np.full(capacity, -1, np.int64)  # (capacity,) cluster of every stored state, -1 = none
+        self.sizes = np.zeros(0, np.int64)  # (K,) stored states per cluster
+        self.fitted = False
+        self.probs: np.ndarray | None = None  # (K,) bandit probabilities
+        self.alp: np.ndarray | None = None  # (K,)
+        self.gmm = None
+        self.sampled = np.zeros(0, np.int64)  # clusters drawn since the last update (all uses)
+        self._cdf: tuple | None = None  # (p_imgep object, labels version, ClusterCDF) cache
+        self._version = 0  # bumped whenever labels change
+
+    @property
+    def ready(self) -> bool:
+        return self.fitted
+
+    def add_states(self, flat_idx: np.ndarray, images: np.ndarray) -> None:
+        """New stored states: cache their embedding inputs and label them with the current GMM."""
+        self.embedder.add_states(flat_idx, images)
+        if not self.fitted:
+            return
+        old = self.labels[flat_idx]
+        np.subtract.at(self.sizes, old[old >= 0], 1)
+        new = self.gmm.predict(self.embedder.embed_new(flat_idx, images))
+        self.labels[flat_idx] = new
+        self._version += 1
+        np.add.at(self.sizes, new, 1)
+        if np.any((self.sizes == 0) & (self.probs > 0)):  # a cluster emptied by the ring buffer
+            self.probs = alp_math.cluster_probabilities(self.alp, self.sizes > 0, self.cfg.temperature,
+                                                        self.cfg.uniform_share, self.mode)
+
+    def record(self, goal_flat: np.ndarray, goal_images: np.ndarray, last_images: np.ndarray, epoch: int) -> None:
+        """Store the (goal, last state, epoch) pairs of this epoch's episodes."""
+        self.history.add(goal_images, last_images, epoch, self.embedder.goal_cache(goal_flat))
+
+    def update(
+        self,
+        images: np.ndarray,  # (N, H, W, 3) stored states
+        categories: np.ndarray,  # (N,) ground-truth category index (logging only)
+        n_categories: int,
+        reward_encode: Callable[[np.ndarray], np.ndarray],
+        rng: np.random.Generator,
+    ) -> dict:
+        """Refit the clustering, relabel states, recompute ALPs and the bandit. Returns log stats."""
+        n = len(images)
+        emb_stats = self.embedder.train(lambda bs: images[np.sort(rng.integers(n, size=bs))], n)
+        x = self.embedder.embed_stored(images, n)  # (N, d)
+        fit = x[np.sort(rng.choice(n, min(n, self.cfg.clustering.fit_max_states), replace=False))]
+        self.gmm, aics = fit_gmm(fit, self.cfg.clustering, rng)
+        self.labels[:] = -1
+        self.labels[:n] = self.gmm.predict(x)
+        K = self.gmm.n_components
+        self.sizes = sizes = np.bincount(self.labels[:n], minlength=K)
+        self.fitted = True
+        self._version += 1
+        h = self.history
+        if h.n:
+            goal_x = self.embedder.embed_goals(h.goals[: h.n], None if h.goal_cache is None else h.goal_cache[: h.n])
+            goal_clusters = self.gmm.predict(goal_x)
+            z_goal = reward_encode(h.goals[: h.n])
+            z_last = reward_encode(h.lasts[: h.n])
+            perf = -np.linalg.norm(z_last - z_goal, axis=1)
+            values, lengths = alp_math.cluster_histories(perf, goal_clusters, h.epochs[: h.n], K, self.cfg.window)
+            self.alp = alp_math.alp_from_histories(values, lengths)
+        else:
+            self.alp, lengths = np.zeros(K), np.zeros(K, np.int64)
+        self.probs = alp_math.cluster_probabilities(self.alp, sizes > 0, self.cfg.temperature,
+                                                    self.cfg.uniform_share, self.mode)
+        composition = np.zeros((K, n_categories))
+        np.add.at(composition, (self.labels[:n], categories.astype(np.int64)), 1.0)
+        composition /= np.maximum(sizes[:, None], 1)
+        stats = {
+            "n_clusters": K,
+            "alp": self.alp.tolist(),
+            "probs": self.probs.tolist(),
+            "sizes": sizes.tolist(),
+            "history_lengths": lengths.tolist(),
+            "composition": composition.round(4).tolist(),
+            "sampled_all": np.bincount(self.sampled, minlength=K).tolist() if len(self.sampled) else [0] * K,
+            "aic": {str(k): v for k, v in aics.items()},
+            **{f"embedder_{k}": v for k, v in emb_stats.items()},
+        }
+        self.sampled = np.zeros(0, np.int64)
+        return stats
+
+    def sample(self, p_imgep: np.ndarray | None, n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        """n goals: a cluster each from the bandit, then a state from p_imgep masked to it.
+
+        ``p_imgep=None`` means uniform. Returns (flat state indices (n,), clusters (n,)).
+        """
+        clusters = categorical_sample(self.probs, n, rng)
+        cached = self._cdf
+        if cached is None or cached[0] is not p_imgep or cached[1] != self._version:
+            labels = self.labels[: self.sizes.sum()]  # stored states are the flat indices 0 .. N-1
+            p = np.ones(len(labels)) if p_imgep is None else p_imgep
+            self._cdf = cached = (p_imgep, self._version, alp_math.prepare_cluster_cdf(p, labels, len(self.sizes)))
+        idx = alp_math.sample_from_cluster_cdf(cached[2], clusters, rng)
+        self.sampled = np.concatenate([self.sampled, clusters])
+        return idx, clusters
+
+    def state_dict(self) -> dict:
+        return {"embedder": self.embedder.state_dict(), "history": self.history.state_dict(), "labels": self.labels,
+                "sizes": self.sizes, "fitted": self.fitted, "probs": self.probs, "alp": self.alp, "gmm": self.gmm,
+                "sampled": self.sampled}
+
+    def load_state_dict(self, d: dict) -> None:
+        self.embedder.load_state_dict(d["embedder"])
+        self.history.load_state_dict(d["history"])
+        self.labels, self.sizes, self.fitted = d["labels"], d["sizes"], bool(d["fitted"])
+        self.probs, self.alp, self.gmm, self.sampled = d["probs"], d["alp"], d["gmm"], d["sampled"]

@@ -1,0 +1,352 @@
+"""The IMGEP training loop (the paper's Algorithm 2): one flat loop wiring the modules.
+
+warm-up random rollouts -> per epoch: sample goals, roll out the goal-conditioned policy in a
+vector of envs (one policy forward per step for all of them), store, train the reward VAE,
+refresh cached latents and sampler priorities, train SAC with HER, evaluate, log, checkpoint.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import pathlib
+import time
+from typing import Callable
+
+import gymnasium as gym
+import numpy as np
+import torch
+from tqdm import tqdm
+
+import grimgep  # noqa: F401  (registers the envs)
+from grimgep import config as config_mod
+from grimgep import runs
+from grimgep.buffer import EpisodeBuffer
+from grimgep.grim import Grimgep
+from grimgep.sac import SAC, SACBatch
+from grimgep.samplers import RefreshContext, categorical_sample, make_sampler, normalise
+from grimgep.vae import VAETrainer, to_float
+
+
+def pick_device(name: str) -> torch.device:
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    dev = torch.device(name)
+    if dev.type == "cuda" and not torch.cuda.is_available():
+        raise ValueError(f"device {name!r} asked for but CUDA is not available; use --device cpu or auto")
+    return dev
+
+
+def make_envs(cfg: config_mod.TrainConfig, n: int) -> gym.vector.VectorEnv:
+    kwargs = {"height": cfg.image_size, "width": cfg.image_size}
+    return gym.vector.SyncVectorEnv([lambda: gym.make(cfg.env_id, **kwargs) for _ in range(n)])
+
+
+@dataclasses.dataclass
+class RunResult:
+    run_dir: pathlib.Path
+    epochs_done: int
+    last_test: dict[str, float]
+    wall_time: float
+
+
+class Trainer:
+    """Holds the modules of one run; :meth:`run` is the loop."""
+
+    def __init__(self, cfg: config_mod.TrainConfig, run_dir: pathlib.Path):
+        cfg.validate()
+        self.cfg, self.run_dir = cfg, run_dir
+        if cfg.torch_threads:
+            torch.set_num_threads(cfg.torch_threads)
+        self.device = pick_device(cfg.device)
+        self.rng = np.random.default_rng(cfg.seed)
+        self.tool_env = gym.make(cfg.env_id, height=cfg.image_size, width=cfg.image_size).unwrapped
+        spec = gym.spec(cfg.env_id)
+        if spec.max_episode_steps is None:
+            raise ValueError(f"{cfg.env_id} has no max_episode_steps; IMGEP episodes need a fixed length")
+        self.T = spec.max_episode_steps
+        self.categories: tuple[str, ...] = tuple(self.tool_env.categories)
+        self.test_goals = {name: self.tool_env.test_states(name) for name in cfg.test_sets}
+        image_shape = (cfg.image_size, cfg.image_size, 3)
+        act_dim = self.tool_env.action_space.shape[0]
+        L = cfg.vae.latent_dim
+        self.vae = VAETrainer(cfg.vae, image_shape, self.device, seed=cfg.seed)
+        self.sac = SAC(2 * L, act_dim, cfg.sac, self.device, seed=cfg.seed)
+        self.buffer = EpisodeBuffer(cfg.buffer_capacity, self.T, image_shape, act_dim, L)
+        self.sampler = make_sampler(cfg.sampler, self.buffer.capacity)
+        self.grim = (Grimgep(cfg.grim, cfg.cluster_sampling, self.buffer.capacity, image_shape, self.device, cfg.seed)
+                     if cfg.sampler.grim else None)
+        self.sampler_gen = torch.Generator(device=self.device).manual_seed(cfg.seed + 1)
+        self.envs = make_envs(cfg, cfg.goals_per_epoch)
+        self.eval_envs = make_envs(cfg, cfg.eval_parallel)
+        self.epoch = 0  # epochs completed
+        self.env_steps = 0
+        self.wall_offset = 0.0  # wall time of earlier sessions of this run
+        self.goal_probs: np.ndarray | None = None  # p(g) over stored states; None = uniform
+
+    # -- goal distribution -------------------------------------------------------------------
+    def update_goal_distribution(self) -> None:
+        """p_imgep over the stored states, uniform before ``start_exploration``."""
+        n = self.buffer.n_states
+        if self.epoch < self.cfg.start_exploration:
+            self.goal_probs = None
+        else:
+            self.goal_probs = normalise(self.sampler.priorities(n))
+
+    @property
+    def grim_active(self) -> bool:
+        return self.grim is not None and self.grim.ready and self.epoch >= self.cfg.start_exploration
+
+    def sample_goal_states(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        """n flat state indices from the goal-sampling distribution (all three uses).
+
+        Uniform before ``start_exploration``; then the sampler's ``p_imgep``, or with GRIMGEP a
+        cluster per goal from the ALP bandit and ``p_imgep`` masked to it.
+        """
+        if self.grim_active:
+            return self.grim.sample(self.goal_probs, n, rng)[0]
+        if self.goal_probs is None:
+            return rng.integers(self.buffer.n_states, size=n)
+        return categorical_sample(self.goal_probs, n, rng)
+
+    # -- rollouts ----------------------------------------------------------------------------
+    def encode(self, images: np.ndarray) -> np.ndarray:
+        return self.vae.model.latent_means(images, self.device)
+
+    def rollout(self, policy: Callable | None, seeds: np.ndarray, envs=None) -> dict[str, np.ndarray]:
+        """One batch of episodes, one per env. ``policy=None``: uniformly random actions.
+
+        Returns obs (n, T+1, H, W, 3), actions (n, T, A), latents (n, T+1, L) (with a policy),
+        categories (n, T+1), final_states (list of n env states).
+        """
+        envs = self.envs if envs is None else envs
+        n = envs.num_envs
+        obs, info = envs.reset(seed=[int(s) for s in seeds])
+        obs_seq = np.empty((n, self.T + 1, *obs.shape[1:]), np.uint8)
+        act_seq = np.empty((n, self.T, envs.single_action_space.shape[0]), np.float32)
+        cats = np.empty((n, self.T + 1), np.int8)
+        lat = np.empty((n, self.T + 1, self.cfg.vae.latent_dim), np.float32) if policy else None
+        index = {c: i for i, c in enumerate(self.categories)}
+        obs_seq[:, 0], cats[:, 0] = obs, [index[c] for c in info["category"]]
+        for t in range(self.T):
+            if policy is None:
+                a = self.rng.uniform(-1, 1, act_seq.shape[::2]).astype(np.float32)
+            else:
+                lat[:, t], a = policy(obs)
+            obs, _, _, _, info = envs.step(a)
+            act_seq[:, t] = a
+            obs_seq[:, t + 1], cats[:, t + 1] = obs, [index[c] for c in info["category"]]
+        if policy is not None:
+            lat[:, self.T] = self.encode(obs)
+        self.env_steps += n * self.T
+        return {"obs": obs_seq, "actions": act_seq, "latents": lat, "categories": cats,
+                "final_states": list(envs.call("get_state"))}
+
+    def goal_policy(self, goal_images: np.ndarray, deterministic: bool):
+        z_goal = torch.as_tensor(self.encode(goal_images), device=self.device)
+
+        @torch.no_grad()
+        def policy(obs: np.ndarray):
+            mu, _ = self.vae.model.encode(to_float(obs, self.device))
+            a = self.sac.act(torch.cat([mu, z_goal], 1), deterministic=deterministic)
+            return mu.cpu().numpy(), a.cpu().numpy()
+
+        return policy
+
+    def store(self, ep: dict[str, np.ndarray], goal_images: np.ndarray) -> None:
+        lat = ep["latents"]
+        if lat is None:
+            lat = self.encode(ep["obs"].reshape(-1, *ep["obs"].shape[2:])).reshape(*ep["obs"].shape[:2], -1)
+        flat = self.buffer.add_episodes(ep["obs"], ep["actions"], goal_images, lat, self.encode(goal_images),
+                                        ep["categories"])
+        self.sampler.add_states(flat, ep["obs"].reshape(-1, *ep["obs"].shape[2:]))
+        if self.grim is not None:
+            self.grim.add_states(flat, ep["obs"].reshape(-1, *ep["obs"].shape[2:]))
+
+    def seeds(self, n: int) -> np.ndarray:
+        return self.rng.integers(2**31 - 1, size=n)
+
+    # -- training ----------------------------------------------------------------------------
+    def train_vae(self, n_batches: int) -> dict[str, float]:
+        bs = self.cfg.vae.batch_size
+        flat_obs = self.buffer.flat_obs()
+        batches = (flat_obs[np.sort(self.sample_goal_states(bs, self.rng))] for _ in range(n_batches))
+        stats = self.vae.train_batches(batches)
+        if n_batches:
+            self.buffer.refresh_latents(self.encode)
+        return stats
+
+    def refresh_sampler(self) -> None:
+        self.sampler.refresh(RefreshContext(self.epoch, self.buffer.flat_obs(), self.vae.model, self.device,
+                                            self.sampler_gen))
+
+    def train_sac(self, n_updates: int):
+        def batches():
+            for _ in range(n_updates):
+                b = self.buffer.sample_her(self.cfg.sac.batch_size, self.rng, self.cfg.her, self.sample_goal_states)
+                yield SACBatch(obs=torch.from_numpy(b.obs), actions=torch.from_numpy(b.actions),
+                               rewards=torch.from_numpy(b.rewards), next_obs=torch.from_numpy(b.next_obs))
+
+        return self.sac.update_many(batches()) if n_updates else None
+
+    def evaluate(self) -> dict[str, float]:
+        """Mean success of the deterministic policy on each test set (fixed env seeds)."""
+        out = {}
+        n = self.eval_envs.num_envs
+        for name, goals in self.test_goals.items():
+            scores = []
+            for i in range(0, len(goals), n):
+                chunk = goals[i : i + n]
+                padded = chunk + [chunk[-1]] * (n - len(chunk))
+                goal_images = np.stack([self.tool_env.render_state(g) for g in padded])
+                ep = self.rollout_eval(goal_images)
+                scores.append(self.tool_env.evaluate(chunk, ep[: len(chunk)]))
+            out[name] = float(np.concatenate(scores).mean())
+        return out
+
+    def rollout_eval(self, goal_images: np.ndarray) -> list:
+        steps = self.env_steps  # evaluation steps are not training experience
+        ep = self.rollout(self.goal_policy(goal_images, deterministic=True),
+                          seeds=np.arange(self.eval_envs.num_envs) + 10_000, envs=self.eval_envs)
+        self.env_steps = steps
+        return ep["final_states"]
+
+    # -- checkpoints -------------------------------------------------------------------------
+    def state_dict(self, wall: float) -> dict:
+        return {
+            "epoch": self.epoch, "env_steps": self.env_steps, "wall_time": wall,
+            "rng": self.rng.bit_generator.state, "vae": self.vae.state_dict(), "sac": self.sac.state_dict(),
+            "buffer": self.buffer.state_dict(), "sampler": self.sampler.state_dict(),
+            "sampler_gen": self.sampler_gen.get_state(),
+            "grim": None if self.grim is None else self.grim.state_dict(),
+        }
+
+    def load_state_dict(self, d: dict) -> None:
+        self.epoch, self.env_steps, self.wall_offset = int(d["epoch"]), int(d["env_steps"]), float(d["wall_time"])
+        self.rng.bit_generator.state = d["rng"]
+        self.vae.load_state_dict(d["vae"])
+        self.sac.load_state_dict(d["sac"])
+        self.buffer.load_state_dict(d["buffer"])
+        self.sampler.load_state_dict(d["sampler"])
+        self.sampler_gen.set_state(d["sampler_gen"])
+        if self.grim is not None:
+            self.grim.load_state_dict(d["grim"])
+
+    # -- the loop ----------------------------------------------------------------------------
+    def warmup(self) -> None:
+        n = self.envs.num_envs
+        episodes = -(-self.cfg.warmup_steps // self.T)
+        for _ in tqdm(range(0, episodes, n), desc="warm-up", unit="batch", leave=False, disable=not self.progress):
+            ep = self.rollout(None, self.seeds(n))
+            self.store(ep, goal_images=ep["obs"][:, -1])  # random episodes aim at their own last state
+        self.vae.train_batches(
+            self.buffer.flat_obs()[np.sort(self.rng.integers(self.buffer.n_states, size=self.cfg.vae.batch_size))]
+            for _ in range(self.cfg.vae_schedule.warmup)
+        )
+        self.buffer.refresh_latents(self.encode)
+        self.refresh_sampler()
+
+    def run_epoch(self) -> dict:
+        cfg, n = self.cfg, self.envs.num_envs
+        t0 = time.perf_counter()
+        self.update_goal_distribution()
+        goal_clusters = None
+        if self.grim_active:
+            goal_idx, goal_clusters = self.grim.sample(self.goal_probs, n, self.rng)
+        else:
+            goal_idx = self.sample_goal_states(n, self.rng)
+        goal_images = self.buffer.flat_obs()[goal_idx].copy()
+        goal_cats = self.buffer.flat_categories()[goal_idx]
+        ep = self.rollout(self.goal_policy(goal_images, deterministic=False), self.seeds(n))
+        if self.grim is not None:  # (goal, last state, epoch) pairs, before the buffer may drop the goal
+            self.grim.record(goal_idx, goal_images, ep["obs"][:, -1], self.epoch)
+        self.store(ep, goal_images)
+        self.update_goal_distribution()  # cover the states just stored
+        t_roll = time.perf_counter()
+        vae_stats = self.train_vae(cfg.vae_schedule.batches(self.epoch))
+        self.refresh_sampler()
+        self.update_goal_distribution()  # HER goals use the refreshed priorities
+        t_vae = time.perf_counter()
+        sac_stats = self.train_sac(cfg.sac_updates_per_epoch)
+        t_sac = time.perf_counter()
+        grim_stats = None
+        if self.grim is not None:  # fit the clustering, recompute ALPs and the bandit for the next epoch
+            grim_stats = self.grim.update(self.buffer.flat_obs(), self.buffer.flat_categories(),
+                                          len(self.categories), self.encode, self.rng)
+            grim_stats["exploration_clusters"] = [] if goal_clusters is None else goal_clusters.tolist()
+        t_grim = time.perf_counter()
+        self.epoch += 1
+        row = {"epoch": self.epoch, "env_steps": self.env_steps}
+        evaluate = self.epoch % cfg.eval_every == 0 or self.epoch == cfg.epochs
+        test = self.evaluate() if evaluate else {}
+        for k, name in enumerate(cfg.test_sets):
+            v = test.get(name, float("nan"))
+            if k == 0:
+                row["test_success"] = v
+            row[f"test_{name}"] = v
+        for i, c in enumerate(self.categories):
+            row[f"goal_frac_{c}"] = float(np.mean(goal_cats == i))
+        row.update({f"vae_{k}": v for k, v in vae_stats.items()})
+        for k in ("q_loss", "policy_loss", "alpha", "entropy", "q_mean"):
+            row[k if k != "alpha" else "entropy_coef"] = getattr(sac_stats, k) if sac_stats else float("nan")
+        if self.grim is not None:
+            row["grim_n_clusters"] = grim_stats["n_clusters"]
+            row["grim_alp_max"] = max(grim_stats["alp"])
+            row["grim_active"] = int(goal_clusters is not None)
+            self.last_grim_stats = grim_stats
+        row.update(time_rollout=t_roll - t0, time_vae=t_vae - t_roll, time_sac=t_sac - t_vae,
+                   time_grim=t_grim - t_sac, time_eval=time.perf_counter() - t_grim)
+        return row
+
+    def run(self, resume: bool, progress: bool = True) -> RunResult:
+        self.progress = progress
+        metrics = runs.MetricsWriter(self.run_dir / runs.METRICS)
+        start = time.perf_counter()
+        clusters_log = runs.JsonLog(self.run_dir / runs.CLUSTERS)
+        if resume:
+            self.load_state_dict(runs.load_checkpoint(self.run_dir, "cpu"))
+            metrics.truncate_after(self.epoch)
+            clusters_log.truncate_after(self.epoch)
+        else:
+            metrics.truncate_after(0)  # a run restarted before its first checkpoint starts clean
+            clusters_log.truncate_after(0)
+            self.warmup()
+        last_test: dict[str, float] = {}
+        bar = tqdm(total=self.cfg.epochs, initial=self.epoch, desc="epochs", unit="ep", disable=not progress)
+        while self.epoch < self.cfg.epochs:
+            row = self.run_epoch()
+            wall = self.wall_offset + time.perf_counter() - start
+            row = {"epoch": row.pop("epoch"), "env_steps": row.pop("env_steps"), "wall_time": wall, **row}
+            metrics.write(row)
+            if self.grim is not None:
+                clusters_log.write({"epoch": row["epoch"], "categories": list(self.categories),
+                                    **self.last_grim_stats})
+            if not np.isnan(row["test_success"]):
+                last_test = {k[5:]: row[k] for k in row if k.startswith("test_") and k != "test_success"}
+                bar.set_postfix({k: f"{v:.2f}" for k, v in last_test.items()})
+            if self.epoch % self.cfg.checkpoint_every == 0 or self.epoch == self.cfg.epochs:
+                runs.save_checkpoint(self.run_dir, self.state_dict(wall))
+            bar.update(1)
+        bar.close()
+        (self.run_dir / runs.DONE).write_text(f"{self.epoch}\n")
+        self.envs.close()
+        self.eval_envs.close()
+        return RunResult(self.run_dir, self.epoch, last_test, self.wall_offset + time.perf_counter() - start)
+
+
+def train(
+    cfg: config_mod.TrainConfig,
+    run_dir: pathlib.Path,
+    *,
+    resume: bool = False,
+    overwrite: bool = False,
+    progress: bool = True,
+) -> RunResult:
+    """Train one run into ``run_dir`` (created; an existing one needs ``resume`` or ``overwrite``)."""
+    run_dir = pathlib.Path(run_dir)
+    resuming = runs.prepare_run_dir(run_dir, resume=resume, overwrite=overwrite)
+    if resuming:
+        cfg = config_mod.load(run_dir / runs.CONFIG)  # a resumed run keeps its own config
+    else:
+        cfg.validate()
+        config_mod.save(cfg, run_dir / runs.CONFIG)
+    return Trainer(cfg, run_dir).run(resume=resuming, progress=progress)

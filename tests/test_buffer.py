@@ -1,0 +1,97 @@
+import numpy as np
+import pytest
+
+from grimgep.buffer import EpisodeBuffer, HERConfig, latent_reward
+
+T, L = 5, 4
+
+
+def filled_buffer(n_episodes=6, capacity=60):
+    rng = np.random.default_rng(0)
+    buf = EpisodeBuffer(capacity, T, (6, 6, 3), 3, L)
+    for _ in range(n_episodes):
+        buf.add_episodes(
+            rng.integers(0, 255, (1, T + 1, 6, 6, 3), dtype=np.uint8),
+            rng.uniform(-1, 1, (1, T, 3)).astype(np.float32),
+            rng.integers(0, 255, (1, 6, 6, 3), dtype=np.uint8),
+            rng.normal(size=(1, T + 1, L)).astype(np.float32),
+            rng.normal(size=(1, L)).astype(np.float32),
+            rng.integers(0, 4, (1, T + 1)).astype(np.int8),
+        )
+    return buf
+
+
+def test_ring_and_flat_indices():
+    buf = EpisodeBuffer(20, T, (6, 6, 3), 3, L)  # 20 // 6 = 3 episode slots
+    assert buf.max_episodes == 3 and buf.capacity == 18
+    ep = lambda v: (np.full((1, T + 1, 6, 6, 3), v, np.uint8), np.zeros((1, T, 3), np.float32),  # noqa: E731
+                    np.zeros((1, 6, 6, 3), np.uint8), np.full((1, T + 1, L), v, np.float32),
+                    np.zeros((1, L), np.float32), np.zeros((1, T + 1), np.int8))
+    for v in range(3):
+        flat = buf.add_episodes(*ep(v))
+    np.testing.assert_array_equal(flat, np.arange(12, 18))  # slot 2 -> states 12..17
+    flat = buf.add_episodes(*ep(7))  # the 4th episode replaces slot 0
+    np.testing.assert_array_equal(flat, np.arange(0, 6))
+    assert buf.n_states == 18
+    assert (buf.flat_obs()[:6] == 7).all() and (buf.flat_obs()[6:12] == 1).all()
+    np.testing.assert_array_equal(buf.flat_latents()[flat], np.full((6, L), 7))
+
+
+def test_her_fractions_future_goals_and_rewards():
+    buf = filled_buffer()
+    rng = np.random.default_rng(1)
+    picks = []
+
+    def goal_states(n, r):
+        g = r.integers(buf.n_states, size=n)
+        picks.append(g)
+        return g
+
+    b = buf.sample_her(20_000, rng, HERConfig(), goal_states)
+    frac = np.bincount(b.kind, minlength=3) / len(b.kind)
+    np.testing.assert_allclose(frac, [0.2, 0.5, 0.3], atol=0.015)
+    fut = b.kind == 2
+    assert np.all(b.goal_flat[fut] // (T + 1) == b.episode[fut])  # same episode
+    assert np.all(b.goal_flat[fut] % (T + 1) > b.step[fut])  # a later step
+    assert np.all(b.goal_flat[fut] % (T + 1) <= T)
+    # every later step is used (t' uniform in [t+1, T])
+    t0 = fut & (b.step == 0)
+    assert set(np.unique(b.goal_flat[t0] % (T + 1))) == set(range(1, T + 1))
+    np.testing.assert_array_equal(b.goal_flat[b.kind == 1], np.concatenate(picks))
+    # goals, observations and rewards from the cached latents, by a naive loop
+    for i in range(0, 20_000, 997):
+        e, t = b.episode[i], b.step[i]
+        z, zn = buf.latents[e, t], buf.latents[e, t + 1]
+        zg = buf.goal_latents[e] if b.kind[i] == 0 else buf.flat_latents()[b.goal_flat[i]]
+        np.testing.assert_allclose(b.obs[i], np.concatenate([z, zg]))
+        np.testing.assert_allclose(b.next_obs[i], np.concatenate([zn, zg]))
+        np.testing.assert_allclose(b.rewards[i], -np.sqrt(((zn - zg) ** 2).sum()), rtol=1e-6)
+        np.testing.assert_array_equal(b.actions[i], buf.actions[e, t])
+
+
+def test_latent_reward_hand_computed():
+    np.testing.assert_allclose(latent_reward(np.array([[3.0, 4.0], [1.0, 1.0]]), np.zeros((2, 2))), [-5.0, -np.sqrt(2)])
+
+
+def test_refresh_latents_uses_encoder():
+    buf = filled_buffer()
+    buf.refresh_latents(lambda imgs: imgs.reshape(len(imgs), -1)[:, :L].astype(np.float32))
+    np.testing.assert_array_equal(buf.flat_latents(), buf.flat_obs().reshape(buf.n_states, -1)[:, :L])
+    np.testing.assert_array_equal(buf.goal_latents[:6], buf.goal_images[:6].reshape(6, -1)[:, :L])
+
+
+def test_state_dict_roundtrip():
+    buf = filled_buffer()
+    other = EpisodeBuffer(60, T, (6, 6, 3), 3, L)
+    other.load_state_dict(buf.state_dict())
+    np.testing.assert_array_equal(other.flat_obs(), buf.flat_obs())
+    assert other.ptr == buf.ptr and other.n_states == buf.n_states
+
+
+def test_errors():
+    with pytest.raises(ValueError, match="holds no episode"):
+        EpisodeBuffer(3, T, (6, 6, 3), 3, L)
+    with pytest.raises(ValueError, match="sum to 1"):
+        HERConfig(0.5, 0.5, 0.5).validate()
+    with pytest.raises(RuntimeError, match="empty"):
+        EpisodeBuffer(60, T, (6, 6, 3), 3, L).sample_her(4, np.random.default_rng(0), HERConfig(), None)

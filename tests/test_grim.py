@@ -1,0 +1,128 @@
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from grimgep import config as config_mod
+from grimgep import runs
+from grimgep.clustering import ClusteringConfig, fit_gmm
+from grimgep.grim import GrimConfig, Grimgep
+from grimgep.train import Trainer, train
+from grimgep.vae import clustering_vae_config
+
+
+@pytest.mark.parametrize("name", ["grim-onlinerig", "grim-skewfit", "grim-countbased"])
+def test_tiny_end_to_end_each_grim_config(tmp_path, name):
+    cfg = config_mod.tiny()
+    cfg.sampler = dataclasses.replace(cfg.sampler, name=name, alpha=-0.5)
+    cfg.eval_every = 2
+    train(cfg, tmp_path / "run", progress=False)
+    rows = runs.read_metrics(tmp_path / "run" / runs.METRICS)
+    assert [int(r["epoch"]) for r in rows] == [1, 2]
+    assert rows[0]["grim_active"] == "0" and rows[1]["grim_active"] == "1"  # start_exploration = 1
+    log = runs.read_jsonl(tmp_path / "run" / runs.CLUSTERS)
+    assert [r["epoch"] for r in log] == [1, 2]
+    last = log[-1]
+    K = last["n_clusters"]
+    assert len(last["alp"]) == len(last["sizes"]) == len(last["probs"]) == len(last["composition"]) == K
+    assert sum(last["sizes"]) == (cfg.warmup_steps // 50 + 2 * cfg.goals_per_epoch) * 51
+    assert sum(last["probs"]) == pytest.approx(1.0)
+    assert len(last["exploration_clusters"]) == cfg.goals_per_epoch
+    for comp, size in zip(last["composition"], last["sizes"]):
+        if size:
+            assert sum(comp) == pytest.approx(1.0, abs=1e-3)
+
+
+def test_grim_sampling_is_used_for_all_three_uses(tmp_path, monkeypatch):
+    cfg = config_mod.tiny()
+    cfg.sampler.name = "grim-countbased"
+    cfg.epochs = 2
+    calls = []
+    original = Grimgep.sample
+
+    def spy(self, p, n, rng):
+        calls.append(n)
+        return original(self, p, n, rng)
+
+    monkeypatch.setattr(Grimgep, "sample", spy)
+    train(cfg, tmp_path / "run", progress=False)
+    # epoch 2 (grim active): exploration goals (2), VAE batches (16 each), HER buffer goals (~50% of 32)
+    assert cfg.goals_per_epoch in calls
+    assert cfg.vae.batch_size in calls
+    assert any(0 < c < cfg.sac.batch_size and c not in (cfg.goals_per_epoch, cfg.vae.batch_size) for c in calls)
+
+
+def test_resume_with_grim_reproduces(tmp_path, monkeypatch):
+    cfg = config_mod.tiny()
+    cfg.sampler.name = "grim-countbased"
+    cfg.epochs, cfg.checkpoint_every, cfg.eval_every = 3, 1, 3
+    train(cfg, tmp_path / "a", progress=False)
+    original = Trainer.run_epoch
+
+    def crashing(self):
+        if self.epoch == 2:
+            raise KeyboardInterrupt
+        return original(self)
+
+    monkeypatch.setattr(Trainer, "run_epoch", crashing)
+    with pytest.raises(KeyboardInterrupt):
+        train(cfg, tmp_path / "b", progress=False)
+    monkeypatch.setattr(Trainer, "run_epoch", original)
+    train(cfg, tmp_path / "b", resume=True, progress=False)
+    drop = ("wall_time", "time_rollout", "time_vae", "time_sac", "time_grim", "time_eval")
+    a = [{k: v for k, v in r.items() if k not in drop} for r in runs.read_metrics(tmp_path / "a" / runs.METRICS)]
+    b = [{k: v for k, v in r.items() if k not in drop} for r in runs.read_metrics(tmp_path / "b" / runs.METRICS)]
+    assert a == b
+    la = runs.read_jsonl(tmp_path / "a" / runs.CLUSTERS)
+    lb = runs.read_jsonl(tmp_path / "b" / runs.CLUSTERS)
+    assert [r["alp"] for r in la] == [r["alp"] for r in lb]
+
+
+def test_new_states_get_labels_and_cluster_sizes_follow_the_ring():
+    cfg = GrimConfig(clustering=ClusteringConfig(vae=clustering_vae_config(), vae_batches_per_epoch=1,
+                                                 n_clusters=2, fit_max_states=100))
+    g = Grimgep(cfg, "lp", capacity=40, image_shape=(48, 48, 3), device=torch.device("cpu"), seed=0)
+    rng = np.random.default_rng(0)
+    dark = np.zeros((20, 48, 48, 3), np.uint8)
+    bright = np.full((20, 48, 48, 3), 250, np.uint8)
+    imgs = np.concatenate([dark, bright])
+    g.add_states(np.arange(40), imgs)
+    g.update(imgs, np.zeros(40, np.int64), 1, lambda x: x.reshape(len(x), -1)[:, :4].astype(np.float32), rng)
+    assert sorted(g.sizes.tolist()) == [20, 20]
+    bright_label = g.labels[39]
+    g.add_states(np.arange(10), bright[:10])  # overwrite 10 dark states with bright ones
+    assert g.labels[0] == bright_label
+    assert g.sizes[bright_label] == 30 and g.sizes.sum() == 40
+    idx, clusters = g.sample(None, 1000, rng)
+    assert np.all(g.labels[idx] == clusters)
+
+
+def test_aic_selection_finds_separated_blobs():
+    rng = np.random.default_rng(0)
+    centres = np.array([[0, 0, 0], [10, 0, 0], [0, 10, 0], [0, 0, 10], [10, 10, 10]], float)
+    x = np.concatenate([c + rng.normal(size=(200, 3)) for c in centres])
+    gmm, aics = fit_gmm(x, ClusteringConfig(aic_candidates=(1, 3, 5, 7, 9)), rng)
+    assert gmm.n_components == 5 and min(aics, key=aics.get) == 5
+    fixed, _ = fit_gmm(x, ClusteringConfig(n_clusters=3), rng)
+    assert fixed.n_components == 3
+
+
+def test_grim_names_and_validation():
+    cfg = config_mod.tiny()
+    cfg.sampler.name = "grim-nope"
+    with pytest.raises(ValueError, match="grim-countbased"):
+        cfg.validate()
+    cfg = config_mod.tiny()
+    cfg.cluster_sampling = "bandit"
+    with pytest.raises(ValueError, match="'lp' or 'uni'"):
+        cfg.validate()
+    p = config_mod.paper()
+    assert (p.grim.temperature, p.grim.uniform_share, p.grim.window) == (5.0, 0.2, 50)
+    assert p.grim.clustering.aic_candidates == tuple(range(1, 20, 2))
+    c = p.grim.clustering.vae
+    assert (c.latent_dim, c.beta, c.enc_kernels, c.enc_channels, c.enc_strides) == (3, 1.0, (5, 3), (4, 4), (3, 2))
+    assert (c.dec_kernels, c.dec_channels, c.dec_strides) == ((3, 3), (4, 4), (2, 2))
+    # configs round-trip through JSON
+    assert config_mod.from_dict(json.loads(json.dumps(config_mod.to_dict(p)))) == p

@@ -1,0 +1,113 @@
+import numpy as np
+import pytest
+import torch
+
+from grimgep import samplers
+from grimgep.samplers import (
+    CountBased, SamplerConfig, SkewFit, RefreshContext, categorical_sample, count_codes, count_priorities,
+    make_sampler, normalise, skew_weights,
+)
+
+
+def test_count_codes_hand_computed_one_pixel_cells():
+    img = np.zeros((1, 3, 3, 3), np.uint8)
+    assert count_codes(img)[0] == 0
+    img[0, 0, 0, 0] = 255  # cell 0, red -> digit 3 at position 0
+    assert count_codes(img)[0] == 3
+    img[0, 0, 0, 1] = 128  # cell 0, green: 128 * 4 / 256 = 2 -> 2 * 4^1
+    assert count_codes(img)[0] == 3 + 2 * 4
+    img[0, 2, 2, 2] = 64  # last cell, blue: digit 1 at position 26
+    assert count_codes(img)[0] == 3 + 8 + 4**26
+
+
+def test_count_codes_area_downsizing():
+    img = np.zeros((1, 6, 6, 3), np.uint8)
+    img[0, 0, 0, 0] = 255  # block (0,0) red mean = 255/4 = 63.75 -> digit 0
+    assert count_codes(img)[0] == 0
+    img[0, 0:2, 0:2, 0] = 255  # full block -> mean 255 -> digit 3
+    img[0, 4, 4:6, 1] = 255  # block (2,2) green: mean 127.5 -> digit 1 at position 8*3+1
+    assert count_codes(img)[0] == 3 + 1 * 4**25
+
+
+def test_count_priorities_and_sampler_counts_everything_ever_seen():
+    a = np.zeros((3, 3, 3), np.uint8)
+    b = np.full((3, 3, 3), 255, np.uint8)
+    s = CountBased(SamplerConfig(name="countbased", alpha=-1.0), capacity=4)
+    s.add_states(np.array([0, 1, 2]), np.stack([a, a, b]))
+    np.testing.assert_allclose(s.priorities(3), [0.5, 0.5, 1.0])
+    # slot 2 (b) is overwritten by a: b's count stays in the history but no stored state has it
+    s.add_states(np.array([2, 3]), np.stack([a, b]))
+    np.testing.assert_array_equal(s.state_counts(4), [3, 3, 3, 2])
+    np.testing.assert_allclose(s.priorities(4), [1 / 3, 1 / 3, 1 / 3, 0.5])
+    np.testing.assert_allclose(count_priorities(np.array([1, 4, 16]), -0.5), [1, 0.5, 0.25])
+
+
+def test_skew_weights_hand_computed():
+    log_px = np.log([1.0, 2.0, 4.0])
+    np.testing.assert_allclose(skew_weights(log_px, -1.0), np.array([1, 0.5, 0.25]) / 1.75)
+    np.testing.assert_allclose(skew_weights(log_px, -0.5), np.array([1, 2**-0.5, 0.5]) / (1.5 + 2**-0.5))
+    np.testing.assert_allclose(skew_weights(log_px, 0.0), np.ones(3) / 3)
+    # huge log-densities do not overflow
+    assert np.isfinite(skew_weights(np.array([-1e5, -2e5]), -1.0)).all()
+
+
+def test_categorical_sample_matches_probabilities():
+    probs = normalise(np.array([1.0, 0.0, 3.0, 6.0]))
+    idx = categorical_sample(probs, 200_000, np.random.default_rng(0))
+    freq = np.bincount(idx, minlength=4) / len(idx)
+    np.testing.assert_allclose(freq, probs, atol=0.005)
+    assert freq[1] == 0
+
+
+def test_normalise_rejects_zero():
+    with pytest.raises(ValueError, match="not all zero"):
+        normalise(np.zeros(3))
+
+
+class FakeVAE:
+    def log_px(self, images, device, generator, k, estimator):
+        return images.reshape(len(images), -1)[:, 0].astype(np.float64) * np.log(2.0)
+
+
+def test_skewfit_uniform_before_start_then_skewed():
+    s = SkewFit(SamplerConfig(name="skewfit", alpha=-1.0, start_skew_epoch=2), capacity=3)
+    imgs = np.zeros((3, 3, 3, 3), np.uint8)
+    imgs[:, 0, 0, 0] = [0, 1, 2]  # log p = 0, log 2, log 4
+    s.add_states(np.arange(3), imgs)
+    ctx = lambda ep: RefreshContext(ep, imgs, FakeVAE(), torch.device("cpu"), torch.Generator())  # noqa: E731
+    s.refresh(ctx(1))
+    np.testing.assert_allclose(normalise(s.priorities(3)), np.ones(3) / 3)
+    s.refresh(ctx(2))
+    np.testing.assert_allclose(s.priorities(3), np.array([1, 0.5, 0.25]) / 1.75)
+
+
+def test_config_validation():
+    with pytest.raises(ValueError, match=r"alpha must be in \[-1, 0\]"):
+        SamplerConfig(name="skewfit", alpha=0.5).validate()
+    with pytest.raises(ValueError, match="unknown goal sampler"):
+        SamplerConfig(name="novelty").validate()
+
+
+def test_user_sampler_plugs_in_by_name():
+    class Newest:
+        def __init__(self, cfg, capacity):
+            self.age = np.zeros(capacity)
+        def add_states(self, flat_idx, images):
+            self.age[flat_idx] = self.age.max() + 1
+        def refresh(self, ctx):
+            pass
+        def priorities(self, n):
+            return self.age[:n]
+        def state_dict(self):
+            return {"age": self.age}
+        def load_state_dict(self, d):
+            self.age = d["age"]
+
+    samplers.SAMPLERS["newest"] = Newest
+    try:
+        s = make_sampler(SamplerConfig(name="newest"), 4)
+        s.add_states(np.array([0, 1]), np.zeros((2, 3, 3, 3), np.uint8))
+        s.add_states(np.array([2]), np.zeros((1, 3, 3, 3), np.uint8))
+        np.testing.assert_array_equal(s.priorities(3), [1, 1, 2])
+    finally:
+        del samplers.SAMPLERS["newest"]

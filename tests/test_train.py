@@ -1,0 +1,115 @@
+import dataclasses
+
+import numpy as np
+import pytest
+
+from grimgep import config as config_mod
+from grimgep import runs
+from grimgep.cli import main as cli_main
+from grimgep.train import Trainer, train
+
+def tiny(**kw):
+    cfg = config_mod.tiny()
+    for k, v in kw.items():
+        setattr(cfg, k, v)
+    return cfg
+
+
+@pytest.mark.parametrize("sampler", ["onlinerig", "skewfit", "countbased"])
+def test_tiny_end_to_end_each_sampler(tmp_path, sampler):
+    cfg = tiny()
+    cfg.sampler = dataclasses.replace(cfg.sampler, name=sampler, alpha=-0.5)
+    res = train(cfg, tmp_path / "run", progress=False)
+    rows = runs.read_metrics(tmp_path / "run" / runs.METRICS)
+    assert [int(r["epoch"]) for r in rows] == [1, 2]
+    assert int(rows[-1]["env_steps"]) == cfg.warmup_steps + 2 * cfg.goals_per_epoch * 50  # warm-up included
+    for col in ("test_success", "test_object", "test_start", "goal_frac_start", "goal_frac_tv_on", "vae_loss",
+                "q_loss", "policy_loss", "entropy_coef"):
+        assert rows[-1][col] != "", col
+    fracs = sum(float(rows[-1][f"goal_frac_{c}"]) for c in ("start", "object", "tv_off", "tv_on"))
+    assert fracs == pytest.approx(1.0)
+    assert (tmp_path / "run" / runs.DONE).exists() and (tmp_path / "run" / runs.CHECKPOINT).exists()
+    assert config_mod.load(tmp_path / "run" / runs.CONFIG) == cfg
+    assert set(res.last_test) == {"object", "start"}
+
+
+def test_existing_run_folder_is_never_overwritten_silently(tmp_path):
+    d = tmp_path / "run"
+    d.mkdir()
+    (d / "notes.txt").write_text("mine")
+    with pytest.raises(runs.RunExistsError, match="--resume"):
+        train(tiny(epochs=1), d, progress=False)
+    assert (d / "notes.txt").read_text() == "mine"
+    with pytest.raises(runs.RunExistsError, match="not a grimgep run"):
+        train(tiny(epochs=1), d, resume=True, progress=False)
+    train(tiny(epochs=1), d, overwrite=True, progress=False)
+    assert not (d / "notes.txt").exists()
+
+
+def strip(rows):
+    return [{k: v for k, v in r.items() if k != "wall_time" and not k.startswith("time_")} for r in rows]
+
+
+def test_resume_after_crash_reproduces_uninterrupted_run(tmp_path, monkeypatch):
+    cfg = tiny(epochs=4, checkpoint_every=2)
+    train(cfg, tmp_path / "a", progress=False)
+    full = runs.read_metrics(tmp_path / "a" / runs.METRICS)
+
+    original = Trainer.run_epoch
+
+    def crashing(self):
+        if self.epoch == 3:  # epoch 3's row is written, its checkpoint is not
+            raise KeyboardInterrupt("simulated crash")
+        return original(self)
+
+    monkeypatch.setattr(Trainer, "run_epoch", crashing)
+    with pytest.raises(KeyboardInterrupt):
+        train(cfg, tmp_path / "b", progress=False)
+    assert len(runs.read_metrics(tmp_path / "b" / runs.METRICS)) == 3
+    monkeypatch.setattr(Trainer, "run_epoch", original)
+    train(cfg, tmp_path / "b", resume=True, progress=False)
+    resumed = runs.read_metrics(tmp_path / "b" / runs.METRICS)
+    assert [int(r["epoch"]) for r in resumed] == [1, 2, 3, 4]
+    assert strip(resumed) == strip(full)
+
+
+def test_config_validation_errors():
+    bad = [
+        (dict(epochs=0), "epochs must be > 0"),
+        (dict(buffer_capacity=-1), "buffer_capacity must be > 0"),
+        (dict(warmup_steps=-5), "warmup_steps must be >= 0"),
+    ]
+    for kw, msg in bad:
+        with pytest.raises(ValueError, match=msg):
+            tiny(**kw).validate()
+    cfg = tiny()
+    cfg.sampler.alpha = -2.0
+    with pytest.raises(ValueError, match="alpha must be in"):
+        cfg.validate()
+    cfg = tiny()
+    cfg.sampler.name = "nope"
+    with pytest.raises(ValueError, match="unknown goal sampler"):
+        cfg.validate()
+
+
+def test_presets_validate_and_paper_values():
+    for fn in config_mod.PRESETS.values():
+        fn().validate()
+    p = config_mod.paper()
+    assert (p.epochs, p.warmup_steps, p.goals_per_epoch, p.sac_updates_per_epoch, p.buffer_capacity) == (
+        1000, 10_000, 10, 1000, 100_000)
+    assert (p.sac.batch_size, p.sac.hidden_sizes, p.sac.lr, p.sac.gamma, p.sac.tau) == (1024, (400, 300), 1e-3, 0.99, 1e-3)
+    assert (p.vae.latent_dim, p.vae.beta, p.vae.batch_size) == (16, 20.0, 128)
+    assert [p.vae_schedule.batches(e) for e in (0, 9, 10, 299, 300, 301, 303)] == [1000, 1000, 200, 200, 200, 0, 200]
+    assert (p.her.rollout, p.her.buffer, p.her.future) == (0.2, 0.5, 0.3)
+
+
+def test_cli_train_tiny(tmp_path, capsys):
+    cli_main(["train", "tiny", "--run-dir", str(tmp_path / "cli"), "--sampler.name", "countbased",
+              "--sampler.alpha", "-0.25", "--epochs", "1"])
+    out = capsys.readouterr().out
+    assert "run folder" in out
+    cfg = config_mod.load(tmp_path / "cli" / runs.CONFIG)
+    assert cfg.sampler.name == "countbased" and cfg.sampler.alpha == -0.25 and cfg.epochs == 1
+    with pytest.raises(SystemExit):
+        cli_main(["train", "tiny", "--sampler.alpha", "0.5", "--run-dir", str(tmp_path / "bad")])
