@@ -8,7 +8,7 @@ states), GRIMGEP's history holds the pairs a run would have by then (10 per epoc
 
 * the rest of the epoch: a plain `paper` Trainer epoch (rollout, reward-VAE training on the
   steady schedule of 200 batches with the latent refresh, 1000 SAC updates of batch 1024);
-* GRIMGEP's additions: ``Grimgep.update`` (clustering-VAE training, embedding all states,
+* GRIMGEP's additions: ``Grimgep.update`` (clustering-VAE training on 100 batches, embedding all states,
   GMM fit by AIC over k in {1, 3, ..., 19} on a capped subsample, prediction for all states,
   ALP recomputation with the reward VAE) plus the sampling an epoch does through GRIMGEP
   (10 exploration goals, 200 VAE batches of 128, 1000 HER batches of 512 buffer goals).
@@ -58,6 +58,7 @@ def main() -> None:
                 g = rng.integers(len(imgs), size=cfg.goals_per_epoch)
                 tr.grim.record(g, imgs[g], imgs[rng.integers(len(imgs), size=cfg.goals_per_epoch)], ep)
             grim: Grimgep = tr.grim
+            grim.update(imgs, tr.buffer.flat_categories(), len(tr.categories), tr.encode, rng)  # warm-up call
             t0 = time.perf_counter()
             grim.update(imgs, tr.buffer.flat_categories(), len(tr.categories), tr.encode, rng)
             t_update = time.perf_counter() - t0

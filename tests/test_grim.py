@@ -126,3 +126,47 @@ def test_grim_names_and_validation():
     assert (c.dec_kernels, c.dec_channels, c.dec_strides) == ((3, 3), (4, 4), (2, 2))
     # configs round-trip through JSON
     assert config_mod.from_dict(json.loads(json.dumps(config_mod.to_dict(p)))) == p
+
+
+def test_pretrained_embedder_efficientnet_caches_features_and_pca():
+    from grimgep.clustering import PretrainedEmbedder
+
+    cfg = ClusteringConfig(embedder="pretrained", pca_dim=4, fit_max_states=50)
+    emb = PretrainedEmbedder(cfg, capacity=30, image_shape=(48, 48, 3), device=torch.device("cpu"), seed=0)
+    rng = np.random.default_rng(0)
+    imgs = rng.integers(0, 255, (30, 48, 48, 3), dtype=np.uint8)
+    emb.add_states(np.arange(30), imgs)
+    assert emb.features.shape == (30, 1280)  # EfficientNet-Lite0 + global average pooling
+    np.testing.assert_allclose(emb.features[:5], emb.features_of(imgs[:5]), rtol=1e-4, atol=1e-5)
+    emb.train(None, 30)
+    x = emb.embed_stored(imgs, 30)
+    assert x.shape == (30, 4)
+    np.testing.assert_allclose(emb.embed_goals(None, emb.goal_cache(np.array([3, 7]))), x[[3, 7]], rtol=1e-5)
+
+
+def test_pretrained_embedder_loads_a_torchscript_backbone(tmp_path):
+    from grimgep.clustering import PretrainedEmbedder
+
+    net = torch.nn.Sequential(torch.nn.Conv2d(3, 6, 3, 2), torch.nn.ReLU())  # (B, 6, h, w) maps
+    path = tmp_path / "backbone.pt"
+    torch.jit.script(net).save(str(path))
+    cfg = ClusteringConfig(embedder="pretrained", backbone=str(path), pca_dim=2)
+    emb = PretrainedEmbedder(cfg, capacity=8, image_shape=(48, 48, 3), device=torch.device("cpu"), seed=0)
+    imgs = np.random.default_rng(0).integers(0, 255, (8, 48, 48, 3), dtype=np.uint8)
+    emb.add_states(np.arange(8), imgs)
+    x = torch.as_tensor(imgs).permute(0, 3, 1, 2).float().sub(127).div(128)
+    np.testing.assert_allclose(emb.features, net(x).mean((2, 3)).detach().numpy(), rtol=1e-5, atol=1e-6)
+    with pytest.raises(FileNotFoundError, match="neither"):
+        PretrainedEmbedder(ClusteringConfig(embedder="pretrained", backbone=str(tmp_path / "nope.pt")), 8,
+                           (48, 48, 3), torch.device("cpu"), 0)
+
+
+def test_tiny_grim_run_with_pretrained_embedder(tmp_path):
+    cfg = config_mod.tiny()
+    cfg.sampler.name = "grim-countbased"
+    cfg.grim.clustering.embedder = "pretrained"
+    cfg.grim.clustering.n_clusters = 3
+    cfg.grim.clustering.pca_dim = 5
+    train(cfg, tmp_path / "run", progress=False)
+    log = runs.read_jsonl(tmp_path / "run" / runs.CLUSTERS)
+    assert log[-1]["n_clusters"] == 3 and "embedder_pca_explained" in log[-1]

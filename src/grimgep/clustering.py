@@ -42,8 +42,8 @@ class ClusteringConfig:
     """EM iterations per GMM fit."""
     vae: VAEConfig = dataclasses.field(default_factory=clustering_vae_config)
     """The clustering VAE (embedder `vae`)."""
-    vae_batches_per_epoch: int = 200
-    """Clustering-VAE batches trained each epoch (and at the end of warm-up)."""
+    vae_batches_per_epoch: int = 100
+    """Clustering-VAE batches (of `vae.batch_size`) trained each epoch; the paper does not give a number."""
     backbone: str = "efficientnet-lite0"
     """Embedder `pretrained`: `efficientnet-lite0`, or a path to a TorchScript (.pt) or ONNX (.onnx) file
     mapping float images (B, 3, H, W) scaled as (x - 127) / 128 to features (B, F) or maps (B, F, h, w)."""
