@@ -9,7 +9,15 @@ STAMP := $(VENV)/.grimgep-installed
 
 .PHONY: setup run test test-slow bench clean-venv
 
+# Debian packages for headless OpenGL (EGL + Mesa llvmpipe) used by Explore3D's MiniWorld renderer.
+GL_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri libglu1-mesa libgl1 libfreetype6 libfontconfig1
+
 $(STAMP): pyproject.toml Makefile
+	@if command -v apt-get >/dev/null && ! dpkg -s $(GL_PACKAGES) >/dev/null 2>&1; then \
+		echo "installing headless OpenGL packages: $(GL_PACKAGES)"; \
+		SUDO=$$( [ "$$(id -u)" = 0 ] || echo sudo ); \
+		$$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq $(GL_PACKAGES) >/dev/null; \
+	fi
 	$(PYTHON) -m venv $(VENV)
 	$(PIP) install -q --upgrade pip
 	$(PIP) install -q "$(TORCH)"

@@ -89,7 +89,7 @@ def test_new_states_get_labels_and_cluster_sizes_follow_the_ring():
     bright = np.full((20, 48, 48, 3), 250, np.uint8)
     imgs = np.concatenate([dark, bright])
     g.add_states(np.arange(40), imgs)
-    g.update(imgs, np.zeros(40, np.int64), 1, lambda x: x.reshape(len(x), -1)[:, :4].astype(np.float32), rng)
+    g.update(imgs, lambda idx: np.zeros(len(idx), np.int64), 1, lambda x: x.reshape(len(x), -1)[:, :4].astype(np.float32), rng)
     assert sorted(g.sizes.tolist()) == [20, 20]
     bright_label = g.labels[39]
     g.add_states(np.arange(10), bright[:10])  # overwrite 10 dark states with bright ones

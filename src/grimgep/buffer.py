@@ -62,6 +62,7 @@ class EpisodeBuffer:
         image_shape: tuple[int, int, int],
         action_dim: int,
         latent_dim: int,
+        gt_dim: int = 0,
     ):
         if capacity < episode_length + 1:
             raise ValueError(f"buffer capacity {capacity} holds no episode of {episode_length + 1} states; raise it")
@@ -74,7 +75,8 @@ class EpisodeBuffer:
         self.goal_images = np.zeros((E, *image_shape), np.uint8)
         self.latents = np.zeros((E, S, latent_dim), np.float32)
         self.goal_latents = np.zeros((E, latent_dim), np.float32)
-        self.categories = np.zeros((E, S), np.int8)
+        self.categories = np.zeros((E, S), np.int8)  # -1: not computed yet (lazy envs)
+        self.gt = np.zeros((E, S, gt_dim), np.float32)  # env ground-truth vectors (lazy envs)
         self.n_episodes = 0  # filled slots
         self.ptr = 0  # next slot to write
         self.episodes_added = 0
@@ -94,6 +96,9 @@ class EpisodeBuffer:
     def flat_categories(self) -> np.ndarray:
         return self.categories[: self.n_episodes].reshape(-1)
 
+    def flat_gt(self) -> np.ndarray:
+        return self.gt[: self.n_episodes].reshape(-1, self.gt.shape[-1])
+
     def add_episodes(
         self,
         obs: np.ndarray,  # (n, T+1, H, W, 3) uint8
@@ -102,6 +107,7 @@ class EpisodeBuffer:
         latents: np.ndarray,  # (n, T+1, L)
         goal_latents: np.ndarray,  # (n, L)
         categories: np.ndarray,  # (n, T+1)
+        gt: np.ndarray | None = None,  # (n, T+1, gt_dim)
     ) -> np.ndarray:
         """Store n episodes; returns the flat indices (n * (T+1),) they now occupy."""
         n = len(obs)
@@ -114,6 +120,8 @@ class EpisodeBuffer:
         self.latents[slots] = latents
         self.goal_latents[slots] = goal_latents
         self.categories[slots] = categories
+        if gt is not None:
+            self.gt[slots] = gt
         self.ptr = int((self.ptr + n) % self.max_episodes)
         self.n_episodes = min(self.n_episodes + n, self.max_episodes)
         self.episodes_added += n
@@ -173,7 +181,7 @@ class EpisodeBuffer:
         )
 
     # checkpoints ------------------------------------------------------------------------------
-    ARRAYS = ("obs", "actions", "goal_images", "latents", "goal_latents", "categories")
+    ARRAYS = ("obs", "actions", "goal_images", "latents", "goal_latents", "categories", "gt")
 
     def state_dict(self) -> dict:
         E = self.n_episodes

@@ -47,6 +47,10 @@ class GrimConfig:
         self.clustering.validate()
 
 
+#: Stored states whose ground-truth category feeds the per-cluster composition log.
+COMPOSITION_SAMPLE = 2000
+
+
 class PerformanceHistory:
     """Every attempted goal: its image, the episode's last state, the epoch (growing arrays)."""
 
@@ -136,7 +140,7 @@ class Grimgep:
     def update(
         self,
         images: np.ndarray,  # (N, H, W, 3) stored states
-        categories: np.ndarray,  # (N,) ground-truth category index (logging only)
+        categories: Callable[[np.ndarray], np.ndarray],  # flat indices -> category index (logging only)
         n_categories: int,
         reward_encode: Callable[[np.ndarray], np.ndarray],
         rng: np.random.Generator,
@@ -166,9 +170,11 @@ class Grimgep:
             self.alp, lengths = np.zeros(K), np.zeros(K, np.int64)
         self.probs = alp_math.cluster_probabilities(self.alp, sizes > 0, self.cfg.temperature,
                                                     self.cfg.uniform_share, self.mode)
+        # ground-truth composition of each cluster, on at most COMPOSITION_SAMPLE random states
+        sample = np.sort(rng.choice(n, min(n, COMPOSITION_SAMPLE), replace=False))
         composition = np.zeros((K, n_categories))
-        np.add.at(composition, (self.labels[:n], categories.astype(np.int64)), 1.0)
-        composition /= np.maximum(sizes[:, None], 1)
+        np.add.at(composition, (self.labels[sample], categories(sample).astype(np.int64)), 1.0)
+        composition /= np.maximum(composition.sum(1, keepdims=True), 1)
         stats = {
             "n_clusters": K,
             "alp": self.alp.tolist(),

@@ -21,6 +21,7 @@ import grimgep  # noqa: F401  (registers the envs)
 from grimgep import config as config_mod
 from grimgep import runs
 from grimgep.buffer import EpisodeBuffer
+from grimgep.envs import make_vector_env
 from grimgep.grim import Grimgep
 from grimgep.sac import SAC, SACBatch
 from grimgep.samplers import RefreshContext, categorical_sample, make_sampler, normalise
@@ -37,8 +38,7 @@ def pick_device(name: str) -> torch.device:
 
 
 def make_envs(cfg: config_mod.TrainConfig, n: int) -> gym.vector.VectorEnv:
-    kwargs = {"height": cfg.image_size, "width": cfg.image_size}
-    return gym.vector.SyncVectorEnv([lambda: gym.make(cfg.env_id, **kwargs) for _ in range(n)])
+    return make_vector_env(cfg.env_id, n, height=cfg.image_size, width=cfg.image_size)
 
 
 @dataclasses.dataclass
@@ -71,7 +71,9 @@ class Trainer:
         L = cfg.vae.latent_dim
         self.vae = VAETrainer(cfg.vae, image_shape, self.device, seed=cfg.seed)
         self.sac = SAC(2 * L, act_dim, cfg.sac, self.device, seed=cfg.seed)
-        self.buffer = EpisodeBuffer(cfg.buffer_capacity, self.T, image_shape, act_dim, L)
+        self.lazy = bool(getattr(self.tool_env, "lazy_categories", False))
+        self.buffer = EpisodeBuffer(cfg.buffer_capacity, self.T, image_shape, act_dim, L,
+                                    gt_dim=getattr(self.tool_env, "gt_dim", 0) if self.lazy else 0)
         self.sampler = make_sampler(cfg.sampler, self.buffer.capacity)
         self.grim = (Grimgep(cfg.grim, cfg.cluster_sampling, self.buffer.capacity, image_shape, self.device, cfg.seed)
                      if cfg.sampler.grim else None)
@@ -126,7 +128,17 @@ class Trainer:
         cats = np.empty((n, self.T + 1), np.int8)
         lat = np.empty((n, self.T + 1, self.cfg.vae.latent_dim), np.float32) if policy else None
         index = {c: i for i, c in enumerate(self.categories)}
-        obs_seq[:, 0], cats[:, 0] = obs, [index[c] for c in info["category"]]
+        gt = np.zeros((n, self.T + 1, self.buffer.gt.shape[-1]), np.float32) if self.lazy else None
+
+        def record(t, obs, info):
+            obs_seq[:, t] = obs
+            if self.lazy:  # categories computed later, only for the states that need one
+                cats[:, t] = -1
+                gt[:, t] = self.tool_env.state_vectors(info)
+            else:
+                cats[:, t] = [index[c] for c in info["category"]]
+
+        record(0, obs, info)
         for t in range(self.T):
             if policy is None:
                 a = self.rng.uniform(-1, 1, act_seq.shape[::2]).astype(np.float32)
@@ -134,11 +146,11 @@ class Trainer:
                 lat[:, t], a = policy(obs)
             obs, _, _, _, info = envs.step(a)
             act_seq[:, t] = a
-            obs_seq[:, t + 1], cats[:, t + 1] = obs, [index[c] for c in info["category"]]
+            record(t + 1, obs, info)
         if policy is not None:
             lat[:, self.T] = self.encode(obs)
         self.env_steps += n * self.T
-        return {"obs": obs_seq, "actions": act_seq, "latents": lat, "categories": cats,
+        return {"obs": obs_seq, "actions": act_seq, "latents": lat, "categories": cats, "gt": gt,
                 "final_states": list(envs.call("get_state"))}
 
     def goal_policy(self, goal_images: np.ndarray, deterministic: bool):
@@ -157,10 +169,18 @@ class Trainer:
         if lat is None:
             lat = self.encode(ep["obs"].reshape(-1, *ep["obs"].shape[2:])).reshape(*ep["obs"].shape[:2], -1)
         flat = self.buffer.add_episodes(ep["obs"], ep["actions"], goal_images, lat, self.encode(goal_images),
-                                        ep["categories"])
+                                        ep["categories"], ep["gt"])
         self.sampler.add_states(flat, ep["obs"].reshape(-1, *ep["obs"].shape[2:]))
         if self.grim is not None:
             self.grim.add_states(flat, ep["obs"].reshape(-1, *ep["obs"].shape[2:]))
+
+    def state_categories(self, flat_idx: np.ndarray) -> np.ndarray:
+        """Ground-truth category index of stored states; lazy envs compute (and cache) them here."""
+        cats = self.buffer.categories.reshape(-1)  # flat view over all slots
+        missing = np.unique(flat_idx[cats[flat_idx] < 0])
+        if len(missing):
+            cats[missing] = self.tool_env.categories_of_vectors(self.buffer.gt.reshape(-1, self.buffer.gt.shape[-1])[missing])
+        return cats[flat_idx]
 
     def seeds(self, n: int) -> np.ndarray:
         return self.rng.integers(2**31 - 1, size=n)
@@ -255,7 +275,7 @@ class Trainer:
         else:
             goal_idx = self.sample_goal_states(n, self.rng)
         goal_images = self.buffer.flat_obs()[goal_idx].copy()
-        goal_cats = self.buffer.flat_categories()[goal_idx]
+        goal_cats = self.state_categories(goal_idx)
         ep = self.rollout(self.goal_policy(goal_images, deterministic=False), self.seeds(n))
         if self.grim is not None:  # (goal, last state, epoch) pairs, before the buffer may drop the goal
             self.grim.record(goal_idx, goal_images, ep["obs"][:, -1], self.epoch)
@@ -270,7 +290,7 @@ class Trainer:
         t_sac = time.perf_counter()
         grim_stats = None
         if self.grim is not None:  # fit the clustering, recompute ALPs and the bandit for the next epoch
-            grim_stats = self.grim.update(self.buffer.flat_obs(), self.buffer.flat_categories(),
+            grim_stats = self.grim.update(self.buffer.flat_obs(), self.state_categories,
                                           len(self.categories), self.encode, self.rng)
             grim_stats["exploration_clusters"] = [] if goal_clusters is None else goal_clusters.tolist()
         t_grim = time.perf_counter()

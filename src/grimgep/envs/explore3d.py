@@ -1,0 +1,428 @@
+"""Explore3D: the paper's first-person 3D environment on MiniWorld, with a TV distractor.
+
+Importing this module sets pyglet to headless EGL rendering (before MiniWorld is imported)
+unless ``GRIMGEP_PYGLET_WINDOW=1`` is set, and replaces MiniWorld's texture loader by a PIL
+one (pyglet's pure-Python pixel conversion made construction take seconds).
+
+Two MiniWorld envs in one process corrupt each other's rendering (MiniWorld records static
+geometry into display list 1): use one env per process; vector envs use ``spawn``
+subprocesses (:func:`grimgep.envs.make_vector_env`).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from ctypes import POINTER, byref, c_ubyte
+
+import numpy as np
+import pyglet
+
+if os.environ.get("GRIMGEP_PYGLET_WINDOW") != "1":
+    pyglet.options["headless"] = True
+pyglet.options["debug_gl"] = False  # no glGetError after every call: +15-25% steps/s
+
+import gymnasium as gym  # noqa: E402
+from gymnasium import spaces  # noqa: E402
+from miniworld import miniworld as mw  # noqa: E402
+from miniworld.entity import ImageFrame, MeshEnt  # noqa: E402
+from miniworld.opengl import FrameBuffer, Texture  # noqa: E402
+from PIL import Image  # noqa: E402
+from pyglet import gl  # noqa: E402
+
+from grimgep.envs import explore3d_assets as assets  # noqa: E402
+
+CATEGORIES_OBJECTS: tuple[str, ...] = (
+    "tv", "clock", "couch", "barrel",
+    "impression", "starry_night", "wooden_chair", "bench", "duckie",
+    "office_desk", "office_chair", "box", "airduct_grate", "potted_plant",
+)
+ROOMS: tuple[str, ...] = ("tv_room", "gallery", "office")
+#: Goal categories: each object but the TV, the TV on/off, or nothing visible.
+CATEGORIES: tuple[str, ...] = tuple(o for o in CATEGORIES_OBJECTS if o != "tv") + ("tv_on", "tv_off", "nothing")
+
+MAX_FORWARD = 0.25  # metres per step at full action
+MAX_TURN = 20.0  # degrees per step at full action
+TV_REACH = 3.0  # metres: the toggle works within this distance of the TV ...
+TV_CONE = math.radians(40)  # ... and with the TV within this angle of the view direction
+START_POS = np.array([3.0, 0.0, 4.2])
+START_DIR = math.pi / 2  # facing -z: the clock on the north wall
+
+
+class _GLTexture:
+    """What MiniWorld's ``Texture`` needs of a pyglet texture: target, id, width, height."""
+
+    def __init__(self, tex_id: int, width: int, height: int):
+        self.target, self.id, self.width, self.height = gl.GL_TEXTURE_2D, tex_id, width, height
+
+
+def upload_texture(img: np.ndarray, tex_id: int | None = None) -> _GLTexture:
+    """Upload an (h, w, 3) uint8 image (row 0 at the top) as a mipmapped GL texture."""
+    img = np.ascontiguousarray(img[::-1, :, :3], dtype=np.uint8)  # GL's row 0 is the bottom
+    h, w = img.shape[:2]
+    if tex_id is None:
+        tid = gl.GLuint(0)
+        gl.glGenTextures(1, byref(tid))
+        tex_id = tid.value
+    gl.glBindTexture(gl.GL_TEXTURE_2D, tex_id)
+    gl.glPixelStorei(gl.GL_UNPACK_ALIGNMENT, 1)
+    gl.glTexImage2D(gl.GL_TEXTURE_2D, 0, gl.GL_RGB, w, h, 0, gl.GL_RGB, gl.GL_UNSIGNED_BYTE,
+                    img.ctypes.data_as(POINTER(c_ubyte)))
+    gl.glGenerateMipmap(gl.GL_TEXTURE_2D)
+    gl.glTexParameteri(gl.GL_TEXTURE_2D, gl.GL_TEXTURE_MAG_FILTER, gl.GL_LINEAR)
+    gl.glTexParameteri(gl.GL_TEXTURE_2D, gl.GL_TEXTURE_MIN_FILTER, gl.GL_LINEAR_MIPMAP_LINEAR)
+    gl.glBindTexture(gl.GL_TEXTURE_2D, 0)
+    return _GLTexture(tex_id, w, h)
+
+
+def _fast_load(cls, tex_path):
+    return upload_texture(np.asarray(Image.open(tex_path).convert("RGB")))
+
+
+Texture.load = classmethod(_fast_load)  # PIL instead of pyglet's slow pixel conversion
+
+
+def register_texture(name: str, path) -> None:
+    """Make ``Texture.get(name)`` find the PNG at ``path`` (MiniWorld wants ``<name>_<k>.png``)."""
+    Texture.tex_paths[name] = [str(path)]
+
+
+class Explore3DEnv(mw.MiniWorldEnv):
+    """## Description
+    The paper's *Explore3D*: three rooms (TV room, Gallery, Office) joined by doorways, 14
+    objects, and a TV that shows random images once turned on. First-person RGB views. The agent
+    starts in the TV room facing the clock.
+
+    ## Action space
+    `Box(-1, 1, (7,), float32)`: forward, backward, left, right (each clipped to [0, 1]; forward
+    minus backward and right minus left, times 0.25 m, are the step and the sideways drift,
+    collision-checked by MiniWorld's `move_agent`), turn left, turn right (the difference times
+    20 degrees, `turn_agent`), and the TV toggle: a press (the value going from <= 0 to > 0)
+    switches the TV on or off when the agent is within 3 m of it and it lies within 40 degrees of
+    the view direction; elsewhere the press does nothing.
+
+    ## Observation space
+    `Box(0, 255, (height, width, 3), uint8)`, 48x48 by default.
+
+    ## TV
+    Off (black) at every reset. Turned on, it shows a random image, and every step changes to a
+    new one with probability 0.1. Images come from `tv_images` (a folder of images, e.g. the
+    ImageNet validation set as in the paper) or, by default, from a built-in offline substitute:
+    random crops, scales, flips and colour jitter of scikit-image's photos mixed with drawn scenes.
+
+    ## Episodes and rewards
+    50 steps (truncation), reward 0.
+
+    ## Ground truth (analysis only)
+    `info`: `room`, `tv_on`, `pos`, `dir`, and, when `info_visibility=True`, `visible` (the set of
+    visible objects) and the goal `category` (each object but the TV, `tv_on`, `tv_off`,
+    `nothing`; the object covering most pixels, the TV taking its on/off category).
+    `get_state()` / `set_state(state)` save and restore the agent pose and TV; `visible_objects()`
+    tests visibility against the real rendered geometry (depth pass, then one occlusion query per
+    object counting its pixels that survive the depth test; an object needs `min_pixels`).
+
+    ## Test set
+    `test_states()`: 20 goal poses stored in the package showing every object but the TV;
+    `evaluate(goals, finals)`: F1 of the objects visible in the final state against the goal's.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10, "one_per_process": True}
+    categories = CATEGORIES
+
+    def __init__(
+        self,
+        height: int = 48,
+        width: int = 48,
+        max_episode_steps: int = 50,
+        tv_images: str | None = None,
+        tv_change_prob: float = 0.1,
+        min_pixels: int = 4,
+        info_visibility: bool = False,
+        render_mode: str | None = None,
+    ):
+        if height < 8 or width < 8:
+            raise ValueError(f"observation size {height}x{width} is too small; use at least 8x8 (default 48x48)")
+        if not 0 <= tv_change_prob <= 1:
+            raise ValueError(f"tv_change_prob must be in [0, 1], got {tv_change_prob}")
+        self.tv_source = assets.TVImages(folder=tv_images)
+        self.tv_change_prob = tv_change_prob
+        self.min_pixels = min_pixels
+        self.info_visibility = info_visibility
+        self._asset_dir = assets.asset_dir()
+        self._meshes = assets.write_meshes(self._asset_dir)
+        for name, path in assets.write_textures(self._asset_dir).items():
+            register_texture(name, path)
+        self.tv_on = False
+        self._prev_toggle = 0.0
+        self._tv_image = None
+        self._vis_fb = None  # single-sample frame buffer and query object, made on first use
+        self._query = None
+        super().__init__(max_episode_steps=max_episode_steps, obs_width=width, obs_height=height,
+                         window_width=64, window_height=64, render_mode=render_mode)
+        self.action_space = spaces.Box(-1.0, 1.0, (7,), np.float32)
+
+    # -- world ----------------------------------------------------------------------------
+    def _gen_world(self):
+        tv_room = self.add_rect_room(0, 6, 0, 6, wall_tex="stucco", floor_tex="wood_planks")
+        gallery = self.add_rect_room(6, 12, 0, 6, wall_tex="white", floor_tex="marble")
+        office = self.add_rect_room(0, 6, 6, 12, wall_tex="drywall", floor_tex="floor_tiles_bw")
+        self.connect_rooms(tv_room, gallery, min_z=2.2, max_z=3.8, max_y=2.4)
+        self.connect_rooms(tv_room, office, min_x=2.2, max_x=3.8, max_y=2.4)
+        self.room_objs = (tv_room, gallery, office)
+        E = {}
+        # TV room: the TV on the west wall, the clock on the north wall, a couch, a barrel
+        E["tv"] = ImageFrame(pos=np.array([0.0, 1.3, 1.6]), dir=0.0, tex_name="g3d_tv_off", width=1.4)
+        E["clock"] = ImageFrame(pos=np.array([3.0, 1.7, 0.0]), dir=-math.pi / 2, tex_name="g3d_clock", width=0.8)
+        E["couch"] = MeshEnt(str(self._meshes["g3d_couch"]), height=0.9)
+        E["barrel"] = MeshEnt("barrel", height=0.9)
+        # Gallery: two paintings, a wooden chair, a bench, a duckie
+        E["impression"] = ImageFrame(pos=np.array([9.0, 1.5, 0.0]), dir=-math.pi / 2, tex_name="g3d_impression",
+                                     width=1.6)
+        E["starry_night"] = ImageFrame(pos=np.array([12.0, 1.5, 3.0]), dir=math.pi, tex_name="g3d_starry_night",
+                                       width=1.6)
+        E["wooden_chair"] = MeshEnt(str(self._meshes["g3d_wooden_chair"]), height=1.0)
+        E["bench"] = MeshEnt(str(self._meshes["g3d_bench"]), height=0.7)
+        E["duckie"] = MeshEnt("duckie", height=0.5)
+        # Office: desk, chair, box, air-duct grate, potted plant
+        E["office_desk"] = MeshEnt("office_desk", height=0.9)
+        E["office_chair"] = MeshEnt("office_chair", height=1.1)
+        E["box"] = MeshEnt(str(self._meshes["g3d_box"]), height=0.6)
+        E["airduct_grate"] = ImageFrame(pos=np.array([6.0, 0.6, 9.0]), dir=math.pi, tex_name="airduct_grate",
+                                        width=1.0)
+        E["potted_plant"] = MeshEnt(str(self._meshes["g3d_potted_plant"]), height=1.2)
+        place = {
+            "couch": ((1.0, 0.0, 4.6), 0.0), "barrel": ((5.3, 0.0, 0.7), 0.0),
+            "wooden_chair": ((8.0, 0.0, 4.5), math.pi / 3), "bench": ((9.5, 0.0, 1.5), 0.0),
+            "duckie": ((11.2, 0.0, 5.2), -2.3),
+            "office_desk": ((1.5, 0.0, 10.8), 0.0), "office_chair": ((2.2, 0.0, 9.6), 1.0),
+            "box": ((5.0, 0.0, 11.0), 0.4), "potted_plant": ((5.2, 0.0, 6.9), 0.0),
+        }
+        for name, ent in E.items():
+            if name in place:
+                pos, d = place[name]
+                self.place_entity(ent, pos=np.array(pos), dir=d)
+            else:
+                self.entities.append(ent)
+        self.objects = E
+        self._ent_names = {id(e): n for n, e in E.items()}
+        self.place_agent(pos=START_POS.copy(), dir=START_DIR)
+        self.tv_on = False
+        self._prev_toggle = 0.0
+        self._show_tv(None)
+
+    def _show_tv(self, img: np.ndarray | None) -> None:
+        """Overwrite the TV screen's texture in place (the display list keeps its id)."""
+        tex = self.objects["tv"].tex.tex
+        self._tv_image = img
+        upload_texture(np.zeros((48, 64, 3), np.uint8) if img is None else img, tex.id)
+
+    # -- ground truth ---------------------------------------------------------------------
+    def room_of(self, pos) -> str:
+        for name, room in zip(ROOMS, self.room_objs):
+            if room.min_x <= pos[0] <= room.max_x and room.min_z <= pos[2] <= room.max_z:
+                return name
+        return "doorway"
+
+    def get_state(self) -> dict:
+        return {"pos": self.agent.pos.copy(), "dir": float(self.agent.dir), "tv_on": self.tv_on,
+                "tv_image": None if self._tv_image is None else self._tv_image.copy()}
+
+    def set_state(self, state: dict) -> np.ndarray:
+        """Restore a pose and TV state; returns the observation it shows."""
+        self.agent.pos = np.array(state["pos"], dtype=np.float64)
+        self.agent.dir = float(state["dir"])
+        self.tv_on = bool(state["tv_on"])
+        img = state.get("tv_image")
+        self._show_tv(img if self.tv_on else None)
+        return self.render_obs()
+
+    def pixel_counts(self) -> dict[str, int]:
+        """Pixels of each object visible from the current pose (occluders included)."""
+        self.shadow_window.switch_to()
+        if self._vis_fb is None:
+            self._vis_fb = FrameBuffer(self.obs_fb.width, self.obs_fb.height, 1)  # 1 sample: counts are pixels
+            self._query = gl.GLuint(0)
+            gl.glGenQueries(1, byref(self._query))  # one query object, reused for every count
+        fb = self._vis_fb
+        fb.bind()
+        gl.glClearColor(0, 0, 0, 1.0)
+        gl.glClearDepth(1.0)
+        gl.glClear(gl.GL_COLOR_BUFFER_BIT | gl.GL_DEPTH_BUFFER_BIT)
+        gl.glMatrixMode(gl.GL_PROJECTION)
+        gl.glLoadIdentity()
+        gl.gluPerspective(self.agent.cam_fov_y, fb.width / float(fb.height), 0.04, 100.0)
+        gl.glMatrixMode(gl.GL_MODELVIEW)
+        gl.glLoadIdentity()
+        gl.gluLookAt(*self.agent.cam_pos, *(self.agent.cam_pos + self.agent.cam_dir), 0, 1.0, 0.0)
+        gl.glCallList(1)  # depth of the whole scene (rooms and every static object)
+        for ent in self.entities:
+            if not ent.is_static and ent is not self.agent:
+                ent.render()
+        gl.glColorMask(gl.GL_FALSE, gl.GL_FALSE, gl.GL_FALSE, gl.GL_FALSE)
+        gl.glDepthMask(gl.GL_FALSE)
+        gl.glDepthFunc(gl.GL_LEQUAL)
+        counts = {}
+        result = gl.GLuint(0)
+        try:
+            for name, ent in self.objects.items():
+                gl.glBeginQuery(gl.GL_SAMPLES_PASSED, self._query)
+                ent.render()  # the object's own fragments pass at equal depth; occluded ones fail
+                gl.glEndQuery(gl.GL_SAMPLES_PASSED)
+                gl.glGetQueryObjectuiv(self._query, gl.GL_QUERY_RESULT, byref(result))
+                counts[name] = int(result.value)
+        finally:
+            gl.glColorMask(gl.GL_TRUE, gl.GL_TRUE, gl.GL_TRUE, gl.GL_TRUE)
+            gl.glDepthMask(gl.GL_TRUE)
+            gl.glDepthFunc(gl.GL_LESS)
+        return counts
+
+    def visible_objects(self) -> frozenset[str]:
+        return frozenset(n for n, c in self.pixel_counts().items() if c >= self.min_pixels)
+
+    def category_of_counts(self, counts: dict[str, int]) -> str:
+        vis = {n: c for n, c in counts.items() if c >= self.min_pixels}
+        if not vis:
+            return "nothing"
+        top = max(vis, key=vis.get)
+        if top == "tv":
+            return "tv_on" if self.tv_on else "tv_off"
+        return top
+
+    def visibility_of_states(self, states) -> list[frozenset[str]]:
+        """Visible objects of each state (poses restored one by one; the current state is kept)."""
+        keep = self.get_state()
+        out = []
+        for s in states:
+            self.agent.pos, self.agent.dir = np.array(s["pos"], np.float64), float(s["dir"])
+            out.append(self.visible_objects())
+        self.agent.pos, self.agent.dir = keep["pos"], keep["dir"]
+        return out
+
+    def _info(self) -> dict:
+        info = {"room": self.room_of(self.agent.pos), "tv_on": self.tv_on, "pos": self.agent.pos.copy(),
+                "dir": float(self.agent.dir)}
+        if self.info_visibility:
+            counts = self.pixel_counts()
+            info["visible"] = frozenset(n for n, c in counts.items() if c >= self.min_pixels)
+            info["category"] = self.category_of_counts(counts)
+        return info
+
+    # -- lazy ground truth for the training loop --------------------------------------------
+    #: info carries no per-step category (visibility is costly): the loop stores these vectors
+    #: and asks for categories of the few states it needs (sampled goals, cluster statistics).
+    lazy_categories = True
+    gt_dim = 4
+
+    @staticmethod
+    def state_vectors(info: dict) -> np.ndarray:
+        """Batched vector-env info -> (n, 4) float32: x, z, dir, tv_on."""
+        pos = np.stack([np.asarray(p, np.float64) for p in info["pos"]])  # (n, 3)
+        return np.column_stack([pos[:, 0], pos[:, 2], np.asarray(info["dir"]).reshape(-1),
+                                np.asarray(info["tv_on"]).reshape(-1)]).astype(np.float32)
+
+    def categories_of_vectors(self, vectors: np.ndarray) -> np.ndarray:
+        """Category index (into ``CATEGORIES``) of each state vector (n, 4), by rendering it."""
+        keep = (self.agent.pos.copy(), float(self.agent.dir), self.tv_on)
+        out = np.empty(len(vectors), np.int8)
+        for i, (x, z, d, on) in enumerate(np.asarray(vectors, np.float64)):
+            self.agent.pos, self.agent.dir, self.tv_on = np.array([x, 0.0, z]), d, bool(on)
+            out[i] = CATEGORIES.index(self.category_of_counts(self.pixel_counts()))
+        self.agent.pos, self.agent.dir, self.tv_on = keep
+        return out
+
+    # -- test set ---------------------------------------------------------------------------
+    @staticmethod
+    def test_states(name: str = "objects") -> list[dict]:
+        from grimgep.envs.explore3d_goals import TEST_POSES
+
+        if name != "objects":
+            raise ValueError(f"unknown test set {name!r}; Explore3D has one: 'objects'")
+        return [{"pos": np.array([x, 0.0, z]), "dir": d, "tv_on": False, "tv_image": None} for x, z, d in TEST_POSES]
+
+    def evaluate(self, goals, finals) -> np.ndarray:
+        """F1 of visible objects (final vs goal) for each pair, batched over the pairs."""
+        if len(goals) != len(finals):
+            raise ValueError(f"got {len(goals)} goals but {len(finals)} final states; pass one final state per goal")
+        vis_g = self.visibility_of_states(goals)
+        vis_f = self.visibility_of_states(finals)
+        return f1_batch(vis_g, vis_f)
+
+    def render_state(self, state: dict) -> np.ndarray:
+        keep = self.get_state()
+        img = self.set_state(state)
+        self.set_state(keep)
+        return img
+
+    # -- dynamics ---------------------------------------------------------------------------
+    def reset(self, *, seed=None, options=None):
+        obs, _ = super().reset(seed=seed, options=options)
+        return obs, self._info()
+
+    def _tv_in_reach(self) -> bool:
+        tv = self.objects["tv"].pos
+        d = tv - self.agent.pos
+        dist = math.hypot(d[0], d[2])
+        if dist > TV_REACH:
+            return False
+        dv = self.agent.dir_vec
+        cos = (d[0] * dv[0] + d[2] * dv[2]) / max(dist, 1e-9)
+        return cos >= math.cos(TV_CONE)
+
+    def step(self, action):
+        a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
+        if a.shape != (7,):
+            raise ValueError(f"action must have shape (7,), got {a.shape}")
+        self.step_count += 1
+        p = np.clip(a, 0.0, 1.0)
+        fwd, drift, turn = MAX_FORWARD * (p[0] - p[1]), MAX_FORWARD * (p[3] - p[2]), MAX_TURN * (p[4] - p[5])
+        if turn:
+            self.turn_agent(turn)
+        if fwd or drift:
+            self.move_agent(fwd, drift)
+        press = a[6] > 0 and self._prev_toggle <= 0
+        self._prev_toggle = a[6]
+        if press and self._tv_in_reach():
+            self.tv_on = not self.tv_on
+            self._show_tv(self.tv_source.sample(self.np_random) if self.tv_on else None)
+        elif self.tv_on and self.np_random.random() < self.tv_change_prob:
+            self._show_tv(self.tv_source.sample(self.np_random))
+        obs = self.render_obs()
+        truncated = self.step_count >= self.max_episode_steps
+        return obs, 0.0, False, truncated, self._info()
+
+    def render(self):
+        return self.render_obs()
+
+    def close(self):
+        if self._query is not None:
+            try:
+                gl.glDeleteQueries(1, byref(self._query))
+            except Exception:  # the context may already be gone
+                pass
+            self._query = None
+        super().close()
+
+
+def f1_score(goal_vis: frozenset[str], final_vis: frozenset[str]) -> float:
+    """F1 of the final state's visible objects against the goal's (1 when both are empty)."""
+    if not goal_vis and not final_vis:
+        return 1.0
+    tp = len(goal_vis & final_vis)
+    if tp == 0:
+        return 0.0
+    precision, recall = tp / len(final_vis), tp / len(goal_vis)
+    return 2 * precision * recall / (precision + recall)
+
+
+def f1_batch(goals: list[frozenset[str]], finals: list[frozenset[str]]) -> np.ndarray:
+    """:func:`f1_score` over pairs, as a float array: vectorised on object-indicator matrices."""
+    names = {n: i for i, n in enumerate(CATEGORIES_OBJECTS)}
+    G = np.zeros((len(goals), len(names)), bool)
+    F = np.zeros((len(finals), len(names)), bool)
+    for i, s in enumerate(goals):
+        G[i, [names[n] for n in s]] = True
+    for i, s in enumerate(finals):
+        F[i, [names[n] for n in s]] = True
+    tp = (G & F).sum(1)
+    denom = G.sum(1) + F.sum(1)  # F1 = 2 tp / (|G| + |F|)
+    return np.where(denom == 0, 1.0, 2 * tp / np.maximum(denom, 1))

@@ -1,0 +1,187 @@
+"""Explore3D tests. MiniWorld allows one env per process: one module-scoped env here, and the
+end-to-end run in a subprocess."""
+
+import math
+import os
+import subprocess
+import sys
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import grimgep  # noqa: F401
+from grimgep.envs.explore3d import CATEGORIES, Explore3DEnv, f1_batch, f1_score
+
+TV_FRONT = {"pos": np.array([1.8, 0.0, 1.6]), "dir": math.pi, "tv_on": False}  # 1.8 m from the TV, facing it
+
+
+@pytest.fixture(scope="module")
+def env():
+    e = Explore3DEnv()
+    yield e
+    e.close()
+
+
+def test_check_env_and_registration(env):
+    check_env(env, skip_render_check=True)
+    spec = gym.spec("grimgep/Explore3D-v0")
+    assert spec.max_episode_steps == 50
+    obs, info = env.reset(seed=0)
+    assert obs.shape == (48, 48, 3) and obs.dtype == np.uint8
+    assert env.action_space.shape == (7,)
+    assert info["room"] == "tv_room" and not info["tv_on"]
+
+
+def rollout(env, seed, actions):
+    obs, _ = env.reset(seed=seed)
+    frames = [obs]
+    for a in actions:
+        frames.append(env.step(a)[0])
+    return np.stack(frames)
+
+
+def test_seeded_determinism_with_tv(env):
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-1, 1, (40, 7)).astype(np.float32)
+    actions[:, 4:6] = 0  # keep facing the TV so it gets toggled
+    a = rollout(env, 5, actions)
+    env.reset(seed=5)
+    env.set_state(TV_FRONT)
+    first = [env.step(x)[0] for x in actions]
+    env.reset(seed=5)
+    env.set_state(TV_FRONT)
+    second = [env.step(x)[0] for x in actions]
+    assert np.array_equal(np.stack(first), np.stack(second))
+    assert np.array_equal(a, rollout(env, 5, actions))
+
+
+def test_tv_black_when_off_and_changing_when_on(env):
+    env.reset(seed=1)
+    off = env.set_state(TV_FRONT)
+    still = np.zeros(7, np.float32)
+    for _ in range(3):
+        assert np.array_equal(env.step(still)[0], off)  # nothing changes while the TV is off
+    assert env._tv_image is None
+    press = still.copy()
+    press[6] = 1.0
+    on_frame, _, _, _, info = env.step(press)
+    assert info["tv_on"] and not np.array_equal(on_frame, off)
+    frames = [env.step(still)[0] for _ in range(60)]
+    changes = sum(not np.array_equal(x, y) for x, y in zip([on_frame] + frames, frames))
+    assert 1 <= changes <= 20  # a new image with probability 0.1 per step: about 6 in 60
+    env.step(still)  # release
+    off_again, _, _, _, info = env.step(press)
+    assert not info["tv_on"] and np.array_equal(off_again, off)  # black again
+
+
+def test_toggle_only_near_and_facing_the_tv(env):
+    press = np.zeros(7, np.float32)
+    press[6] = 1.0
+    for state in ({"pos": np.array([3.0, 0.0, 4.2]), "dir": math.pi / 2, "tv_on": False},  # start: facing the clock
+                  {"pos": np.array([9.0, 0.0, 3.0]), "dir": math.pi, "tv_on": False},  # gallery, 9 m away
+                  {**TV_FRONT, "dir": 0.0}):  # next to the TV, back turned
+        env.reset(seed=0)
+        env.set_state(state)
+        *_, info = env.step(press)
+        assert not info["tv_on"], state
+
+
+def test_movement_is_collision_checked(env):
+    env.reset(seed=0)
+    env.set_state({"pos": np.array([3.0, 0.0, 1.0]), "dir": math.pi / 2, "tv_on": False})  # facing the north wall
+    fwd = np.zeros(7, np.float32)
+    fwd[0] = 1.0
+    for _ in range(20):
+        *_, info = env.step(fwd)
+    assert info["pos"][2] > env.agent.radius - 1e-6  # stopped by the wall at z = 0
+
+
+def test_test_set_f1(env):
+    goals = env.test_states()
+    assert len(goals) == 20
+    vis = env.visibility_of_states(goals)
+    assert all("tv" not in v and v for v in vis)
+    shown = set().union(*vis)
+    assert shown == set(env.objects) - {"tv"}  # every object but the TV
+    np.testing.assert_array_equal(env.evaluate(goals, goals), np.ones(20))
+    start = {"pos": np.array([3.0, 0.0, 4.2]), "dir": math.pi / 2, "tv_on": False}
+    office = [g for g in goals if g["pos"][2] > 6]
+    assert env.evaluate(office, [start] * len(office)).mean() < 0.2
+
+
+def test_f1_hand_computed_and_batched():
+    assert f1_score(frozenset({"a", "b"}), frozenset({"a"})) == pytest.approx(2 / 3)
+    assert f1_score(frozenset({"a"}), frozenset({"b"})) == 0.0
+    assert f1_score(frozenset(), frozenset()) == 1.0
+    rng = np.random.default_rng(0)
+    names = ["clock", "couch", "box", "bench", "duckie"]
+    sets = [frozenset(n for n in names if rng.random() < 0.4) for _ in range(200)]
+    goals, finals = sets[:100], sets[100:]
+    np.testing.assert_allclose(f1_batch(goals, finals), [f1_score(g, f) for g, f in zip(goals, finals)])
+
+
+def counts_at(env, pos, d):
+    env.agent.pos, env.agent.dir = np.array(pos, float), d
+    return env.pixel_counts()
+
+
+def test_visibility_hand_placed_cases(env):
+    env.reset(seed=0)
+    centre = counts_at(env, (3.0, 0.0, 4.2), math.pi / 2)
+    assert centre["clock"] > 50 and centre["potted_plant"] == 0  # in front / in another room
+    # behind a wall: from the TV room, facing the south wall where the plant is on the other side
+    behind = counts_at(env, (4.6, 0.0, 4.0), -math.pi / 2)
+    assert behind["potted_plant"] == 0
+    # very close: 0.6 m from a painting it fills most of the view; 0.8 m from the office chair
+    close = counts_at(env, (11.4, 0.0, 3.0), 0.0)
+    assert close["starry_night"] > 0.5 * 48 * 48
+    chair = counts_at(env, (2.2, 0.0, 8.8), -math.pi / 2)
+    assert chair["office_chair"] > 0.03 * 48 * 48
+    # below the view: 0.9 m from the 0.6 m tall box, the camera (1.5 m high, 60 degrees) misses it
+    low = counts_at(env, (5.0, 0.0, 10.1), -math.pi / 2)
+    assert low["box"] == 0
+    # at the edge of the view: turned by the half field of view, the clock is partly visible
+    half_fov = math.radians(env.agent.cam_fov_y) / 2
+    edge = counts_at(env, (3.0, 0.0, 4.2), math.pi / 2 + half_fov)
+    assert 0 < edge["clock"] < centre["clock"]
+    assert "clock" in frozenset(n for n, c in edge.items() if c >= env.min_pixels)
+    gone = counts_at(env, (3.0, 0.0, 4.2), math.pi / 2 + 2.2 * half_fov)
+    assert gone["clock"] == 0
+
+
+def rss_kib():
+    with open("/proc/self/statm") as f:
+        return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") // 1024
+
+
+def test_no_memory_growth_over_20000_visibility_calls(env):
+    env.reset(seed=0)
+    for _ in range(500):
+        env.pixel_counts()
+    before = rss_kib()
+    for _ in range(20_000):
+        env.pixel_counts()
+    assert rss_kib() - before < 2048  # KiB
+
+
+def test_lazy_categories(env):
+    env.reset(seed=0)
+    v = np.array([[3.0, 4.2, math.pi / 2, 0.0], [1.8, 1.6, math.pi, 0.0], [1.8, 1.6, math.pi, 1.0]], np.float32)
+    cats = [CATEGORIES[i] for i in env.categories_of_vectors(v)]
+    assert cats == ["clock", "tv_off", "tv_on"]
+
+
+def test_tiny_grim_countbased_pretrained_run_on_explore3d(tmp_path):
+    cmd = [sys.executable, "-m", "grimgep.cli", "train", "tiny", "--env-id", "grimgep/Explore3D-v0",
+           "--test-sets", "objects", "--sampler.name", "grim-countbased", "--grim.clustering.embedder", "pretrained",
+           "--grim.clustering.n-clusters", "3", "--grim.clustering.pca-dim", "5", "--eval-parallel", "4",
+           "--run-dir", str(tmp_path / "run")]
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert "run folder" in out.stdout
+    from grimgep import runs
+
+    rows = runs.read_metrics(tmp_path / "run" / runs.METRICS)
+    assert [r["epoch"] for r in rows] == ["1", "2"] and rows[-1]["test_objects"] != ""
