@@ -109,6 +109,9 @@ def test_test_set_f1(env):
     start = {"pos": np.array([3.0, 0.0, 4.2]), "dir": math.pi / 2, "tv_on": False}
     office = [g for g in goals if g["pos"][2] > 6]
     assert env.evaluate(office, [start] * len(office)).mean() < 0.2
+    # batched and single versions agree
+    finals = goals[1:] + goals[:1]
+    np.testing.assert_allclose(env.evaluate(goals, finals), [env.evaluate_pair(g, f) for g, f in zip(goals, finals)])
 
 
 def test_f1_hand_computed_and_batched():

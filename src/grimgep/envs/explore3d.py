@@ -347,6 +347,11 @@ class Explore3DEnv(mw.MiniWorldEnv):
         vis_f = self.visibility_of_states(finals)
         return f1_batch(vis_g, vis_f)
 
+    def evaluate_pair(self, goal: dict, final: dict) -> float:
+        """Single-pair version of :meth:`evaluate`."""
+        g, f = self.visibility_of_states([goal, final])
+        return f1_score(g, f)
+
     def render_state(self, state: dict) -> np.ndarray:
         keep = self.get_state()
         img = self.set_state(state)
