@@ -349,7 +349,7 @@ class SAC:
         self._q_target_params = self.q_target.params()
         params = [*self.policy.parameters(), *self._q_params, self.log_alpha]
         # one Adam over everything == three Adams with the same lr (Adam is per element)
-        self.optimizer = torch.optim.Adam(params, lr=cfg.lr, foreach=True)
+        self.optimizer = torch.optim.Adam(params, lr=cfg.lr, fused=True)
 
     # ----------------------------------------------------------------- acting
 
