@@ -27,7 +27,7 @@ Speed (the work removed relative to SB3's ``SAC.train``; numerics stay float32 S
   (:class:`_TwinQTrainFn`) accumulates weight gradients from the ``Q(s, a)`` rows only,
   so the policy loss sends gradients to the action ``pi(s)`` but never computes (and
   discards) gradients for the Q parameters, as SB3 does;
-* one backward pass for all three losses, one Adam (``foreach``) over all parameters,
+* one backward pass for all three losses, one fused Adam over all parameters,
   polyak with ``torch._foreach_lerp_``, and no ``.item()`` inside :meth:`SAC.update_many`.
 """
 
