@@ -66,6 +66,7 @@ class Trainer:
         self.T = spec.max_episode_steps
         self.categories: tuple[str, ...] = tuple(self.tool_env.categories)
         self.test_goals = {name: self.tool_env.test_states(name) for name in cfg.test_sets}
+        self._goal_images: dict[tuple[str, int], np.ndarray] = {}  # test goal images, by (set, chunk start)
         image_shape = (cfg.image_size, cfg.image_size, 3)
         act_dim = self.tool_env.action_space.shape[0]
         L = cfg.vae.latent_dim
@@ -217,11 +218,17 @@ class Trainer:
             for i in range(0, len(goals), n):
                 chunk = goals[i : i + n]
                 padded = chunk + [chunk[-1]] * (n - len(chunk))
-                goal_images = np.stack([self.tool_env.render_state(g) for g in padded])
-                ep = self.rollout_eval(goal_images)
+                ep = self.rollout_eval(self.test_goal_images(name, i, padded))
                 scores.append(self.tool_env.evaluate(chunk, ep[: len(chunk)]))
             out[name] = float(np.concatenate(scores).mean())
         return out
+
+    def test_goal_images(self, name: str, start: int, goals: list) -> np.ndarray:
+        """Images of a chunk of a test set's goals, rendered once per run."""
+        key = (name, start)
+        if key not in self._goal_images:
+            self._goal_images[key] = np.stack([self.tool_env.render_state(g) for g in goals])
+        return self._goal_images[key]
 
     def rollout_eval(self, goal_images: np.ndarray) -> list:
         steps = self.env_steps  # evaluation steps are not training experience
@@ -258,11 +265,7 @@ class Trainer:
         for _ in tqdm(range(0, episodes, n), desc="warm-up", unit="batch", leave=False, disable=not self.progress):
             ep = self.rollout(None, self.seeds(n))
             self.store(ep, goal_images=ep["obs"][:, -1])  # random episodes aim at their own last state
-        self.vae.train_batches(
-            self.buffer.flat_obs()[np.sort(self.rng.integers(self.buffer.n_states, size=self.cfg.vae.batch_size))]
-            for _ in range(self.cfg.vae_schedule.warmup)
-        )
-        self.buffer.refresh_latents(self.encode)
+        self.train_vae(self.cfg.vae_schedule.warmup)  # uniform batches: no goal distribution yet
         self.refresh_sampler()
 
     def run_epoch(self) -> dict:
