@@ -16,7 +16,8 @@ automatic entropy tuning, a soft target update after every gradient step.
   so the data-preparation cost is comparable to SB3's buffer sampling.
 
 After warm-up the two measurements alternate ``--rounds`` times in one process; the
-best-of steps/s of each and the ratio ours/SB3 are printed as a Markdown table.
+best-of steps/s of each and the ratio ours/SB3 are printed as a Markdown table, with the
+median of the within-round ratios (robust to a machine whose speed drifts).
 """
 
 from __future__ import annotations
@@ -104,9 +105,9 @@ class TensorBuffer:
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--threads", type=int, default=2, help="torch.set_num_threads")
-    p.add_argument("--steps", type=int, default=50, help="gradient steps per timed measurement")
+    p.add_argument("--steps", type=int, default=25, help="gradient steps per timed measurement")
     p.add_argument("--warmup", type=int, default=10, help="untimed gradient steps of each side first")
-    p.add_argument("--rounds", type=int, default=5, help="alternating measurements of each side (best-of)")
+    p.add_argument("--rounds", type=int, default=12, help="alternating measurements of each side (best-of)")
     p.add_argument("--batch-size", type=int, default=1024)
     p.add_argument("--buffer", type=int, default=10_000, help="replay buffer transitions")
     p.add_argument("--hidden", type=int, nargs="+", default=[400, 300])
@@ -137,6 +138,8 @@ def main() -> None:
         print(f"round {r}: SB3 {sb3_runs[-1]:.2f} steps/s, ours {our_runs[-1]:.2f} steps/s", flush=True)
 
     best_sb3, best_ours = max(sb3_runs), max(our_runs)
+    paired = sorted(o / s for o, s in zip(our_runs, sb3_runs, strict=True))  # ratio within each round
+    median_paired = paired[len(paired) // 2] if len(paired) % 2 else 0.5 * sum(paired[len(paired) // 2 - 1 : len(paired) // 2 + 1])
     print()
     print(
         f"batch {args.batch_size}, hidden {args.hidden}, obs {OBS_DIM}, act {ACT_DIM}, "
@@ -147,6 +150,8 @@ def main() -> None:
     print("|---|---:|---:|")
     print(f"| Stable-Baselines3 `SAC.train()` | {best_sb3:.2f} | 1.00 |")
     print(f"| grimgep `SAC.update_many` | {best_ours:.2f} | {best_ours / best_sb3:.2f} |")
+    print()
+    print(f"median over rounds of the within-round ratio ours/SB3: {median_paired:.2f}")
 
 
 if __name__ == "__main__":

@@ -151,6 +151,19 @@ def test_fused_twin_q_matches_naive_mlps() -> None:
             assert torch.allclose(train[k, 1], naive_q(agent.q, k, batch.obs, pi), atol=1e-5)
 
 
+def test_no_grad_fast_paths_match_autograd_forwards() -> None:
+    """Without autograd the nets use matmul + fused bias/ReLU; values must not change."""
+    agent = SAC(OBS, ACT, TINY, seed=0)
+    batch = make_batch(1)
+    mean_g, log_std_g = agent.policy(batch.obs)
+    q_g = agent.q(batch.obs, batch.actions)
+    with torch.no_grad():
+        mean_n, log_std_n = agent.policy(batch.obs)
+        q_n = agent.q(batch.obs, batch.actions)
+    assert torch.allclose(mean_g, mean_n, atol=1e-6) and torch.allclose(log_std_g, log_std_n, atol=1e-6)
+    assert torch.allclose(q_g, q_n, atol=1e-5)
+
+
 def test_twin_q_train_fn_gradients_match_autograd() -> None:
     g = torch.Generator().manual_seed(0)
     q = TwinQ(OBS, ACT, (7, 5), g, torch.device("cpu")).double()

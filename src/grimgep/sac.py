@@ -146,6 +146,13 @@ def squashed_gaussian(
     return torch.tanh(u), (log_gauss - log_det).sum(-1)
 
 
+def add_relu_(x: torch.Tensor, other: torch.Tensor) -> torch.Tensor:
+    """In place ``x <- relu(x + other)`` (broadcasting ``other``), one pass on CPU."""
+    if x.device.type == "cpu":
+        return torch.ops.aten._add_relu_(x, other)
+    return x.add_(other).relu_()
+
+
 def polyak_(target: list[torch.Tensor], online: list[torch.Tensor], tau: float) -> None:
     """In place ``target <- tau * online + (1 - tau) * target``."""
     with torch.no_grad():
@@ -179,7 +186,11 @@ class GaussianPolicy(nn.Module):
         """``obs (B, obs_dim) -> mean (B, A), log_std (B, A)`` (log-std clamped)."""
         h = obs
         n = len(self.weights)
+        fused = not torch.is_grad_enabled()  # no autograd: matmul, then bias + ReLU in one pass
         for i, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
+            if fused and i < n - 1:
+                h = add_relu_(torch.mm(h, w), b)  # (B, out)
+                continue
             h = torch.addmm(b, h, w)  # (B, out)
             if i < n - 1:
                 h = torch.relu(h)
@@ -220,10 +231,17 @@ class TwinQ(nn.Module):
     def forward(self, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         """``obs (B, obs_dim), actions (B, A) -> Q (E, B)`` (plain autograd)."""
         e = self.n_critics
-        h = torch.baddbmm(self.b0, obs.expand(e, *obs.shape), self.w0_obs)  # (E, B, H0)
-        h = torch.relu(h.baddbmm(actions.expand(e, *actions.shape), self.w0_act))
+        x = torch.cat([obs, actions], 1)  # (B, obs_dim + A)
+        w0 = torch.cat([self.w0_obs, self.w0_act], 1)  # (E, obs_dim + A, H0)
+        if torch.is_grad_enabled():
+            h = torch.relu(torch.baddbmm(self.b0, x.expand(e, *x.shape), w0))  # (E, B, H0)
+        else:  # no autograd (the target critic): matmul, then bias + ReLU in one pass
+            h = add_relu_(torch.matmul(x, w0), self.b0)
         n = len(self.weights)
         for i, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
+            if i < n - 1 and not torch.is_grad_enabled():
+                h = add_relu_(torch.bmm(h, w), b)  # (E, B, out)
+                continue
             h = torch.baddbmm(b, h, w)  # (E, B, out)
             if i < n - 1:
                 h = torch.relu(h)
@@ -251,36 +269,41 @@ class _TwinQTrainFn(torch.autograd.Function):
         bsz = obs.shape[0]
         e = w0o.shape[0]
         z_obs = torch.baddbmm(b0, obs.expand(e, *obs.shape), w0o)  # (E, B, H0): shared by both branches
-        acts = torch.cat([act_data, act_pi])  # (2B, A)
-        x = torch.matmul(acts, w0a)  # (E, 2B, H0)
-        x.view(e, 2, bsz, -1).add_(z_obs.unsqueeze(1)).relu_()
+        # activations are (2, E, B, H), branch-major, so each branch's (E, B, H) block is
+        # contiguous for the backward; every matmul writes into its branch block (out=)
+        x = obs.new_empty(2, e, bsz, z_obs.shape[-1])
+        for br, act in enumerate((act_data, act_pi)):
+            torch.bmm(act.expand(e, *act.shape), w0a, out=x[br])  # (E, B, H0) action part
+        add_relu_(x, z_obs)  # relu(obs part + action part + b0)
         hs = [x]
         for i in range(n_layers):
-            x = torch.baddbmm(bs[i], x, ws[i])  # (E, 2B, out)
+            y = obs.new_empty(2, e, bsz, ws[i].shape[-1])  # (2, E, B, out)
+            for br in range(2):
+                torch.bmm(x[br], ws[i], out=y[br])
+            x = add_relu_(y, bs[i]) if i < n_layers - 1 else y.add_(bs[i])  # bias (+ ReLU) in one pass
             if i < n_layers - 1:
-                x = x.relu_()
                 hs.append(x)
         ctx.save_for_backward(obs, act_data, *hs, *params)
         ctx.n_layers = n_layers
-        return x.view(e, 2, bsz)
+        return x.squeeze(-1).transpose(0, 1)  # (E, 2, B)
 
     @staticmethod
     def backward(ctx: Any, g_q: torch.Tensor):
         saved = ctx.saved_tensors
         n_layers = ctx.n_layers
         obs, act_data = saved[0], saved[1]
-        hs = saved[2 : 2 + n_layers]  # post-ReLU inputs of layers 1..n: (E, 2B, in)
+        hs = saved[2 : 2 + n_layers]  # post-ReLU inputs of layers 1..n: (2, E, B, in)
         params = saved[2 + n_layers :]
         ws = params[3 : 3 + n_layers]
         bsz = obs.shape[0]
         e = ws[0].shape[0]
         g_q = g_q.reshape(e, 2, bsz)
-        # critic branch (rows :B): weight and bias grads, and the grad down to layer 0
+        # critic branch (branch 0): weight and bias grads, and the grad down to layer 0
         g = g_q[:, 0].unsqueeze(-1)  # (E, B, 1)
         g_ws: list[torch.Tensor] = [None] * n_layers  # type: ignore[list-item]
         g_bs: list[torch.Tensor] = [None] * n_layers  # type: ignore[list-item]
         for i in reversed(range(n_layers)):
-            x = hs[i][:, :bsz]  # (E, B, in) post-ReLU input of layer i+1
+            x = hs[i][0]  # (E, B, in) post-ReLU input of layer i+1, replay-action branch
             g_ws[i] = torch.bmm(x.transpose(1, 2), g)  # (E, in, out)
             g_bs[i] = g.sum(1, keepdim=True)  # (E, 1, out)
             g = _threshold_backward(torch.bmm(g, ws[i].transpose(1, 2)), x, 0.0)  # (E, B, in)
@@ -289,25 +312,25 @@ class _TwinQTrainFn(torch.autograd.Function):
         g_b0 = g.sum(1, keepdim=True)  # (E, 1, H0)
         g_act_pi = None
         if ctx.needs_input_grad[2]:
-            # policy branch (rows B:): input grads only. Under min(Q1, Q2) each row has a
+            # policy branch (branch 1): input grads only. Under min(Q1, Q2) each row has a
             # nonzero grad for one critic only; on CPU skip the all-zero rows exactly.
             g_pi = g_q[:, 1]  # (E, B)
             w0a = params[1]
             if g_pi.device.type == "cpu":
                 g_act_pi = torch.zeros(bsz, w0a.shape[1], dtype=g_pi.dtype, device=g_pi.device)
                 for k in range(e):
-                    rows = g_pi[k].nonzero().squeeze(1) + bsz  # (n_k,) rows of hs
+                    rows = g_pi[k].nonzero().squeeze(1)  # (n_k,) rows where critic k is the min
                     if rows.numel() == 0:
                         continue
-                    gk = g_pi[k, rows - bsz].unsqueeze(-1)  # (n_k, 1)
+                    gk = g_pi[k, rows].unsqueeze(-1)  # (n_k, 1)
                     for i in reversed(range(n_layers)):
-                        xk = hs[i][k].index_select(0, rows)  # (n_k, in)
+                        xk = hs[i][1, k].index_select(0, rows)  # (n_k, in)
                         gk = _threshold_backward(gk @ ws[i][k].t(), xk, 0.0)  # (n_k, in)
-                    g_act_pi.index_add_(0, rows - bsz, gk @ w0a[k].t())  # (B, A)
+                    g_act_pi.index_add_(0, rows, gk @ w0a[k].t())  # (B, A)
             else:  # dense: no host sync
                 gp = g_pi.unsqueeze(-1)  # (E, B, 1)
                 for i in reversed(range(n_layers)):
-                    gp = _threshold_backward(torch.bmm(gp, ws[i].transpose(1, 2)), hs[i][:, bsz:], 0.0)
+                    gp = _threshold_backward(torch.bmm(gp, ws[i].transpose(1, 2)), hs[i][1], 0.0)
                 g_act_pi = torch.bmm(gp, w0a.transpose(1, 2)).sum(0)  # (B, A)
         return (None, None, g_act_pi, g_w0o, g_w0a, g_b0, *g_ws, *g_bs)
 
