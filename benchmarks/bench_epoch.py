@@ -1,6 +1,7 @@
 """Wall time of one training epoch of a preset, split by phase, on this machine.
 
 Run: ``.venv/bin/python benchmarks/bench_epoch.py --preset paper --sampler onlinerig``
+(``--preset`` also takes an experiment name, e.g. ``paper-3d``: that experiment's base config).
 
 Builds the preset's Trainer, fills the buffer with its warm-up rollouts (the warm-up's VAE
 training is cut to a few batches: it is a one-off cost, not part of an epoch), then times
@@ -17,18 +18,26 @@ import tempfile
 import time
 
 from grimgep import config as config_mod
+from grimgep import experiments
+from grimgep.perf import tune_malloc
 from grimgep.train import Trainer
 
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__)
-    p.add_argument("--preset", default="paper", choices=sorted(config_mod.PRESETS))
+    p.add_argument("--preset", default="paper", choices=sorted(config_mod.PRESETS) + sorted(experiments.EXPERIMENTS))
     p.add_argument("--sampler", default="onlinerig")
+    p.add_argument("--alpha", type=float, default=None, help="sampler alpha (default -0.5; onlinerig -1)")
     p.add_argument("--at-epoch", type=int, default=10)
     p.add_argument("--epochs", type=int, default=1)
     args = p.parse_args()
-    cfg = config_mod.PRESETS[args.preset]()
-    cfg.sampler = dataclasses.replace(cfg.sampler, name=args.sampler, alpha=-0.5 if args.sampler != "onlinerig" else -1.0)
+    tune_malloc()  # as training does
+    if args.preset in config_mod.PRESETS:
+        cfg = config_mod.PRESETS[args.preset]()
+    else:
+        cfg = experiments.get(args.preset).base()
+    alpha = args.alpha if args.alpha is not None else (-0.5 if args.sampler != "onlinerig" else -1.0)
+    cfg.sampler = dataclasses.replace(cfg.sampler, name=args.sampler, alpha=alpha)
     cfg.vae_schedule.warmup = 5
     cfg.eval_every = 10**9
     with tempfile.TemporaryDirectory() as d:
@@ -43,7 +52,8 @@ def main() -> None:
             row = tr.run_epoch()
             total = time.perf_counter() - t0
             print(f"preset {args.preset}, sampler {args.sampler}, epoch {row['epoch']}: {total:.1f} s "
-                  f"(rollout {row['time_rollout']:.1f}, VAE+refresh {row['time_vae']:.1f}, SAC {row['time_sac']:.1f})")
+                  f"(rollout {row['time_rollout']:.1f}, VAE+refresh {row['time_vae']:.1f}, SAC {row['time_sac']:.1f}, "
+                  f"GRIMGEP {row['time_grim']:.1f})")
 
 
 if __name__ == "__main__":

@@ -17,7 +17,9 @@ automatic entropy tuning, a soft target update after every gradient step.
 
 After warm-up the two measurements alternate ``--rounds`` times in one process; the
 best-of steps/s of each and the ratio ours/SB3 are printed as a Markdown table, with the
-median of the within-round ratios (robust to a machine whose speed drifts).
+median of the within-round ratios (robust to a machine whose speed drifts). Both run under
+the allocator settings training uses (:func:`grimgep.perf.tune_malloc`, process-wide);
+``--default-malloc`` keeps glibc's defaults for both.
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ from collections.abc import Iterator
 import numpy as np
 import torch
 
+from grimgep.perf import tune_malloc
 from grimgep.sac import SAC, SACBatch, SACConfig
 
 OBS_DIM, ACT_DIM = 32, 3
@@ -112,8 +115,11 @@ def main() -> None:
     p.add_argument("--buffer", type=int, default=10_000, help="replay buffer transitions")
     p.add_argument("--hidden", type=int, nargs="+", default=[400, 300])
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--default-malloc", action="store_true",
+                   help="keep glibc's default allocator settings (training calls grimgep.perf.tune_malloc)")
     args = p.parse_args()
     torch.set_num_threads(args.threads)
+    tuned = False if args.default_malloc else tune_malloc()  # process-wide: both sides get it
 
     sb3 = make_sb3(args.buffer, args.batch_size, args.hidden, args.seed)
     ours = SAC(OBS_DIM, ACT_DIM, SACConfig(hidden_sizes=tuple(args.hidden), batch_size=args.batch_size), seed=args.seed)
@@ -143,7 +149,8 @@ def main() -> None:
     print()
     print(
         f"batch {args.batch_size}, hidden {args.hidden}, obs {OBS_DIM}, act {ACT_DIM}, "
-        f"{args.threads} torch threads, {args.steps} steps x {args.rounds} rounds, best-of"
+        f"{args.threads} torch threads, {args.steps} steps x {args.rounds} rounds, best-of, "
+        f"{'tuned' if tuned else 'default'} malloc"
     )
     print()
     print("| implementation | gradient steps/s | ratio vs SB3 |")

@@ -299,3 +299,13 @@ def test_batch_dtype_and_shape_tolerance() -> None:
     b2 = SACBatch(b.obs.double(), b.actions.double(), b.rewards.unsqueeze(-1), b.next_obs.double(), None)
     s = agent.update(b2)
     assert all(math.isfinite(getattr(s, f.name)) for f in dataclasses.fields(s))
+
+
+def test_tune_malloc_applies_on_glibc() -> None:
+    import platform
+
+    from grimgep.perf import tune_malloc
+
+    if platform.libc_ver()[0] != "glibc":
+        pytest.skip("mallopt is glibc's")
+    assert tune_malloc() is True

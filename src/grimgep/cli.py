@@ -8,12 +8,14 @@ from __future__ import annotations
 import dataclasses
 import pathlib
 import sys
-from typing import Annotated
+from typing import Annotated, Literal
 
 import tyro
 
 from grimgep import config as config_mod
-from grimgep import rollout
+from grimgep import experiments, rollout
+
+ExperimentName = Literal[tuple(experiments.EXPERIMENTS)]  # type: ignore[valid-type]
 
 
 @dataclasses.dataclass
@@ -59,12 +61,220 @@ def train_main(argv: list[str]) -> None:
     print(f"done: {result.epochs_done} epochs in {result.wall_time:.0f} s; test success: {tests}; run folder: {run_dir}")
 
 
+@dataclasses.dataclass
+class SweepCommand:
+    """Run every (method, seed) of an experiment, one run folder each; re-run to resume."""
+
+    experiment: Annotated[ExperimentName, tyro.conf.Positional]
+    """Experiment preset."""
+    out: pathlib.Path | None = None
+    """Sweep folder (default sweeps/<experiment>); re-running skips finished runs and resumes the others."""
+    seeds: int | None = None
+    """Seeds per method (default: the experiment's: 15 in 3D, 10 in 2D)."""
+    epochs: int | None = None
+    """Epochs per run (default: the experiment's config)."""
+    backend: Literal["ray", "local"] = "ray"
+    """`ray`: one Ray task per run (this machine, or --address); `local`: a process pool, no Ray."""
+    address: str | None = None
+    """Address of an existing Ray cluster (e.g. `auto` or `ray://head:10001`); the sweep folder must be shared."""
+    jobs: int = 0
+    """Runs at once on this machine (0: CPU cores / torch threads per run)."""
+    retries: int = 2
+    """Further attempts for a failing run, each resuming from its checkpoint."""
+
+
+SweepCommand.__doc__ = (SweepCommand.__doc__ or "") + " Experiments: " + "; ".join(
+    f"{e.name}: {e.description} ({e.seeds} seeds)" for e in experiments.EXPERIMENTS.values()) + "."
+
+
+def sweep_main(argv: list[str]) -> None:
+    from grimgep import sweep
+
+    cmd = tyro.cli(SweepCommand, args=argv, prog="grimgep sweep")
+    exp = experiments.get(cmd.experiment)
+    out = cmd.out or pathlib.Path("sweeps") / exp.name
+    try:
+        result = sweep.run_sweep(exp, out, seeds=cmd.seeds, epochs=cmd.epochs, backend=cmd.backend,
+                                 address=cmd.address, jobs=cmd.jobs, retries=cmd.retries)
+    except (ValueError, FileExistsError) as e:
+        raise SystemExit(f"grimgep sweep: error: {e}") from None
+    n = len(result.done) + len(result.failed)
+    print(f"sweep {exp.name}: {len(result.done)}/{n} runs complete ({len(result.skipped)} were already), "
+          f"{len(result.failed)} failed, {result.wall_time:.0f} s; folder: {out}")
+    if result.failed:
+        for name, err in result.failed.items():
+            print(f"  failed: {name}: {err}", file=sys.stderr)
+        print(f"re-run the same command to retry them (details in {out / sweep.MANIFEST})", file=sys.stderr)
+        raise SystemExit(1)
+
+
+def _check_out(paths: list[pathlib.Path], overwrite: bool) -> None:
+    clash = [p for p in paths if p.exists()]
+    if clash and not overwrite:
+        raise SystemExit(f"{clash[0]} exists; pass --overwrite to replace it, or choose another --out")
+
+
+@dataclasses.dataclass
+class PlotCommand:
+    """Figures (PNG and PDF) from run folders: test performance and goal-category percentages over
+    epochs, mean ± s.e. over seeds, with Welch-test dots against each method's reference."""
+
+    paths: Annotated[tuple[pathlib.Path, ...], tyro.conf.Positional]
+    """Sweep folders, method folders or run folders (searched recursively)."""
+    out: pathlib.Path | None = None
+    """Output folder (default: <first path>/figures)."""
+    smooth: int = 25
+    """Trailing smoothing window in epochs (1: none)."""
+    p: float = 0.05
+    """Significance level of the Welch t-tests."""
+    overwrite: bool = False
+    """Replace existing figures."""
+
+
+def plot_main(argv: list[str]) -> None:
+    from grimgep import analysis, plots
+
+    cmd = tyro.cli(PlotCommand, args=argv, prog="grimgep plot")
+    try:
+        groups = analysis.group_by_method(analysis.find_runs(cmd.paths))
+        out = cmd.out or cmd.paths[0] / "figures"
+        written = plots.plot_all(groups, out, window=cmd.smooth, p=cmd.p, overwrite=cmd.overwrite)
+    except (ValueError, FileNotFoundError, FileExistsError, KeyError) as e:
+        raise SystemExit(f"grimgep plot: error: {e}") from None
+    n = sum(len(v) for v in groups.values())
+    print(f"{n} runs of {len(groups)} methods; wrote " + ", ".join(map(str, written)))
+
+
+@dataclasses.dataclass
+class TableCommand:
+    """The paper's Table 1 from run folders: performance at an epoch and the fraction of all goals
+    up to it that show the active TV, mean ± std over seeds, Welch test against the reference."""
+
+    paths: Annotated[tuple[pathlib.Path, ...], tyro.conf.Positional]
+    """Sweep folders, method folders or run folders (searched recursively)."""
+    epoch: int | None = None
+    """Epoch of the table (default: the last one every run evaluated)."""
+    test_set: str | None = None
+    """Test set of the performance column (default: each run's first, e.g. `object`)."""
+    format: Literal["markdown", "latex", "both"] = "both"
+    """What to print (and write with --out)."""
+    p: float = 0.05
+    """Significance level marked in the table."""
+    out: pathlib.Path | None = None
+    """Also write table.md / table.tex into this folder."""
+    overwrite: bool = False
+    """Replace existing table files."""
+
+
+def table_main(argv: list[str]) -> None:
+    from grimgep import analysis
+
+    cmd = tyro.cli(TableCommand, args=argv, prog="grimgep table")
+    try:
+        groups = analysis.group_by_method(analysis.find_runs(cmd.paths))
+        epoch = cmd.epoch if cmd.epoch is not None else analysis.table_epoch(groups, cmd.test_set)
+        rows = analysis.table_rows(groups, epoch, cmd.test_set)
+    except (ValueError, FileNotFoundError, KeyError) as e:
+        raise SystemExit(f"grimgep table: error: {e}") from None
+    texts = {}
+    if cmd.format in ("markdown", "both"):
+        first = next(iter(groups.values()))[0].cfg.test_sets[0]
+        texts["table.md"] = analysis.to_markdown(rows, epoch, cmd.p, cmd.test_set or first)
+    if cmd.format in ("latex", "both"):
+        texts["table.tex"] = analysis.to_latex(rows, epoch, cmd.p)
+    print("\n".join(texts.values()), end="")
+    if cmd.out is not None:
+        _check_out([cmd.out / k for k in texts], cmd.overwrite)
+        cmd.out.mkdir(parents=True, exist_ok=True)
+        for k, v in texts.items():
+            (cmd.out / k).write_text(v)
+        print(f"wrote {', '.join(str(cmd.out / k) for k in texts)}")
+
+
+@dataclasses.dataclass
+class GalleryCommand:
+    """PNG grid of a GRIMGEP checkpoint's GMM clusters: member states, size, ALP, ground-truth composition."""
+
+    run_dir: Annotated[pathlib.Path, tyro.conf.Positional]
+    """A grim-* run folder with a checkpoint."""
+    per_cluster: int = 8
+    """Member states shown per cluster."""
+    seed: int = 0
+    """Seed of the choice of members."""
+    out: pathlib.Path | None = None
+    """PNG path (default: <run_dir>/gallery-epoch<E>.png)."""
+    overwrite: bool = False
+    """Replace an existing PNG."""
+
+
+def gallery_main(argv: list[str]) -> None:
+    from grimgep import gallery
+
+    cmd = tyro.cli(GalleryCommand, args=argv, prog="grimgep gallery")
+    if cmd.per_cluster <= 0:
+        raise SystemExit("grimgep gallery: error: --per-cluster must be > 0")
+    try:
+        epoch, rows = gallery.cluster_rows(cmd.run_dir, cmd.per_cluster, cmd.seed)
+    except (ValueError, FileNotFoundError) as e:
+        raise SystemExit(f"grimgep gallery: error: {e}") from None
+    out = cmd.out or cmd.run_dir / f"gallery-epoch{epoch}.png"
+    _check_out([out], cmd.overwrite)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    gallery.draw(rows, epoch, out, cmd.per_cluster, title=f"{cmd.run_dir}: GMM clusters at epoch {epoch}")
+    print(f"{len(rows)} clusters at epoch {epoch}; wrote {out}")
+
+
+@dataclasses.dataclass
+class EvalCommand:
+    """Evaluate a checkpoint on the env's test goals; save each final frame next to its goal image (PNG)."""
+
+    run_dir: Annotated[pathlib.Path, tyro.conf.Positional]
+    """A run folder with a checkpoint."""
+    test_sets: tuple[str, ...] = ()
+    """Test sets (default: the run's)."""
+    device: str | None = None
+    """Override the run's device (`cpu`, `cuda`, `auto`)."""
+    out: pathlib.Path | None = None
+    """Folder of the PNGs (default: the run folder), named eval-epoch<E>-<set>.png."""
+    overwrite: bool = False
+    """Replace existing PNGs."""
+
+
+def eval_main(argv: list[str]) -> None:
+    from grimgep import evaluation
+
+    cmd = tyro.cli(EvalCommand, args=argv, prog="grimgep eval")
+    try:
+        epoch, results = evaluation.evaluate_checkpoint(cmd.run_dir, cmd.test_sets, cmd.device)
+    except (ValueError, FileNotFoundError) as e:
+        raise SystemExit(f"grimgep eval: error: {e}") from None
+    out = cmd.out or cmd.run_dir
+    paths = [out / f"eval-epoch{epoch}-{r.name}.png" for r in results]
+    _check_out(paths, cmd.overwrite)
+    out.mkdir(parents=True, exist_ok=True)
+    for r, path in zip(results, paths, strict=True):
+        evaluation.pairs_image(r).save(path)
+        print(f"{r.name}: success {r.success.mean():.3f} over {len(r.success)} goals (epoch {epoch}); wrote {path}")
+
+
+SUBCOMMANDS = {
+    "sweep": sweep_main, "plot": plot_main, "table": table_main, "gallery": gallery_main, "eval": eval_main,
+}
+
+
 def main(argv: list[str] | None = None) -> None:
     argv = sys.argv[1:] if argv is None else argv
     commands = {"train": "train one agent (presets: " + ", ".join(config_mod.PRESETS) + ")",
+                "sweep": "an experiment's methods x seeds, on Ray or a local pool (" + ", ".join(experiments.EXPERIMENTS) + ")",
+                "plot": "figures (PNG, PDF) from run folders, Welch-test dots against references",
+                "table": "the paper's Table 1 (Markdown, LaTeX) from run folders",
+                "gallery": "PNG grid of a GRIMGEP checkpoint's clusters",
+                "eval": "evaluate a checkpoint on the test goals; final frames next to goals (PNG)",
                 "rollout": "random-policy rollout: PNG strip and goal-category counts"}
     if argv and argv[0] == "train":
         return train_main(argv[1:])
+    if argv and argv[0] in SUBCOMMANDS:
+        return SUBCOMMANDS[argv[0]](argv[1:])
     if argv and argv[0] == "rollout":
         return rollout.main(tyro.cli(rollout.RolloutConfig, args=argv[1:], prog="grimgep rollout"))
     print("usage: grimgep {" + ",".join(commands) + "} [--help]\n")

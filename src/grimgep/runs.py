@@ -10,6 +10,7 @@ import pathlib
 import shutil
 from typing import Any
 
+import numpy as np
 import torch
 
 CONFIG = "config.json"
@@ -109,6 +110,8 @@ def read_jsonl(path: pathlib.Path) -> list[dict]:
 
 
 def _fmt(v: Any) -> Any:
+    if isinstance(v, np.generic):  # numpy scalars are written as plain numbers, not "np.float64(...)"
+        v = v.item()
     if isinstance(v, float):
         return "" if math.isnan(v) else repr(v)
     return v

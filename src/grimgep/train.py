@@ -23,6 +23,7 @@ from grimgep import runs
 from grimgep.buffer import EpisodeBuffer
 from grimgep.envs import make_vector_env
 from grimgep.grim import Grimgep
+from grimgep.perf import tune_malloc
 from grimgep.sac import SAC, SACBatch
 from grimgep.samplers import RefreshContext, categorical_sample, make_sampler, normalise
 from grimgep.vae import VAETrainer, to_float
@@ -365,6 +366,7 @@ def train(
     progress: bool = True,
 ) -> RunResult:
     """Train one run into ``run_dir`` (created; an existing one needs ``resume`` or ``overwrite``)."""
+    tune_malloc()  # keep the per-step tensor buffers resident (process-wide; see grimgep.perf)
     run_dir = pathlib.Path(run_dir)
     resuming = runs.prepare_run_dir(run_dir, resume=resume, overwrite=overwrite)
     if resuming:

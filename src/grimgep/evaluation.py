@@ -1,0 +1,82 @@
+"""Evaluate a checkpoint on the env's fixed test goals; save final frames next to the goals.
+
+The rollouts are the ones training's own evaluation runs (deterministic policy, the same
+env seeds), so the success rate at a checkpoint matches the ``test_*`` metric logged at
+that epoch.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import pathlib
+
+import numpy as np
+from PIL import Image
+
+from grimgep import config as config_mod
+from grimgep import runs
+
+
+@dataclasses.dataclass
+class TestSetResult:
+    name: str
+    success: np.ndarray  # (G,) per-goal score (0/1 in 2D, F1 in 3D)
+    goal_images: np.ndarray  # (G, H, W, 3) uint8
+    final_images: np.ndarray  # (G, H, W, 3) uint8, the last observation of each episode
+
+
+def evaluate_checkpoint(run_dir: pathlib.Path, test_sets: tuple[str, ...] = (), device: str | None = None,
+                        progress: bool = True) -> tuple[int, list[TestSetResult]]:
+    """``(epoch, results)`` of the run's checkpoint on ``test_sets`` (default: the run's)."""
+    from tqdm import tqdm
+
+    from grimgep.train import Trainer
+
+    run_dir = pathlib.Path(run_dir)
+    if not (run_dir / runs.CHECKPOINT).exists():
+        raise FileNotFoundError(f"{run_dir} has no {runs.CHECKPOINT}: train (or resume) the run first")
+    cfg = config_mod.load(run_dir / runs.CONFIG)
+    if device is not None:
+        cfg = dataclasses.replace(cfg, device=device)
+    trainer = Trainer(cfg, run_dir)
+    try:
+        trainer.load_state_dict(runs.load_checkpoint(run_dir, "cpu"))
+        n = trainer.eval_envs.num_envs
+        out = []
+        for name in test_sets or cfg.test_sets:
+            goals = trainer.test_goals.get(name)
+            if goals is None:
+                goals = trainer.tool_env.test_states(name)  # raises, naming the env's test sets
+            scores, finals, goal_imgs = [], [], []
+            for i in tqdm(range(0, len(goals), n), desc=f"eval {name}", unit="batch", disable=not progress):
+                chunk = goals[i : i + n]
+                padded = chunk + [chunk[-1]] * (n - len(chunk))
+                images = trainer.test_goal_images(name, i, padded)
+                ep = trainer.rollout(trainer.goal_policy(images, deterministic=True),
+                                     seeds=np.arange(n) + 10_000, envs=trainer.eval_envs)
+                scores.append(trainer.tool_env.evaluate(chunk, ep["final_states"][: len(chunk)]))
+                finals.append(ep["obs"][: len(chunk), -1])
+                goal_imgs.append(images[: len(chunk)])
+            out.append(TestSetResult(name, np.concatenate(scores).astype(float), np.concatenate(goal_imgs),
+                                     np.concatenate(finals)))
+        return trainer.epoch, out
+    finally:
+        trainer.envs.close()
+        trainer.eval_envs.close()
+
+
+def pairs_image(res: TestSetResult, per_row: int = 5, scale: int = 2, border: int = 2) -> Image.Image:
+    """Grid of (goal | final frame) pairs; the pair's frame is green if it scored >= 0.5, red otherwise."""
+    g, h, w, _ = res.goal_images.shape
+    cell_w, cell_h = 2 * w + 3 * border, h + 2 * border
+    rows = -(-g // per_row)
+    canvas = np.full((rows * (cell_h + 4), per_row * (cell_w + 4), 3), 255, np.uint8)
+    for k in range(g):
+        r, c = divmod(k, per_row)
+        y, x = r * (cell_h + 4), c * (cell_w + 4)
+        color = (40, 170, 60) if res.success[k] >= 0.5 else (200, 40, 40)
+        canvas[y : y + cell_h, x : x + cell_w] = color
+        canvas[y + border : y + border + h, x + border : x + border + w] = res.goal_images[k]
+        canvas[y + border : y + border + h, x + 2 * border + w : x + 2 * border + 2 * w] = res.final_images[k]
+    img = Image.fromarray(canvas)
+    return img.resize((img.width * scale, img.height * scale), Image.NEAREST)

@@ -1,0 +1,205 @@
+"""The paper's experiments as named presets: which methods, on which env, how many seeds.
+
+An :class:`Experiment` is a grid of :class:`Method` x seeds over one base
+:class:`~grimgep.config.TrainConfig`. ``grimgep sweep <name>`` runs the grid; ``grimgep
+plot`` / ``grimgep table`` compare each method with its *reference* (a GRIM method with
+its unwrapped counterpart, GRIM-UNI with GRIM-LP), which is derived from the run configs
+alone by :func:`method_of`, so analysis never needs more than the run folders.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Callable
+
+from grimgep import config as config_mod
+from grimgep.clustering import ClusteringConfig
+from grimgep.config import TrainConfig
+from grimgep.grim import GrimConfig
+from grimgep.samplers import GRIM_PREFIX
+
+#: Display names of the underlying samplers.
+SAMPLER_NAMES = {"onlinerig": "OnlineRIG", "skewfit": "Skew-Fit", "countbased": "CountBased"}
+
+
+@dataclasses.dataclass(frozen=True)
+class Method:
+    """One goal-sampling method of an experiment (everything but the seed)."""
+
+    sampler: str
+    """Sampler name, e.g. `skewfit` or `grim-countbased`."""
+    alpha: float = -1.0
+    """Exponent of Skew-Fit / CountBased (ignored by OnlineRIG)."""
+    cluster_sampling: str = "lp"
+    """GRIMGEP's cluster bandit: `lp` (ALP) or `uni` (GRIM-UNI ablation)."""
+
+    @property
+    def grim(self) -> bool:
+        return self.sampler.startswith(GRIM_PREFIX)
+
+    @property
+    def underlying(self) -> str:
+        return self.sampler[len(GRIM_PREFIX):] if self.grim else self.sampler
+
+    @property
+    def label(self) -> str:
+        """Display name: ``GRIM-Skew-Fit (α=-0.25)``, ``GRIM-UNI-CountBased (α=-1)``, ``OnlineRIG``."""
+        name = SAMPLER_NAMES.get(self.underlying, self.underlying)
+        if self.grim:
+            name = ("GRIM-UNI-" if self.cluster_sampling == "uni" else "GRIM-") + name
+        if self.underlying != "onlinerig":
+            name += f" (α={self.alpha:g})"
+        return name
+
+    @property
+    def key(self) -> str:
+        """Folder-safe name: ``grim-skewfit-a0.25``, ``grim-uni-countbased-a1``, ``onlinerig``."""
+        key = self.sampler if self.cluster_sampling == "lp" or not self.grim else f"grim-uni-{self.underlying}"
+        if self.underlying != "onlinerig":
+            key += f"-a{abs(self.alpha):g}"
+        return key
+
+    @property
+    def reference(self) -> Method | None:
+        """The method this one is tested against: GRIM -> unwrapped, GRIM-UNI -> GRIM-LP, else none."""
+        if not self.grim:
+            return None
+        if self.cluster_sampling == "uni":
+            return Method(self.sampler, self.alpha, "lp")
+        return Method(self.underlying, self.alpha, "lp")
+
+    def apply(self, cfg: TrainConfig) -> TrainConfig:
+        sampler = dataclasses.replace(cfg.sampler, name=self.sampler, alpha=self.alpha)
+        return dataclasses.replace(cfg, sampler=sampler, cluster_sampling=self.cluster_sampling)
+
+
+def method_of(cfg: TrainConfig) -> Method:
+    """The :class:`Method` a run's config belongs to (OnlineRIG's alpha is irrelevant: -1)."""
+    alpha = -1.0 if cfg.sampler.underlying == "onlinerig" else float(cfg.sampler.alpha)
+    mode = cfg.cluster_sampling if cfg.sampler.grim else "lp"
+    return Method(cfg.sampler.name, alpha, mode)
+
+
+@dataclasses.dataclass(frozen=True)
+class Experiment:
+    """A named grid of methods x seeds on one base config."""
+
+    name: str
+    description: str
+    base: Callable[[], TrainConfig]
+    methods: tuple[Method, ...]
+    seeds: int
+
+    def runs(self, seeds: int | None = None, epochs: int | None = None) -> list[tuple[Method, int, TrainConfig]]:
+        """``(method, seed, config)`` of every run; ``seeds`` / ``epochs`` override the preset's."""
+        n_seeds = self.seeds if seeds is None else seeds
+        if n_seeds <= 0:
+            raise ValueError(f"--seeds must be > 0, got {n_seeds}")
+        if epochs is not None and epochs <= 0:
+            raise ValueError(f"--epochs must be > 0, got {epochs}")
+        out = []
+        for m in self.methods:
+            for seed in range(n_seeds):
+                cfg = dataclasses.replace(m.apply(self.base()), seed=seed)
+                if epochs is not None:
+                    cfg = dataclasses.replace(cfg, epochs=epochs)
+                cfg.validate()
+                out.append((m, seed, cfg))
+        return out
+
+
+def explore3d_paper() -> TrainConfig:
+    """The paper's Explore3D config: RIG/Skew-Fit values, pretrained-backbone clustering with k = 25."""
+    return TrainConfig(
+        env_id="grimgep/Explore3D-v0",
+        test_sets=("objects",),
+        grim=GrimConfig(clustering=ClusteringConfig(embedder="pretrained", n_clusters=25)),
+    )
+
+
+def playground_paper() -> TrainConfig:
+    """The paper's PlaygroundRGB config: clustering VAE, GMM k chosen by AIC over 1, 3, ..., 19."""
+    return config_mod.paper()
+
+
+def playground_quick_2d() -> TrainConfig:
+    """`quick` on PlaygroundRGB, shortened for a 2-core CPU sweep (one torch thread per run).
+
+    40 epochs, exploration (and skewing) from epoch 5, a 10,000-state buffer, evaluation every
+    10 epochs, and Skew-Fit's log p(x) from 4 latent samples instead of 10: Skew-Fit's
+    priority refresh over the whole buffer otherwise dominates the epoch on one core.
+    """
+    cfg = config_mod.quick()
+    return dataclasses.replace(
+        cfg, epochs=40, start_exploration=5, eval_every=10, buffer_capacity=10_000, torch_threads=1,
+        sampler=dataclasses.replace(cfg.sampler, start_skew_epoch=5, skew_num_samples=4),
+    )
+
+
+def playground_smoke() -> TrainConfig:
+    """Seconds per run: for tests of the sweep machinery (learns nothing)."""
+    return dataclasses.replace(config_mod.tiny(), torch_threads=1)
+
+
+def _pairs(*methods: Method) -> tuple[Method, ...]:
+    """Each method followed by its GRIM-wrapped version."""
+    out = []
+    for m in methods:
+        out += [m, Method(GRIM_PREFIX + m.sampler, m.alpha, "lp")]
+    return tuple(out)
+
+
+EXPERIMENTS: dict[str, Experiment] = {
+    e.name: e
+    for e in (
+        Experiment(
+            "paper-3d",
+            "Table 1 and its figures: CountBased and Skew-Fit (α=-0.25, -0.75), with and without GRIMGEP, on Explore3D",
+            explore3d_paper,
+            _pairs(Method("countbased", -1.0), Method("skewfit", -0.25), Method("skewfit", -0.75)),
+            seeds=15,
+        ),
+        Experiment(
+            "ablation-3d",
+            "GRIM-LP vs GRIM-UNI CountBased on Explore3D (cluster bandit by ALP vs uniform)",
+            explore3d_paper,
+            (Method("grim-countbased", -1.0, "lp"), Method("grim-countbased", -1.0, "uni")),
+            seeds=15,
+        ),
+        Experiment(
+            "paper-2d",
+            "Skew-Fit, CountBased and OnlineRIG, with and without GRIMGEP, on PlaygroundRGB",
+            playground_paper,
+            _pairs(Method("skewfit", -1.0), Method("countbased", -1.0), Method("onlinerig")),
+            seeds=10,
+        ),
+        Experiment(
+            "ablation-2d",
+            "GRIM-LP vs GRIM-UNI Skew-Fit and CountBased on PlaygroundRGB",
+            playground_paper,
+            (Method("grim-skewfit", -1.0, "lp"), Method("grim-skewfit", -1.0, "uni"),
+             Method("grim-countbased", -1.0, "lp"), Method("grim-countbased", -1.0, "uni")),
+            seeds=10,
+        ),
+        Experiment(
+            "quick-2d",
+            "paper-2d reduced for a 2-core CPU: the `quick` config, 40 epochs, 2 seeds",
+            playground_quick_2d,
+            _pairs(Method("skewfit", -1.0), Method("countbased", -1.0), Method("onlinerig")),
+            seeds=2,
+        ),
+        Experiment(
+            "smoke-2d",
+            "the `tiny` config, Skew-Fit with and without GRIMGEP: checks the sweep machinery in seconds",
+            playground_smoke,
+            _pairs(Method("skewfit", -1.0)),
+            seeds=2,
+        ),
+    )
+}
+
+
+def get(name: str) -> Experiment:
+    if name not in EXPERIMENTS:
+        raise ValueError(f"unknown experiment {name!r}; choose one of {sorted(EXPERIMENTS)}")
+    return EXPERIMENTS[name]

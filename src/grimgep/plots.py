@@ -1,0 +1,137 @@
+"""The paper's figures from run folders: curves over epochs, mean ± s.e. over seeds.
+
+* ``performance``: test performance and the percentage of sampled goals that show the
+  active TV, smoothed over ``smooth`` epochs (25, as in the paper's 2D figures);
+* ``categories``: one panel per ground-truth goal category (room / object), the
+  per-object and per-room sampling panels of the ablation figures.
+
+Dots along the bottom of a panel mark the epochs where a Welch t-test (p < ``p``)
+separates a method from its reference (GRIM from its unwrapped counterpart, GRIM-UNI
+from GRIM-LP), one row of dots per compared method, in its colour.
+"""
+
+from __future__ import annotations
+
+import pathlib
+
+import numpy as np
+
+from grimgep import analysis, experiments
+
+FORMATS = ("png", "pdf")
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def curve(group: list[analysis.RunData], column: str, window: int, scale: float = 1.0
+          ) -> tuple[np.ndarray, np.ndarray]:
+    """``(epochs (E',), smoothed values (S, E'))``, keeping epochs where some seed logged a value."""
+    epochs, v = analysis.stack(group, column)
+    keep = ~np.all(np.isnan(v), axis=0)
+    return epochs[keep], analysis.smooth(v[:, keep], epochs[keep], window) * scale
+
+
+def panel(ax, groups: dict[experiments.Method, list[analysis.RunData]], column: str, title: str, window: int,
+          p: float, colors: dict, scale: float = 1.0, ylabel: str = "") -> None:
+    """One panel: a mean ± s.e. band per method, significance dots against references."""
+    import matplotlib.transforms as mtransforms
+
+    curves = {m: curve(rs, column, window, scale) for m, rs in groups.items()}
+    for m, (ep, v) in curves.items():
+        mean, sem = analysis.mean_sem(v)
+        ax.plot(ep, mean, color=colors[m], label=f"{m.label} ({v.shape[0]})", lw=1.5)
+        ax.fill_between(ep, mean - np.nan_to_num(sem), mean + np.nan_to_num(sem), color=colors[m], alpha=0.2, lw=0)
+    trans = mtransforms.blended_transform_factory(ax.transData, ax.transAxes)
+    row = 0
+    for m, (ep, v) in curves.items():
+        ref = m.reference
+        if ref not in curves:
+            continue
+        ep_r, v_r = curves[ref]
+        common, i, j = np.intersect1d(ep, ep_r, return_indices=True)
+        pv = analysis.welch_p(v[:, i], v_r[:, j])
+        sig = common[pv < p]
+        ax.scatter(sig, np.full(len(sig), 0.02 + 0.035 * row), s=6, color=colors[m], transform=trans,
+                   clip_on=False, zorder=3)
+        row += 1
+    ax.set_title(title, fontsize=9)
+    ax.set_xlabel("epoch")
+    if ylabel:
+        ax.set_ylabel(ylabel)
+    ax.grid(alpha=0.3)
+
+
+def _colors(methods) -> dict:
+    plt = _pyplot()
+    cmap = plt.get_cmap("tab10")
+    return {m: cmap(i % 10) for i, m in enumerate(methods)}
+
+
+def categories_of(groups: dict[experiments.Method, list[analysis.RunData]]) -> list[str]:
+    first = next(iter(groups.values()))[0]
+    return [c[len("goal_frac_"):] for c in first.columns if c.startswith("goal_frac_")]
+
+
+def _legend(fig, ax) -> None:
+    """One legend for the figure, below the panels (method label and its number of seeds)."""
+    handles, labels = ax.get_legend_handles_labels()
+    fig.legend(handles, labels, loc="upper center", ncol=min(len(labels), 4), fontsize=8, frameon=False,
+               bbox_to_anchor=(0.5, 0.0))  # below the figure; savefig(bbox_inches="tight") keeps it
+
+
+def save(fig, out: pathlib.Path, stem: str, overwrite: bool) -> list[pathlib.Path]:
+    paths = [out / f"{stem}.{fmt}" for fmt in FORMATS]
+    clash = [p for p in paths if p.exists()]
+    if clash and not overwrite:
+        raise FileExistsError(f"{clash[0]} exists; pass --overwrite to replace it or choose another --out")
+    out.mkdir(parents=True, exist_ok=True)
+    for p in paths:
+        fig.savefig(p, dpi=130, bbox_inches="tight")
+    return paths
+
+
+def plot_all(groups: dict[experiments.Method, list[analysis.RunData]], out: pathlib.Path, *, window: int = 25,
+             p: float = 0.05, overwrite: bool = False, title: str = "") -> list[pathlib.Path]:
+    """Write ``performance.{png,pdf}`` and ``categories.{png,pdf}`` into ``out``."""
+    plt = _pyplot()
+    colors = _colors(groups)
+    first = next(iter(groups.values()))[0]
+    written = []
+    perf_sets = [c for c in first.columns if c.startswith("test_") and c != "test_success"]
+    cols = [("test_success", f"test performance ({first.cfg.test_sets[0]})", 1.0, "success")]
+    cols += [(c, f"test performance ({c[5:]})", 1.0, "success") for c in perf_sets[1:]]
+    if analysis.TV_COLUMN in first.columns:
+        cols.append((analysis.TV_COLUMN, "sampled goals showing the active TV", 100.0, "% of goals"))
+    fig, axes = plt.subplots(1, len(cols), figsize=(4.2 * len(cols), 3.4), squeeze=False)
+    for ax, (c, t, s, yl) in zip(axes[0], cols, strict=True):
+        panel(ax, groups, c, t, window, p, colors, s, yl)
+    _legend(fig, axes[0, 0])
+    fig.suptitle(title or f"mean ± s.e. over seeds, {window}-epoch smoothing; dots: Welch p < {p} vs reference",
+                 fontsize=9)
+    fig.tight_layout()
+    written += save(fig, out, "performance", overwrite)
+    plt.close(fig)
+
+    cats = categories_of(groups)
+    ncol = min(4, len(cats))
+    nrow = -(-len(cats) // ncol)
+    fig, axes = plt.subplots(nrow, ncol, figsize=(3.6 * ncol, 3.0 * nrow), squeeze=False)
+    for k, c in enumerate(cats):
+        panel(axes[k // ncol, k % ncol], groups, f"goal_frac_{c}", f"goals: {c}", window, p, colors, 100.0,
+              "% of goals" if k % ncol == 0 else "")
+    for k in range(len(cats), nrow * ncol):
+        axes[k // ncol, k % ncol].axis("off")
+    _legend(fig, axes[0, 0])
+    fig.suptitle(f"percentage of sampled goals per category; mean ± s.e., {window}-epoch smoothing; "
+                 f"dots: Welch p < {p} vs reference", fontsize=9)
+    fig.tight_layout()
+    written += save(fig, out, "categories", overwrite)
+    plt.close(fig)
+    return written

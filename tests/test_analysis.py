@@ -1,0 +1,175 @@
+"""Analysis, plots and tables on synthetic run folders with known numbers."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import pathlib
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from grimgep import analysis, config, experiments, runs
+from grimgep.experiments import Method
+
+CATS = ("start", "object", "tv_off", "tv_on")
+EPOCHS = 30
+
+
+def write_run(path: pathlib.Path, method: Method, seed: int, perf: np.ndarray, tv: np.ndarray,
+              eval_every: int = 5) -> None:
+    """A run folder: config.json of ``method``/``seed``, metrics.csv with the given columns."""
+    path.mkdir(parents=True)
+    cfg = dataclasses.replace(method.apply(config.tiny()), seed=seed, epochs=len(tv), eval_every=eval_every)
+    config.save(cfg, path / runs.CONFIG)
+    w = runs.MetricsWriter(path / runs.METRICS)
+    for e in range(1, len(tv) + 1):
+        row = {"epoch": e, "env_steps": 100 * e, "wall_time": float(e),
+               "test_success": float(perf[e - 1]) if e % eval_every == 0 else math.nan}
+        row["test_object"] = row["test_success"]
+        rest = (1.0 - tv[e - 1]) / 3
+        row.update({f"goal_frac_{c}": (tv[e - 1] if c == "tv_on" else rest) for c in CATS})
+        w.write(row)
+
+
+@pytest.fixture(scope="module")
+def sweep_dir(tmp_path_factory) -> tuple[pathlib.Path, dict]:
+    """Skew-Fit and GRIM-Skew-Fit, 3 seeds each, with seeded random curves."""
+    root = tmp_path_factory.mktemp("sweep")
+    rng = np.random.default_rng(0)
+    truth = {}
+    for m, tv_level, perf_level in ((Method("skewfit", -0.25), 0.5, 0.2), (Method("grim-skewfit", -0.25), 0.1, 0.5)):
+        for seed in range(3):
+            tv = np.clip(tv_level + 0.05 * rng.standard_normal(EPOCHS), 0, 1)
+            perf = np.clip(perf_level + 0.1 * rng.standard_normal(EPOCHS), 0, 1)
+            write_run(root / m.key / f"seed{seed}", m, seed, perf, tv)
+            truth[(m, seed)] = (perf, tv)
+    return root, truth
+
+
+def test_smooth_matches_naive_loop() -> None:
+    rng = np.random.default_rng(1)
+    v = rng.standard_normal((3, 40))
+    v[rng.random(v.shape) < 0.3] = np.nan
+    v[0, :5] = np.nan
+    epochs = np.arange(1, 41) * 2  # every other epoch logged
+    for window in (1, 3, 7, 25):
+        got = analysis.smooth(v, epochs, window)
+        ref = np.full_like(v, np.nan)
+        for s in range(3):
+            for j in range(40):
+                inside = [v[s, i] for i in range(40) if epochs[j] - window < epochs[i] <= epochs[j]
+                          and not np.isnan(v[s, i])]
+                if inside:
+                    ref[s, j] = np.mean(inside)
+        np.testing.assert_allclose(got, ref, equal_nan=True)
+    np.testing.assert_allclose(analysis.smooth(v, np.arange(40), 1), v, rtol=1e-12, atol=1e-12)
+
+
+def test_smooth_by_hand() -> None:
+    got = analysis.smooth(np.array([[1.0, 2.0, np.nan, 4.0]]), np.array([1, 2, 3, 4]), 2)
+    np.testing.assert_allclose(got, [[1.0, 1.5, 2.0, 4.0]])
+
+
+def test_mean_sem_and_welch_match_numpy_scipy() -> None:
+    rng = np.random.default_rng(2)
+    a, b = rng.standard_normal((4, 6)), rng.standard_normal((5, 6)) + 1.0
+    mean, sem = analysis.mean_sem(a)
+    np.testing.assert_allclose(mean, a.mean(0))
+    np.testing.assert_allclose(sem, a.std(0, ddof=1) / 2.0)
+    np.testing.assert_allclose(analysis.welch_p(a, b), stats.ttest_ind(a, b, equal_var=False).pvalue)
+    assert np.isnan(analysis.welch_p(a[:1], b)).all()  # one seed: no test
+
+
+def test_method_labels_keys_and_references() -> None:
+    m = Method("grim-skewfit", -0.25)
+    assert m.label == "GRIM-Skew-Fit (α=-0.25)" and m.key == "grim-skewfit-a0.25"
+    assert m.reference == Method("skewfit", -0.25)
+    uni = Method("grim-countbased", -1.0, "uni")
+    assert uni.label == "GRIM-UNI-CountBased (α=-1)" and uni.key == "grim-uni-countbased-a1"
+    assert uni.reference == Method("grim-countbased", -1.0, "lp")
+    assert Method("onlinerig").label == "OnlineRIG" and Method("onlinerig").reference is None
+
+
+@pytest.mark.parametrize("name", sorted(experiments.EXPERIMENTS))
+def test_every_experiment_builds_valid_configs(name: str) -> None:
+    exp = experiments.get(name)
+    grid = exp.runs()
+    assert len(grid) == len(exp.methods) * exp.seeds
+    keys = {(m.key, s) for m, s, _ in grid}
+    assert len(keys) == len(grid)  # no two runs share a folder
+    for m, seed, cfg in grid:
+        assert experiments.method_of(cfg) == m and cfg.seed == seed
+        if m.cluster_sampling == "uni" or not name.startswith("ablation"):
+            assert m.reference is None or m.reference in exp.methods  # every comparison has its reference
+    assert experiments.get("paper-3d").seeds == 15 and experiments.get("paper-2d").seeds == 10
+
+
+def test_unknown_experiment_names_the_choices() -> None:
+    with pytest.raises(ValueError, match="quick-2d"):
+        experiments.get("nope")
+
+
+def test_table_numbers_match_scipy(sweep_dir) -> None:
+    root, truth = sweep_dir
+    groups = analysis.group_by_method(analysis.find_runs([root]))
+    epoch = analysis.table_epoch(groups)
+    assert epoch == EPOCHS
+    rows = {r.method: r for r in analysis.table_rows(groups, 20)}
+    sf, grim = Method("skewfit", -0.25), Method("grim-skewfit", -0.25)
+    perf = {m: np.array([truth[(m, s)][0][19] for s in range(3)]) for m in (sf, grim)}
+    tv = {m: np.array([truth[(m, s)][1][:20].mean() for s in range(3)]) for m in (sf, grim)}
+    np.testing.assert_allclose(rows[grim].perf, perf[grim])
+    np.testing.assert_allclose(rows[grim].tv, tv[grim])
+    assert rows[grim].reference == sf and rows[sf].reference is None
+    assert rows[grim].p_perf == pytest.approx(stats.ttest_ind(perf[grim], perf[sf], equal_var=False).pvalue)
+    assert rows[grim].p_tv == pytest.approx(stats.ttest_ind(tv[grim], tv[sf], equal_var=False).pvalue)
+    md = analysis.to_markdown(list(rows.values()), 20)
+    line = next(x for x in md.splitlines() if x.startswith("| GRIM-Skew-Fit"))
+    assert f"{tv[grim].mean():.3f} ± {tv[grim].std(ddof=1):.3f}" in line
+    assert f"{perf[grim].mean():.3f} ± {perf[grim].std(ddof=1):.3f}" in line
+    tex = analysis.to_latex(list(rows.values()), 20)
+    assert r"GRIM-Skew-Fit ($\alpha$=-0.25)" in tex and r"\pm" in tex
+    with pytest.raises(ValueError, match="no test performance at epoch 7"):
+        analysis.table_rows(groups, 7)
+
+
+def test_plot_and_table_through_the_cli(sweep_dir, tmp_path) -> None:
+    root, _ = sweep_dir
+    cli = [sys.executable, "-m", "grimgep.cli"]
+    out = tmp_path / "fig"
+    r = subprocess.run([*cli, "plot", str(root), "--out", str(out)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    for stem in ("performance", "categories"):
+        for fmt in ("png", "pdf"):
+            assert (out / f"{stem}.{fmt}").stat().st_size > 1000
+    again = subprocess.run([*cli, "plot", str(root), "--out", str(out)], capture_output=True, text=True)
+    assert again.returncode != 0 and "--overwrite" in again.stderr  # figures are not replaced silently
+    r = subprocess.run([*cli, "table", str(root), "--epoch", "20", "--out", str(tmp_path / "tab")],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert "GRIM-Skew-Fit (α=-0.25)" in (tmp_path / "tab" / "table.md").read_text()
+    assert r"\begin{tabular}" in (tmp_path / "tab" / "table.tex").read_text()
+    bad = subprocess.run([*cli, "table", str(tmp_path / "missing")], capture_output=True, text=True)
+    assert bad.returncode != 0 and "does not exist" in bad.stderr
+
+
+def test_significance_dots_mark_separated_epochs(sweep_dir) -> None:
+    """The dots of the TV panel: GRIM vs Skew-Fit differ (0.1 vs 0.5) at every smoothed epoch."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from grimgep import plots
+
+    root, _ = sweep_dir
+    groups = analysis.group_by_method(analysis.find_runs([root]))
+    fig, ax = plt.subplots()
+    plots.panel(ax, groups, analysis.TV_COLUMN, "tv", 5, 0.05, plots._colors(groups), 100.0)
+    dots = [c for c in ax.collections if c.get_offsets().shape[0] and c.__class__.__name__ == "PathCollection"]
+    assert len(dots) == 1 and dots[0].get_offsets().shape[0] == EPOCHS
+    plt.close(fig)
