@@ -149,6 +149,9 @@ def _pairs(*methods: Method) -> tuple[Method, ...]:
     return tuple(out)
 
 
+#: paper-2d's methods (and quick-2d's): each underlying IMGEP with and without GRIMGEP.
+PAPER_2D_METHODS = _pairs(Method("skewfit", -1.0), Method("countbased", -1.0), Method("onlinerig"))
+
 EXPERIMENTS: dict[str, Experiment] = {
     e.name: e
     for e in (
@@ -170,7 +173,7 @@ EXPERIMENTS: dict[str, Experiment] = {
             "paper-2d",
             "Skew-Fit, CountBased and OnlineRIG, with and without GRIMGEP, on PlaygroundRGB",
             playground_paper,
-            _pairs(Method("skewfit", -1.0), Method("countbased", -1.0), Method("onlinerig")),
+            PAPER_2D_METHODS,
             seeds=10,
         ),
         Experiment(
@@ -185,7 +188,7 @@ EXPERIMENTS: dict[str, Experiment] = {
             "quick-2d",
             "paper-2d reduced for a 2-core CPU: the `quick` config, 40 epochs, 2 seeds",
             playground_quick_2d,
-            _pairs(Method("skewfit", -1.0), Method("countbased", -1.0), Method("onlinerig")),
+            PAPER_2D_METHODS,
             seeds=2,
         ),
         Experiment(
