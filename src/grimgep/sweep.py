@@ -242,20 +242,22 @@ def run_sweep(
         def submit(spec: RunSpec):
             return remote.options(num_cpus=_cpus_per_run(spec)).remote(config_mod.to_dict(spec.cfg), str(spec.path))
 
-        pending = {submit(s): s for s in todo}
-        while pending:
-            ready, _ = ray.wait(list(pending), num_returns=1, timeout=2.0)
-            for ref in ready:
-                spec = pending.pop(ref)
-                try:
-                    res = ray.get(ref)
-                except Exception as e:  # the task raised, or its worker died
-                    res = {"error": f"{type(e).__name__}: {e}"}
-                if finished(spec, res):
-                    pending[submit(spec)] = spec
-            refresh()
-        if not address:
-            ray.shutdown()
+        try:
+            pending = {submit(s): s for s in todo}
+            while pending:
+                ready, _ = ray.wait(list(pending), num_returns=1, timeout=2.0)
+                for ref in ready:
+                    spec = pending.pop(ref)
+                    try:
+                        res = ray.get(ref)
+                    except Exception as e:  # the task raised, or its worker died
+                        res = {"error": f"{type(e).__name__}: {e}"}
+                    if finished(spec, res):
+                        pending[submit(spec)] = spec
+                refresh()
+        finally:  # also on Ctrl-C: the local Ray instance goes down with the driver
+            if not address:
+                ray.shutdown()
     refresh()
     bar.close()
     return SweepResult(done, failed, skipped, time.perf_counter() - start)
