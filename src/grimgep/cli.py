@@ -109,9 +109,12 @@ def sweep_main(argv: list[str]) -> None:
 
 
 def _check_out(paths: list[pathlib.Path], overwrite: bool) -> None:
-    clash = [p for p in paths if p.exists()]
-    if clash and not overwrite:
-        raise SystemExit(f"{clash[0]} exists; pass --overwrite to replace it, or choose another --out")
+    from grimgep.runs import refuse_existing
+
+    try:
+        refuse_existing(paths, overwrite)
+    except FileExistsError as e:
+        raise SystemExit(str(e)) from None
 
 
 @dataclasses.dataclass

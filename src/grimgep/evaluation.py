@@ -1,7 +1,6 @@
 """Evaluate a checkpoint on the env's fixed test goals; save final frames next to the goals.
 
-The rollouts are the ones training's own evaluation runs (deterministic policy, the same
-env seeds), so the success rate at a checkpoint matches the ``test_*`` metric logged at
+The rollouts are training's own evaluation (:meth:`grimgep.train.Trainer.evaluate_set`), so the success rate at a checkpoint matches the ``test_*`` metric logged at
 that epoch.
 """
 
@@ -41,24 +40,12 @@ def evaluate_checkpoint(run_dir: pathlib.Path, test_sets: tuple[str, ...] = (), 
     trainer = Trainer(cfg, run_dir)
     try:
         trainer.load_state_dict(runs.load_checkpoint(run_dir, "cpu"))
-        n = trainer.eval_envs.num_envs
         out = []
-        for name in test_sets or cfg.test_sets:
+        for name in tqdm(test_sets or cfg.test_sets, desc="eval", unit="set", disable=not progress):
             goals = trainer.test_goals.get(name)
             if goals is None:
                 goals = trainer.tool_env.test_states(name)  # raises, naming the env's test sets
-            scores, finals, goal_imgs = [], [], []
-            for i in tqdm(range(0, len(goals), n), desc=f"eval {name}", unit="batch", disable=not progress):
-                chunk = goals[i : i + n]
-                padded = chunk + [chunk[-1]] * (n - len(chunk))
-                images = trainer.test_goal_images(name, i, padded)
-                ep = trainer.rollout(trainer.goal_policy(images, deterministic=True),
-                                     seeds=np.arange(n) + 10_000, envs=trainer.eval_envs)
-                scores.append(trainer.tool_env.evaluate(chunk, ep["final_states"][: len(chunk)]))
-                finals.append(ep["obs"][: len(chunk), -1])
-                goal_imgs.append(images[: len(chunk)])
-            out.append(TestSetResult(name, np.concatenate(scores).astype(float), np.concatenate(goal_imgs),
-                                     np.concatenate(finals)))
+            out.append(TestSetResult(name, *trainer.evaluate_set(name, goals)))
         return trainer.epoch, out
     finally:
         trainer.envs.close()

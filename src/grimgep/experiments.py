@@ -16,7 +16,7 @@ from grimgep import config as config_mod
 from grimgep.clustering import ClusteringConfig
 from grimgep.config import TrainConfig
 from grimgep.grim import GrimConfig
-from grimgep.samplers import GRIM_PREFIX
+from grimgep.samplers import GRIM_PREFIX, split_grim
 
 #: Display names of the underlying samplers.
 SAMPLER_NAMES = {"onlinerig": "OnlineRIG", "skewfit": "Skew-Fit", "countbased": "CountBased"}
@@ -35,11 +35,11 @@ class Method:
 
     @property
     def grim(self) -> bool:
-        return self.sampler.startswith(GRIM_PREFIX)
+        return split_grim(self.sampler)[0]
 
     @property
     def underlying(self) -> str:
-        return self.sampler[len(GRIM_PREFIX):] if self.grim else self.sampler
+        return split_grim(self.sampler)[1]
 
     @property
     def label(self) -> str:

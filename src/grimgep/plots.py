@@ -16,7 +16,7 @@ import pathlib
 
 import numpy as np
 
-from grimgep import analysis, experiments
+from grimgep import analysis, experiments, runs
 
 FORMATS = ("png", "pdf")
 
@@ -88,9 +88,7 @@ def _legend(fig, ax) -> None:
 
 def save(fig, out: pathlib.Path, stem: str, overwrite: bool) -> list[pathlib.Path]:
     paths = [out / f"{stem}.{fmt}" for fmt in FORMATS]
-    clash = [p for p in paths if p.exists()]
-    if clash and not overwrite:
-        raise FileExistsError(f"{clash[0]} exists; pass --overwrite to replace it or choose another --out")
+    runs.refuse_existing(paths, overwrite)
     out.mkdir(parents=True, exist_ok=True)
     for p in paths:
         fig.savefig(p, dpi=130, bbox_inches="tight")

@@ -47,6 +47,13 @@ def prepare_run_dir(path: pathlib.Path, *, resume: bool, overwrite: bool) -> boo
     return False
 
 
+def refuse_existing(paths: list[pathlib.Path], overwrite: bool) -> None:
+    """Raise ``FileExistsError`` for the first of ``paths`` that exists, unless ``overwrite``."""
+    clash = [p for p in paths if p.exists()]
+    if clash and not overwrite:
+        raise FileExistsError(f"{clash[0]} exists; pass --overwrite to replace it, or choose another --out")
+
+
 class MetricsWriter:
     """Appends one CSV row per epoch; columns fixed by the first row written."""
 

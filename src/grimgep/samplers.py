@@ -40,6 +40,13 @@ import torch
 GRIM_PREFIX = "grim-"
 
 
+def split_grim(name: str) -> tuple[bool, str]:
+    """``(wrapped in GRIMGEP?, underlying sampler name)``: ``grim-skewfit`` -> ``(True, "skewfit")``."""
+    if name.startswith(GRIM_PREFIX):
+        return True, name[len(GRIM_PREFIX):]
+    return False, name
+
+
 @dataclasses.dataclass
 class SamplerConfig:
     """Which goal sampler, and its parameters."""
@@ -63,12 +70,12 @@ class SamplerConfig:
     @property
     def grim(self) -> bool:
         """True when the name asks for GRIMGEP around the underlying sampler (`grim-<name>`)."""
-        return self.name.startswith(GRIM_PREFIX)
+        return split_grim(self.name)[0]
 
     @property
     def underlying(self) -> str:
         """The underlying sampler's name (`grim-skewfit` -> `skewfit`)."""
-        return self.name[len(GRIM_PREFIX):] if self.grim else self.name
+        return split_grim(self.name)[1]
 
     def validate(self) -> None:
         if self.underlying not in SAMPLERS:

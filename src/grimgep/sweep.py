@@ -117,8 +117,12 @@ class _Manifest:
                 )
             self.data["runs"] = old.get("runs", {})
 
-    def set(self, name: str, **fields: Any) -> None:
+    def set(self, name: str, write: bool = True, **fields: Any) -> None:
         self.data["runs"].setdefault(name, {}).update(fields)
+        if write:
+            self.write()
+
+    def write(self) -> None:
         tmp = self.path.with_suffix(".tmp")
         tmp.write_text(json.dumps(self.data, indent=1) + "\n")
         os.replace(tmp, self.path)
@@ -166,11 +170,14 @@ def run_sweep(
         check_config(spec)
     out.mkdir(parents=True, exist_ok=True)
     manifest = _Manifest(out, exp, seeds or exp.seeds, epochs)
-    skipped = [s.name for s in specs if run_state(s) == "done"]
-    todo = [s for s in specs if run_state(s) != "done"]
+    finished_before = {s.name for s in specs if run_state(s) == "done"}
+    skipped = [s.name for s in specs if s.name in finished_before]
+    todo = [s for s in specs if s.name not in finished_before]
     for s in specs:
-        manifest.set(s.name, method=s.method.label, seed=s.seed, dir=str(s.path.relative_to(out)),
-                     status="done" if s.name in skipped else manifest.data["runs"].get(s.name, {}).get("status", "pending"))
+        status = "done" if s.name in finished_before else manifest.data["runs"].get(s.name, {}).get("status", "pending")
+        manifest.set(s.name, write=False, method=s.method.label, seed=s.seed, dir=str(s.path.relative_to(out)),
+                     status=status)
+    manifest.write()
     if jobs <= 0:
         jobs = max(1, (os.cpu_count() or 1) // max([_cpus_per_run(s) for s in specs] or [1]))
     start = time.perf_counter()

@@ -212,17 +212,27 @@ class Trainer:
 
     def evaluate(self) -> dict[str, float]:
         """Mean success of the deterministic policy on each test set (fixed env seeds)."""
-        out = {}
+        return {name: float(self.evaluate_set(name, goals)[0].mean()) for name, goals in self.test_goals.items()}
+
+    def evaluate_set(self, name: str, goals: list) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The deterministic policy on one test set, ``len(eval_envs)`` goals at a time.
+
+        Returns per-goal scores (G,), goal images (G, H, W, 3) and final frames (G, H, W, 3).
+        Evaluation steps are not training experience: ``env_steps`` is left unchanged.
+        """
         n = self.eval_envs.num_envs
-        for name, goals in self.test_goals.items():
-            scores = []
-            for i in range(0, len(goals), n):
-                chunk = goals[i : i + n]
-                padded = chunk + [chunk[-1]] * (n - len(chunk))
-                ep = self.rollout_eval(self.test_goal_images(name, i, padded))
-                scores.append(self.tool_env.evaluate(chunk, ep[: len(chunk)]))
-            out[name] = float(np.concatenate(scores).mean())
-        return out
+        steps = self.env_steps
+        scores, goal_imgs, finals = [], [], []
+        for i in range(0, len(goals), n):
+            chunk = goals[i : i + n]
+            images = self.test_goal_images(name, i, chunk + [chunk[-1]] * (n - len(chunk)))  # padded to n
+            ep = self.rollout(self.goal_policy(images, deterministic=True), seeds=np.arange(n) + 10_000,
+                              envs=self.eval_envs)
+            scores.append(self.tool_env.evaluate(chunk, ep["final_states"][: len(chunk)]))
+            goal_imgs.append(images[: len(chunk)])
+            finals.append(ep["obs"][: len(chunk), -1])
+        self.env_steps = steps
+        return np.concatenate(scores).astype(float), np.concatenate(goal_imgs), np.concatenate(finals)
 
     def test_goal_images(self, name: str, start: int, goals: list) -> np.ndarray:
         """Images of a chunk of a test set's goals, rendered once per run."""
@@ -230,13 +240,6 @@ class Trainer:
         if key not in self._goal_images:
             self._goal_images[key] = np.stack([self.tool_env.render_state(g) for g in goals])
         return self._goal_images[key]
-
-    def rollout_eval(self, goal_images: np.ndarray) -> list:
-        steps = self.env_steps  # evaluation steps are not training experience
-        ep = self.rollout(self.goal_policy(goal_images, deterministic=True),
-                          seeds=np.arange(self.eval_envs.num_envs) + 10_000, envs=self.eval_envs)
-        self.env_steps = steps
-        return ep["final_states"]
 
     # -- checkpoints -------------------------------------------------------------------------
     def state_dict(self, wall: float) -> dict:
