@@ -64,8 +64,8 @@ def main() -> None:
     args = ap.parse_args()
     cases = {
         "MiniWorld-ThreeRooms-v0": ("MiniWorld-ThreeRooms-v0", {}),
-        "grimgep/Explore3D-v0": ("grimgep/Explore3D-v0", {}),
-        "grimgep/Explore3D-v0, info_visibility=True": ("grimgep/Explore3D-v0", {"info_visibility": True}),
+        "grimgep/Explore3D-v1": ("grimgep/Explore3D-v1", {}),
+        "grimgep/Explore3D-v0, info_visibility=True": ("grimgep/Explore3D-v1", {"info_visibility": True}),
     }
     best = {k: (0.0, float("inf")) for k in cases}
     for r in range(args.rounds):

@@ -45,7 +45,7 @@ def main() -> None:
     for _ in range(args.repeats):
         rng = np.random.default_rng(0)
         rows["floor: np.zeros copy"].append(bench_floor(args.steps, rng, args.size))
-        env = gym.make("grimgep/PlaygroundRGB-v0", height=args.size, width=args.size)
+        env = gym.make("grimgep/PlaygroundRGB-v1", height=args.size, width=args.size)
         rows["PlaygroundRGB unwrapped"].append(bench_env(env.unwrapped, args.steps, rng))
         rows["PlaygroundRGB gym.make (wrappers)"].append(bench_env(env, args.steps, rng))
     floor = max(rows["floor: np.zeros copy"])

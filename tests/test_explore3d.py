@@ -12,9 +12,12 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import grimgep  # noqa: F401
-from grimgep.envs.explore3d import CATEGORIES, Explore3DEnv, f1_batch, f1_score
+from grimgep.envs.explore3d import CATEGORIES, LABELS, Explore3DEnv, f1_batch, f1_score, labels_of_counts
 
 TV_FRONT = {"pos": np.array([1.8, 0.0, 1.6]), "dir": math.pi, "tv_on": False}  # 1.8 m from the TV, facing it
+START = {"pos": np.array([3.0, 0.0, 4.2]), "dir": math.pi / 2, "tv_on": False}  # facing the clock, 4 m from the TV
+PRESS = np.zeros(7, np.float32)
+PRESS[6] = 1.0
 
 
 @pytest.fixture(scope="module")
@@ -32,6 +35,15 @@ def test_check_env_and_registration(env):
     assert obs.shape == (48, 48, 3) and obs.dtype == np.uint8
     assert env.action_space.shape == (7,)
     assert info["room"] == "tv_room" and not info["tv_on"]
+    assert env.tv_toggle == "anywhere" and env.min_pixels == 1  # the defaults: the paper's reading
+    assert env.label_names == LABELS and len(LABELS) == 15 and "tv" not in LABELS
+
+
+@pytest.mark.parametrize("kwargs", [{"tv_toggle": "near"}, {"tv_toggle": None}, {"min_pixels": 0},
+                                    {"min_pixels": 1.5}, {"min_pixels": True}])
+def test_bad_options_are_rejected(kwargs):
+    with pytest.raises(ValueError, match=next(iter(kwargs))):  # raised before any MiniWorld/GL state is made
+        Explore3DEnv(**kwargs)
 
 
 def rollout(env, seed, actions):
@@ -45,7 +57,7 @@ def rollout(env, seed, actions):
 def test_seeded_determinism_with_tv(env):
     rng = np.random.default_rng(0)
     actions = rng.uniform(-1, 1, (40, 7)).astype(np.float32)
-    actions[:, 4:6] = 0  # keep facing the TV so it gets toggled
+    actions[:, 4:6] = 0  # no turning (the TV toggles anywhere by default)
     a = rollout(env, 5, actions)
     env.reset(seed=5)
     env.set_state(TV_FRONT)
@@ -76,16 +88,42 @@ def test_tv_black_when_off_and_changing_when_on(env):
     assert not info["tv_on"] and np.array_equal(off_again, off)  # black again
 
 
-def test_toggle_only_near_and_facing_the_tv(env):
-    press = np.zeros(7, np.float32)
-    press[6] = 1.0
-    for state in ({"pos": np.array([3.0, 0.0, 4.2]), "dir": math.pi / 2, "tv_on": False},  # start: facing the clock
-                  {"pos": np.array([9.0, 0.0, 3.0]), "dir": math.pi, "tv_on": False},  # gallery, 9 m away
-                  {**TV_FRONT, "dir": 0.0}):  # next to the TV, back turned
+FAR_STATES = (START,  # start: facing the clock
+              {"pos": np.array([9.0, 0.0, 3.0]), "dir": math.pi, "tv_on": False},  # gallery, 9 m away
+              {**TV_FRONT, "dir": 0.0})  # next to the TV, back turned
+
+
+def test_toggle_anywhere_by_default(env):
+    env.reset(seed=0)  # the start pose, toggle released
+    *_, info = env.step(PRESS)
+    assert info["tv_on"] and env._tv_image is not None
+    *_, info = env.step(PRESS)  # held: not a new press
+    assert info["tv_on"]
+    env.step(-PRESS)
+    *_, info = env.step(PRESS)
+    assert not info["tv_on"] and env._tv_image is None
+    for state in FAR_STATES:
         env.reset(seed=0)
         env.set_state(state)
-        *_, info = env.step(press)
-        assert not info["tv_on"], state
+        env.step(-PRESS)
+        *_, info = env.step(PRESS)
+        assert info["tv_on"], state
+
+
+def test_toggle_reach_only_near_and_facing_the_tv(env):
+    env.tv_toggle = "reach"
+    try:
+        for state in FAR_STATES:
+            env.reset(seed=0)
+            env.set_state(state)
+            *_, info = env.step(PRESS)
+            assert not info["tv_on"], state
+        env.reset(seed=0)
+        env.set_state(TV_FRONT)
+        *_, info = env.step(PRESS)
+        assert info["tv_on"]
+    finally:
+        env.tv_toggle = "anywhere"
 
 
 def test_movement_is_collision_checked(env):
@@ -112,6 +150,33 @@ def test_test_set_f1(env):
     # batched and single versions agree
     finals = goals[1:] + goals[:1]
     np.testing.assert_allclose(env.evaluate(goals, finals), [env.evaluate_pair(g, f) for g, f in zip(goals, finals)])
+
+
+def test_f1_counts_objects_seen_with_one_to_three_pixels(env):
+    env.reset(seed=0)
+    # from the start point: turned left by 35 / 32.5 degrees; the bench leaves the view
+    goal_a = {"pos": START["pos"], "dir": math.radians(55.0), "tv_on": False}
+    final_a = {"pos": START["pos"], "dir": math.radians(57.5), "tv_on": False}
+    # in the TV room's south-west: the couch in full / at the view's edge
+    goal_b = {"pos": np.array([1.5, 0.0, 4.5]), "dir": -math.pi, "tv_on": False}
+    final_b = {"pos": np.array([1.5, 0.0, 4.5]), "dir": math.radians(-150.0), "tv_on": False}
+    ca = counts_at(env, final_a["pos"], final_a["dir"])
+    cb = counts_at(env, final_b["pos"], final_b["dir"])
+    assert 1 <= ca["bench"] <= 3 and 1 <= cb["couch"] <= 3, (ca, cb)
+    assert {n for n, c in ca.items() if c >= 4} == {"clock", "barrel", "impression"}
+    assert {n for n, c in cb.items() if c} == {"couch"}
+    ga, gb = counts_at(env, goal_a["pos"], goal_a["dir"]), counts_at(env, goal_b["pos"], goal_b["dir"])
+    assert {n for n, c in ga.items() if c} == {n for n, c in ga.items() if c >= 4} == {
+        "clock", "barrel", "impression", "bench"}
+    assert {n for n, c in gb.items() if c >= 4} == {"couch"} and gb["couch"] > 100
+    goals, finals = [goal_a, goal_b], [final_a, final_b]
+    np.testing.assert_allclose(env.evaluate(goals, finals), [1.0, 1.0])  # min_pixels=1: bench and couch count
+    env.min_pixels = 4
+    try:
+        # goal a: 4 objects, final a: 3 of them -> 2 * 3 / (4 + 3); final b: nothing visible -> 0
+        np.testing.assert_allclose(env.evaluate(goals, finals), [6 / 7, 0.0])
+    finally:
+        env.min_pixels = 1
 
 
 def test_f1_hand_computed_and_batched():
@@ -174,10 +239,62 @@ def test_lazy_categories(env):
     v = np.array([[3.0, 4.2, math.pi / 2, 0.0], [1.8, 1.6, math.pi, 0.0], [1.8, 1.6, math.pi, 1.0]], np.float32)
     cats = [CATEGORIES[i] for i in env.categories_of_vectors(v)]
     assert cats == ["clock", "tv_off", "tv_on"]
+    labels = env.labels_of_vectors(v)
+    assert labels.shape == (3, len(LABELS)) and labels.dtype == bool
+    assert [{LABELS[j] for j in np.flatnonzero(row)} for row in labels] == [
+        {"clock", "barrel"}, {"tv_off"}, {"tv_on"}]
+
+
+def label_set(labels):
+    return {LABELS[j] for j in np.flatnonzero(labels)}
+
+
+def test_labels_of_counts_hand_made():
+    counts = {n: 0 for n in ("tv", "clock", "couch", "barrel")}
+    one_px_tv = {**counts, "tv": 1, "clock": 300}
+    assert label_set(labels_of_counts(one_px_tv, True, 1)) == {"clock", "tv_on"}
+    assert label_set(labels_of_counts(one_px_tv, False, 1)) == {"clock", "tv_off"}
+    assert label_set(labels_of_counts(one_px_tv, True, 4)) == {"clock"}  # v0's threshold misses it
+    # the exclusive category keeps the object covering most pixels
+    env_like = type("E", (), {"min_pixels": 1, "tv_on": True})()
+    assert Explore3DEnv.category_of_counts(env_like, one_px_tv) == "clock"
+    at_threshold = {**counts, "couch": 4, "barrel": 3}
+    assert label_set(labels_of_counts(at_threshold, True, 4)) == {"couch"}
+    assert label_set(labels_of_counts(at_threshold, True, 1)) == {"couch", "barrel"}
+    assert not labels_of_counts(counts, True, 1).any()
+    assert labels_of_counts({}, False, 1).shape == (len(LABELS),)  # missing objects count 0 pixels
+
+
+# The TV at the left edge of the view from the TV room's east side: a 10-pixel sliver beside the clock.
+SMALL_TV = (4.5, 3.5, math.radians(120.0))
+
+
+def test_small_active_tv_is_labelled_but_not_the_category(env):
+    env.reset(seed=0)
+    x, z, d = SMALL_TV
+    c = counts_at(env, (x, 0.0, z), d)
+    assert 1 <= c["tv"] <= 30 and c["clock"] > 10 * c["tv"], c
+    keep = env.get_state()
+    v = np.array([[x, z, d, 1.0], [x, z, d, 0.0]], np.float32)
+    labels = env.labels_of_vectors(v)
+    assert label_set(labels[0]) == {"clock", "tv_on"} and label_set(labels[1]) == {"clock", "tv_off"}
+    assert [CATEGORIES[i] for i in env.categories_of_vectors(v)] == ["clock", "clock"]
+    now = env.get_state()  # the pose and TV are restored
+    assert np.array_equal(now["pos"], keep["pos"]) and now["dir"] == keep["dir"] and now["tv_on"] == keep["tv_on"]
+    # info carries the same labels when asked for visibility
+    env.info_visibility = True
+    try:
+        env.set_state({"pos": np.array([x, 0.0, z]), "dir": d, "tv_on": False})
+        env.step(-PRESS)
+        *_, info = env.step(PRESS)  # turns the TV on from here (toggle anywhere)
+        assert info["tv_on"] and info["category"] == "clock"
+        assert label_set(info["labels"]) == {"clock", "tv_on"} and info["visible"] == {"clock", "tv"}
+    finally:
+        env.info_visibility = False
 
 
 def test_tiny_grim_countbased_pretrained_run_on_explore3d(tmp_path):
-    cmd = [sys.executable, "-m", "grimgep.cli", "train", "tiny", "--env-id", "grimgep/Explore3D-v0",
+    cmd = [sys.executable, "-m", "grimgep.cli", "train", "tiny", "--env-id", "grimgep/Explore3D-v1",
            "--test-sets", "objects", "--sampler.name", "grim-countbased", "--grim.clustering.embedder", "pretrained",
            "--grim.clustering.n-clusters", "3", "--grim.clustering.pca-dim", "5", "--eval-parallel", "4",
            "--run-dir", str(tmp_path / "run")]

@@ -27,7 +27,8 @@ def test_tiny_end_to_end_each_grim_config(tmp_path, name):
     last = log[-1]
     K = last["n_clusters"]
     assert len(last["alp"]) == len(last["sizes"]) == len(last["probs"]) == len(last["composition"]) == K
-    assert sum(last["sizes"]) == (cfg.warmup_steps // 50 + 2 * cfg.goals_per_epoch) * 51
+    # every stored state but the reset frames (step 0 of each episode) is in a cluster
+    assert sum(last["sizes"]) == (cfg.warmup_steps // 50 + 2 * cfg.goals_per_epoch) * 50
     assert sum(last["probs"]) == pytest.approx(1.0)
     assert len(last["exploration_clusters"]) == cfg.goals_per_epoch
     for comp, size in zip(last["composition"], last["sizes"]):
@@ -170,3 +171,25 @@ def test_tiny_grim_run_with_pretrained_embedder(tmp_path):
     train(cfg, tmp_path / "run", progress=False)
     log = runs.read_jsonl(tmp_path / "run" / runs.CLUSTERS)
     assert log[-1]["n_clusters"] == 3 and "embedder_pca_explained" in log[-1]
+
+
+@pytest.mark.parametrize("name", ["onlinerig", "grim-countbased"])
+def test_reset_frames_are_never_goals_nor_vae_data(tmp_path, name):
+    """rlkit draws goals and VAE batches from next observations: step 0 of an episode never."""
+    cfg = config_mod.tiny()
+    cfg.sampler = dataclasses.replace(cfg.sampler, name=name)
+    cfg.epochs = 2
+    tr = Trainer(cfg, tmp_path)
+    tr.progress = False
+    tr.warmup()
+    for _ in range(cfg.epochs):
+        tr.run_epoch()
+    rng = np.random.default_rng(0)
+    drawn = tr.sample_goal_states(5000, rng)
+    assert np.all(drawn % (tr.T + 1) != 0)
+    assert len(np.unique(drawn % (tr.T + 1))) > 40  # every other step does occur
+    assert tr.goal_probs[:: tr.T + 1].sum() == 0 and tr.goal_probs.sum() == pytest.approx(1.0)
+    if tr.grim is not None:
+        n = tr.buffer.n_states
+        assert np.all(tr.grim.labels[:n:tr.T + 1] == -1) and np.all(np.delete(tr.grim.labels[:n],
+                                                                          np.arange(0, n, tr.T + 1)) >= 0)

@@ -1,3 +1,5 @@
+import dataclasses
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -24,7 +26,7 @@ def test_check_env_with_render_mode_and_size():
 
 
 def rollout(seed, actions):
-    env = gym.make("grimgep/PlaygroundRGB-v0")
+    env = gym.make("grimgep/PlaygroundRGB-v1")
     obs, _ = env.reset(seed=seed)
     frames = [obs]
     for a in actions:
@@ -36,7 +38,7 @@ def rollout(seed, actions):
 def test_seeded_determinism_and_truncation():
     actions = np.random.default_rng(3).uniform(-1, 1, (50, 3)).astype(np.float32)
     assert np.array_equal(rollout(7, actions), rollout(7, actions))
-    env = gym.make("grimgep/PlaygroundRGB-v0")
+    env = gym.make("grimgep/PlaygroundRGB-v1")
     env.reset(seed=0)
     for t in range(50):
         *_, term, trunc, _ = env.step(actions[t])
@@ -44,8 +46,8 @@ def test_seeded_determinism_and_truncation():
         assert trunc == (t == 49)
 
 
-def make_in(state: PlaygroundState, seed=0) -> PlaygroundRGBEnv:
-    env = PlaygroundRGBEnv()
+def make_in(state: PlaygroundState, seed=0, **kwargs) -> PlaygroundRGBEnv:
+    env = PlaygroundRGBEnv(**kwargs)
     env.reset(seed=seed)
     env.set_state(state)
     return env
@@ -70,10 +72,67 @@ def test_tv_on_frames_change_tv_off_frames_do_not():
     assert {dominant(f) for f in frames} <= set(pg.TV_ON_BACKGROUNDS)
 
 
-def test_closing_away_from_tv_does_not_turn_it_on():
-    env = make_in(PlaygroundState(room=pg.TV, gripper=np.array([0.0, -0.7])))
-    *_, info = env.step(np.array([0, 0, 1], np.float32))
+CLOSE = np.array([0, 0, 1], np.float32)
+
+
+@pytest.mark.parametrize("where", [(0.0, -0.7), (-0.75, -0.75), (0.75, 0.75), (0.7, 0.0)])
+def test_closing_anywhere_in_the_tv_room_turns_it_on(where):
+    """v1 (the paper): "a TV that can be turned on by closing the gripper", anywhere in its room."""
+    env = make_in(PlaygroundState(room=pg.TV, gripper=np.array(where)))
+    assert np.max(np.abs(env.get_state().tv_pos - np.array(where))) > pg.TV_HALF.max()  # not over the TV
+    *_, info = env.step(CLOSE)
+    assert info["tv_on"]
+    # v0's rule: only over the TV
+    env = make_in(PlaygroundState(room=pg.TV, gripper=np.array(where)), tv_trigger="over")
+    *_, info = env.step(CLOSE)
     assert not info["tv_on"] and info["category"] == "tv_off"
+    env = make_in(PlaygroundState(room=pg.TV, gripper=pg.INITIAL_TV.copy()), tv_trigger="over")
+    assert env.step(CLOSE)[-1]["tv_on"]
+
+
+def test_closing_in_other_rooms_leaves_the_tv_off():
+    for room in (pg.START, pg.OBJECT):
+        env = make_in(PlaygroundState(room=room, gripper=np.array([0.0, 0.7])))
+        *_, info = env.step(CLOSE)
+        assert not info["tv_on"] and not env.get_state().tv_on
+
+
+def test_registered_versions_differ_only_in_tv_rules():
+    v0, v1 = gym.make("grimgep/PlaygroundRGB-v0").unwrapped, gym.make("grimgep/PlaygroundRGB-v1").unwrapped
+    assert (v0.tv_trigger, v0.tv_on_needs_visible) == ("over", False)
+    assert (v1.tv_trigger, v1.tv_on_needs_visible) == ("room", True)
+    with pytest.raises(ValueError, match="tv_trigger"):
+        PlaygroundRGBEnv(tv_trigger="anywhere")
+
+
+def test_tv_goal_counts_when_the_active_tv_is_visible_even_partly():
+    """"Goals depicting the active TV": the TV on and at least one of its pixels in the image."""
+    env = PlaygroundRGBEnv()
+    env.reset(seed=0)
+    tv = np.array([0.0, 0.0])
+    # TV rect [-0.22, 0.22] x [-0.16, 0.16] -> pixels rows 20..28 (8), cols 18..30 (12) at 48x48
+    base = PlaygroundState(room=pg.TV, tv_on=True, tv_pos=tv, tv_background=0, gripper=np.array([0.8, 0.8]))
+    assert env.unwrapped._renderer.tv_pixels(base) == 8 * 12
+    # the open gripper's square ([-0.25, 0.25]^2 around it) hides the whole TV: not a TV goal
+    hidden = dataclasses.replace(base.copy(), gripper=tv.copy())
+    assert env._renderer.tv_pixels(hidden) == 0 and env.category_of_state(hidden) == "tv_off"
+    # shifted right by 0.3: the gripper covers x in [0.05, 0.55]; TV columns of x < 0.05 stay
+    partly = dataclasses.replace(base.copy(), gripper=np.array([0.3, 0.0]))
+    px = env._renderer.tv_pixels(partly)
+    assert 0 < px < 8 * 12
+    assert env.category_of_state(partly) == "tv_on"
+    img = env.render_state(partly)  # the counted pixels are TV colours in the image
+    tv_colours = np.all(img == pg.TV_FRAME, -1) | np.all(img == pg.TV_SCREEN_ON, -1)
+    assert tv_colours.sum() == px
+    # the closed gripper is smaller: it leaves a rim of the TV visible
+    closed = dataclasses.replace(base.copy(), gripper=tv.copy(), closed=True)
+    assert env._renderer.tv_pixels(closed) > 0 and env.category_of_state(closed) == "tv_on"
+    # the TV off, or seen from another room, is never a TV-on goal
+    assert env.category_of_state(dataclasses.replace(base.copy(), tv_on=False)) == "tv_off"
+    assert env._renderer.tv_pixels(dataclasses.replace(base.copy(), room=pg.START)) == 0
+    # v0 counted the hidden active TV too
+    v0 = PlaygroundRGBEnv(tv_on_needs_visible=False)
+    assert v0.category_of_state(hidden) == "tv_on"
 
 
 def test_grasp_and_carry():
@@ -135,7 +194,7 @@ def test_object_room_has_no_east_door_and_tv_no_west_door():
 
 
 def test_object_test_set():
-    env = gym.make("grimgep/PlaygroundRGB-v0").unwrapped
+    env = gym.make("grimgep/PlaygroundRGB-v1").unwrapped
     goals = env.test_states("object")
     assert len(goals) == 25
     assert len({tuple(g.objects.ravel()) for g in goals}) == 25
@@ -182,17 +241,18 @@ def test_batched_evaluation_matches_single():
 
 
 def test_info_categories_match_state():
-    env = gym.make("grimgep/PlaygroundRGB-v0")
+    env = gym.make("grimgep/PlaygroundRGB-v1")
     env.reset(seed=1)
     rng = np.random.default_rng(1)
     seen = set()
     for _ in range(2000):
         *_, info = env.step(rng.uniform(-1, 1, 3).astype(np.float32))
         s = env.unwrapped.get_state()
-        assert info["category"] == pg.category_of(s.room, s.tv_on) == s.category
+        assert info["category"] == pg.category_of(s.room, s.tv_on, info["tv_pixels"] > 0)
+        assert info["tv_pixels"] == env.unwrapped._renderer.tv_pixels(s)
         assert info["room"] == pg.ROOM_NAMES[s.room]
         seen.add(info["category"])
-    assert {"start", "object", "tv_off"} <= seen
+    assert {"start", "object", "tv_off", "tv_on"} <= seen  # random closing turns the TV on in its room
 
 
 def test_set_state_roundtrip_renders_same_image():

@@ -73,3 +73,64 @@ def test_latent_means_chunks_match_one_pass():
     imgs = np.random.default_rng(1).integers(0, 255, (10, 12, 12, 3), dtype=np.uint8)
     np.testing.assert_allclose(vae.latent_means(imgs, torch.device("cpu"), batch=3),
                                vae.latent_means(imgs, torch.device("cpu"), batch=100), rtol=1e-5, atol=1e-6)
+
+
+@torch.no_grad()
+def _hand_loss(vae, x, eps, beta, reduction):
+    """The loss written out element by element: rlkit's ConvVAE + ConvVAETrainer formula."""
+    mu, logvar = vae.encode(x)
+    b, L = mu.shape
+    rec_terms, kls = [], []
+    for i in range(b):
+        z = mu[i] + eps[i] * (0.5 * logvar[i]).exp()
+        recon = vae.decode(z[None])[0]
+        err = [(float(recon.flatten()[j]) - float(x[i].flatten()[j])) ** 2 for j in range(x[i].numel())]
+        rec_terms.append(err)
+        kls.append(sum(-0.5 * (1 + float(logvar[i, d]) - float(mu[i, d]) ** 2 - math.exp(float(logvar[i, d])))
+                       for d in range(L)))
+    if reduction == "mean":  # -log_prob = F.mse_loss(..., mean) over batch and pixels
+        rec = sum(sum(t) for t in rec_terms) / sum(len(t) for t in rec_terms)
+    else:
+        rec = sum(sum(t) for t in rec_terms) / b
+    return rec + beta * sum(kls) / b, rec, sum(kls) / b
+
+
+def test_loss_matches_hand_formula_rlkit_mean_and_sum():
+    x = torch.rand(3, 3, 12, 12, generator=torch.Generator().manual_seed(4))
+    for reduction in ("mean", "sum"):
+        cfg = VAEConfig(**{**TINY.__dict__, "beta": 20.0, "recon_reduction": reduction})
+        torch.manual_seed(0)
+        vae = ConvVAE(cfg, (12, 12, 3))
+        eps = torch.randn((3, 2), generator=torch.Generator().manual_seed(9))
+        total, parts = vae.loss(x, torch.Generator().manual_seed(9))
+        want, rec, kl = _hand_loss(vae, x, eps, 20.0, reduction)
+        assert math.isclose(float(parts["recon"]), rec, rel_tol=1e-5)
+        assert math.isclose(float(parts["kl"]), kl, rel_tol=1e-4, abs_tol=1e-7)
+        assert math.isclose(float(total), want, rel_tol=1e-5)
+    # the two readings differ by the image size: sum = mean * H * W * C
+    torch.manual_seed(0)
+    a = ConvVAE(VAEConfig(**{**TINY.__dict__, "recon_reduction": "mean"}), (12, 12, 3))
+    torch.manual_seed(0)
+    s = ConvVAE(VAEConfig(**{**TINY.__dict__, "recon_reduction": "sum"}), (12, 12, 3))
+    ra = a.loss(x, torch.Generator().manual_seed(1))[1]["recon"]
+    rs = s.loss(x, torch.Generator().manual_seed(1))[1]["recon"]
+    torch.testing.assert_close(rs, ra * 12 * 12 * 3)
+
+
+def test_rlkit_decoder_range_and_variance_floor():
+    torch.manual_seed(0)
+    vae = ConvVAE(TINY, (12, 12, 3))
+    with torch.no_grad():  # push the decoder far outside [0, 1]
+        for p in vae.decoder.parameters():
+            p.mul_(1000.0)
+    x = torch.rand(5, 3, 12, 12)
+    out = vae.decode(torch.randn(5, 2) * 10)
+    assert out.min() >= 0.0 and out.max() <= 1.0 and (out == 0).any() and (out == 1).any()
+    _, logvar = vae.encode(x)
+    assert torch.all(logvar >= math.log(1e-3) - 1e-6)  # log(min_variance) + |fc|
+    raw = ConvVAE(VAEConfig(**{**TINY.__dict__, "clamp_output": False, "min_variance": 0.0}), (12, 12, 3))
+    with torch.no_grad():
+        for p in raw.decoder.parameters():
+            p.mul_(1000.0)
+    o = raw.decode(torch.randn(5, 2) * 10)
+    assert o.min() < 0 or o.max() > 1

@@ -157,7 +157,15 @@ class TableRow:
     p_tv: float
 
 
-TV_COLUMN = "goal_frac_tv_on"
+#: Share of goals showing the active TV: every goal in which the TV is on and visible
+#: (``goal_share_*``, multi-label); logs of older runs only have the exclusive category.
+TV_COLUMN = "goal_share_tv_on"
+TV_COLUMN_EXCLUSIVE = "goal_frac_tv_on"
+
+
+def tv_column(columns) -> str:
+    """The TV-on column a run logged: :data:`TV_COLUMN`, else the exclusive one of older runs."""
+    return TV_COLUMN if TV_COLUMN in columns else TV_COLUMN_EXCLUSIVE
 
 
 def perf_column(test_set: str | None) -> str:
@@ -193,7 +201,7 @@ def table_rows(groups: dict[experiments.Method, list[RunData]], epoch: int,
                                  "evaluated (a multiple of eval_every, or the last)")
             perf.append(r.column(col)[at[0]])
             # equal goals per epoch, so the mean of per-epoch fractions is the fraction of all goals
-            tv.append(float(np.mean(r.column(TV_COLUMN)[r.epochs <= epoch])))
+            tv.append(float(np.mean(r.column(tv_column(r.columns))[r.epochs <= epoch])))
         values[m] = (np.array(perf), np.array(tv))
     rows = []
     for m, (perf, tv) in values.items():

@@ -85,6 +85,17 @@ class EpisodeBuffer:
     def n_states(self) -> int:
         return self.n_episodes * (self.T + 1)
 
+    @property
+    def goal_candidates(self) -> np.ndarray:
+        """(capacity,) bool: which flat states may be goals (and reward-VAE training data).
+
+        As in rlkit's online VAE replay buffer, goals and VAE batches are drawn from next
+        observations only, so step 0 of every episode (the reset frame, identical in every
+        episode) is excluded: ``i % (T + 1) != 0``. Example with ``T = 50``: states 0, 51, 102
+        are reset frames.
+        """
+        return np.arange(self.capacity) % (self.T + 1) != 0
+
     # flat views over the valid states -------------------------------------------------------
     def flat_obs(self) -> np.ndarray:
         """(n_states, H, W, 3) view."""

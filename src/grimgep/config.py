@@ -12,7 +12,7 @@ from grimgep.clustering import ClusteringConfig
 from grimgep.grim import GrimConfig
 from grimgep.sac import SACConfig
 from grimgep.samplers import SamplerConfig
-from grimgep.vae import VAEConfig
+from grimgep.vae import VAEConfig, clustering_vae_config
 
 
 @dataclasses.dataclass
@@ -29,6 +29,8 @@ class VAEScheduleConfig:
     """Batches per epoch while early_until <= epoch < mid_until."""
     mid_until: int = 300
     """End (exclusive) of the middle phase."""
+    mid_every: int = 1
+    """Period of the middle phase (1: every epoch, Skew-Fit's; k: `mid` batches every k-th epoch)."""
     late: int = 200
     """Batches every late_every-th epoch afterwards."""
     late_every: int = 3
@@ -38,19 +40,19 @@ class VAEScheduleConfig:
         if epoch < self.early_until:
             return self.early
         if epoch < self.mid_until:
-            return self.mid
+            return self.mid if epoch % self.mid_every == 0 else 0
         return self.late if epoch % self.late_every == 0 else 0
 
     def validate(self) -> None:
-        if min(self.warmup, self.early, self.mid, self.late) < 0 or self.late_every <= 0:
-            raise ValueError("VAE schedule batch counts must be >= 0 and late_every > 0")
+        if min(self.warmup, self.early, self.mid, self.late) < 0 or self.late_every <= 0 or self.mid_every <= 0:
+            raise ValueError("VAE schedule batch counts must be >= 0, and late_every and mid_every > 0")
 
 
 @dataclasses.dataclass
 class TrainConfig:
     """One training run of an IMGEP (optionally GRIMGEP-wrapped) agent."""
 
-    env_id: str = "grimgep/PlaygroundRGB-v0"
+    env_id: str = "grimgep/PlaygroundRGB-v1"
     """Gymnasium id of the environment."""
     image_size: int = 48
     """Observation height and width."""
@@ -120,6 +122,11 @@ def paper() -> TrainConfig:
     return TrainConfig()
 
 
+#: Reduced configs' betas in rlkit's reading (mean over the 48 * 48 * 3 pixel values).
+QUICK_REWARD_BETA = 2.0 / (48 * 48 * 3)
+QUICK_CLUSTERING_BETA = 1.0 / (48 * 48 * 3)
+
+
 def quick() -> TrainConfig:
     """Reduced config that learns Start-room goals on a 2-core CPU in minutes."""
     return TrainConfig(
@@ -130,11 +137,16 @@ def quick() -> TrainConfig:
         checkpoint_every=10,
         buffer_capacity=20_000,
         vae_schedule=VAEScheduleConfig(warmup=400, early=100, early_until=10, mid=25, mid_until=300, late=25),
-        # beta 20 with this few VAE batches collapses the posterior on PlaygroundRGB (KL ~0.005
-        # after 35 epochs: the reward carries no information); beta 2 keeps the gripper in the latents.
-        vae=VAEConfig(beta=2.0),
+        # rlkit's objective (squared error averaged over pixels) at beta 20 nearly collapses the
+        # posterior on PlaygroundRGB (benchmarks/vae_beta_probe.py: KL 0.05 nats per image after
+        # 1400 batches, gripper-position probe R^2 0.22); beta 2 / 6912 (the same objective as a
+        # per-image *sum* of squared errors at beta 2) keeps KL 5.2 and R^2 0.76.
+        vae=VAEConfig(beta=QUICK_REWARD_BETA),
         sac=SACConfig(batch_size=256),
-        grim=GrimConfig(clustering=ClusteringConfig(vae_batches_per_epoch=50, fit_max_states=2000,
+        # the clustering VAE likewise: beta 1 / 6912 (category probe accuracy 0.79 vs 0.64 at beta 1)
+        grim=GrimConfig(clustering=ClusteringConfig(vae=dataclasses.replace(clustering_vae_config(),
+                                                                            beta=QUICK_CLUSTERING_BETA),
+                                                    vae_batches_per_epoch=50, fit_max_states=2000,
                                                     aic_candidates=(1, 3, 5, 7, 9, 11))),
     )
 
@@ -175,6 +187,13 @@ SUBCONFIGS: dict[tuple[type, str], type] = {
 }
 
 
+#: Fields added after runs were already stored: a ``config.json`` without them was written by
+#: code that behaved as these values say, so a resumed or re-evaluated old run keeps its meaning.
+LEGACY_DEFAULTS: dict[type, dict[str, Any]] = {
+    VAEConfig: {"recon_reduction": "sum", "min_variance": 0.0, "clamp_output": False},
+}
+
+
 def to_dict(cfg: Any) -> dict:
     return dataclasses.asdict(cfg)
 
@@ -184,8 +203,11 @@ def from_dict(d: dict) -> TrainConfig:
 
     def build(cls, data):
         kwargs = {}
+        legacy = LEGACY_DEFAULTS.get(cls, {})
         for f in dataclasses.fields(cls):
             if f.name not in data:
+                if f.name in legacy:
+                    kwargs[f.name] = legacy[f.name]
                 continue
             v = data[f.name]
             sub = SUBCONFIGS.get((cls, f.name))

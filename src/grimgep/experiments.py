@@ -111,7 +111,7 @@ class Experiment:
 def explore3d_paper() -> TrainConfig:
     """The paper's Explore3D config: RIG/Skew-Fit values, pretrained-backbone clustering with k = 25."""
     return TrainConfig(
-        env_id="grimgep/Explore3D-v0",
+        env_id="grimgep/Explore3D-v1",
         test_sets=("objects",),
         grim=GrimConfig(clustering=ClusteringConfig(embedder="pretrained", n_clusters=25)),
     )
@@ -133,6 +133,26 @@ def playground_quick_2d() -> TrainConfig:
     return dataclasses.replace(
         cfg, epochs=40, start_exploration=5, eval_every=10, buffer_capacity=10_000, torch_threads=1,
         sampler=dataclasses.replace(cfg.sampler, start_skew_epoch=5, skew_num_samples=4),
+    )
+
+
+def playground_repro_2d() -> TrainConfig:
+    """PlaygroundRGB-v1 reduced so that 6 seeds of 4 methods run in about 150 minutes on 2 cores.
+
+    The `quick` config (200 SAC updates of batch 256; the rlkit VAE objective at the betas
+    measured to keep the latents informative, ``benchmarks/vae_beta_probe.py``) for 60 epochs,
+    exploration and skewing from epoch 5, a 10,000-state buffer, evaluation every 5 epochs,
+    Skew-Fit's log p(x) from 4 latent samples, and the VAE trained (and everything refreshed)
+    every 3rd epoch from epoch 10 (``benchmarks/bench_sampler_epochs.py`` sized it).
+    """
+    cfg = config_mod.quick()
+    return dataclasses.replace(
+        cfg, epochs=60, start_exploration=5, eval_every=5, buffer_capacity=10_000, torch_threads=1,
+        sampler=dataclasses.replace(cfg.sampler, start_skew_epoch=5, skew_num_samples=4),
+        # from epoch 10 the reward VAE trains 75 batches every 3rd epoch (the same 25 batches per
+        # epoch as `quick`), and latents and Skew-Fit's log p(x) are refreshed after each training,
+        # as rlkit does in its late phase: the refresh over the whole buffer dominated Skew-Fit's epoch
+        vae_schedule=dataclasses.replace(cfg.vae_schedule, mid=75, mid_every=3),
     )
 
 
@@ -190,6 +210,14 @@ EXPERIMENTS: dict[str, Experiment] = {
             playground_quick_2d,
             PAPER_2D_METHODS,
             seeds=2,
+        ),
+        Experiment(
+            "repro-2d",
+            "the paper's 2D claim at a 2-core scale: Skew-Fit and CountBased with and without GRIMGEP on "
+            "PlaygroundRGB-v1, 6 seeds",
+            playground_repro_2d,
+            _pairs(Method("skewfit", -1.0), Method("countbased", -1.0)),
+            seeds=6,
         ),
         Experiment(
             "smoke-2d",

@@ -97,14 +97,21 @@ def _grow(a: np.ndarray, cap: int) -> np.ndarray:
 class Grimgep:
     """The GRIMGEP wrapper's state: clustering, per-state labels, ALPs, bandit probabilities."""
 
-    def __init__(self, cfg: GrimConfig, mode: str, capacity: int, image_shape, device: torch.device, seed: int):
+    def __init__(self, cfg: GrimConfig, mode: str, capacity: int, image_shape, device: torch.device, seed: int,
+                 candidates: np.ndarray | None = None):
+        """``candidates`` (capacity,) bool: the stored states that may be goals (default: all);
+        the others (reset frames) belong to no cluster and are never sampled."""
         cfg.validate()
         if mode not in ("lp", "uni"):
             raise ValueError(f"cluster sampling must be 'lp' or 'uni', got {mode!r}")
         self.cfg, self.mode = cfg, mode
         self.embedder = EMBEDDERS[cfg.clustering.embedder](cfg.clustering, capacity, image_shape, device, seed + 2)
         self.history = PerformanceHistory(image_shape)
+        self.candidates = np.ones(capacity, bool) if candidates is None else np.asarray(candidates, bool)
+        if self.candidates.shape != (capacity,):
+            raise ValueError(f"candidates must be a bool mask of shape ({capacity},), got {self.candidates.shape}")
         self.labels = np.full(capacity, -1, np.int64)  # (capacity,) cluster of every stored state, -1 = none
+        self.n_stored = 0  # stored states are the flat indices 0 .. n_stored - 1
         self.sizes = np.zeros(0, np.int64)  # (K,) stored states per cluster
         self.fitted = False
         self.probs: np.ndarray | None = None  # (K,) bandit probabilities
@@ -121,14 +128,15 @@ class Grimgep:
     def add_states(self, flat_idx: np.ndarray, images: np.ndarray) -> None:
         """New stored states: cache their embedding inputs and label them with the current GMM."""
         self.embedder.add_states(flat_idx, images)
+        self.n_stored = max(self.n_stored, int(np.max(flat_idx)) + 1) if len(flat_idx) else self.n_stored
         if not self.fitted:
             return
         old = self.labels[flat_idx]
         np.subtract.at(self.sizes, old[old >= 0], 1)
-        new = self.gmm.predict(self.embedder.embed_new(flat_idx, images))
+        new = np.where(self.candidates[flat_idx], self.gmm.predict(self.embedder.embed_new(flat_idx, images)), -1)
         self.labels[flat_idx] = new
         self._version += 1
-        np.add.at(self.sizes, new, 1)
+        np.add.at(self.sizes, new[new >= 0], 1)
         if np.any((self.sizes == 0) & (self.probs > 0)):  # a cluster emptied by the ring buffer
             self.probs = alp_math.cluster_probabilities(self.alp, self.sizes > 0, self.cfg.temperature,
                                                         self.cfg.uniform_share, self.mode)
@@ -147,14 +155,17 @@ class Grimgep:
     ) -> dict:
         """Refit the clustering, relabel states, recompute ALPs and the bandit. Returns log stats."""
         n = len(images)
-        emb_stats = self.embedder.train(lambda bs: images[np.sort(rng.integers(n, size=bs))], n)
+        self.n_stored = n
+        cand = np.flatnonzero(self.candidates[:n])  # (Nc,) the goal candidates among the stored states
+        emb_stats = self.embedder.train(lambda bs: images[cand[np.sort(rng.integers(len(cand), size=bs))]], n)
         x = self.embedder.embed_stored(images, n)  # (N, d)
-        fit = x[np.sort(rng.choice(n, min(n, self.cfg.clustering.fit_max_states), replace=False))]
+        fit = x[cand[np.sort(rng.choice(len(cand), min(len(cand), self.cfg.clustering.fit_max_states),
+                                        replace=False))]]
         self.gmm, aics = fit_gmm(fit, self.cfg.clustering, rng)
         self.labels[:] = -1
-        self.labels[:n] = self.gmm.predict(x)
+        self.labels[cand] = self.gmm.predict(x[cand])
         K = self.gmm.n_components
-        self.sizes = sizes = np.bincount(self.labels[:n], minlength=K)
+        self.sizes = sizes = np.bincount(self.labels[cand], minlength=K)
         self.fitted = True
         self._version += 1
         h = self.history
@@ -171,7 +182,7 @@ class Grimgep:
         self.probs = alp_math.cluster_probabilities(self.alp, sizes > 0, self.cfg.temperature,
                                                     self.cfg.uniform_share, self.mode)
         # ground-truth composition of each cluster, on at most COMPOSITION_SAMPLE random states
-        sample = np.sort(rng.choice(n, min(n, COMPOSITION_SAMPLE), replace=False))
+        sample = cand[np.sort(rng.choice(len(cand), min(len(cand), COMPOSITION_SAMPLE), replace=False))]
         composition = np.zeros((K, n_categories))
         np.add.at(composition, (self.labels[sample], categories(sample).astype(np.int64)), 1.0)
         composition /= np.maximum(composition.sum(1, keepdims=True), 1)
@@ -197,9 +208,11 @@ class Grimgep:
         clusters = categorical_sample(self.probs, n, rng)
         cached = self._cdf
         if cached is None or cached[0] is not p_imgep or cached[1] != self._version:
-            labels = self.labels[: self.sizes.sum()]  # stored states are the flat indices 0 .. N-1
+            K = len(self.sizes)
+            labels = self.labels[: self.n_stored]
+            labels = np.where(labels < 0, K, labels)  # states of no cluster: an extra bin, never drawn
             p = np.ones(len(labels)) if p_imgep is None else p_imgep
-            self._cdf = cached = (p_imgep, self._version, alp_math.prepare_cluster_cdf(p, labels, len(self.sizes)))
+            self._cdf = cached = (p_imgep, self._version, alp_math.prepare_cluster_cdf(p, labels, K + 1))
         idx = alp_math.sample_from_cluster_cdf(cached[2], clusters, rng)
         self.sampled = np.concatenate([self.sampled, clusters])
         return idx, clusters
@@ -207,10 +220,11 @@ class Grimgep:
     def state_dict(self) -> dict:
         return {"embedder": self.embedder.state_dict(), "history": self.history.state_dict(), "labels": self.labels,
                 "sizes": self.sizes, "fitted": self.fitted, "probs": self.probs, "alp": self.alp, "gmm": self.gmm,
-                "sampled": self.sampled}
+                "sampled": self.sampled, "n_stored": self.n_stored}
 
     def load_state_dict(self, d: dict) -> None:
         self.embedder.load_state_dict(d["embedder"])
         self.history.load_state_dict(d["history"])
         self.labels, self.sizes, self.fitted = d["labels"], d["sizes"], bool(d["fitted"])
         self.probs, self.alp, self.gmm, self.sampled = d["probs"], d["alp"], d["gmm"], d["sampled"]
+        self.n_stored = int(d.get("n_stored", int(self.sizes.sum())))

@@ -74,9 +74,12 @@ def _colors(methods) -> dict:
     return {m: cmap(i % 10) for i, m in enumerate(methods)}
 
 
-def categories_of(groups: dict[experiments.Method, list[analysis.RunData]]) -> list[str]:
+def categories_of(groups: dict[experiments.Method, list[analysis.RunData]]) -> tuple[str, list[str]]:
+    """(column prefix, names) of the per-category goal shares: ``goal_share_`` (a goal counts for
+    every object it shows) when logged, else the exclusive ``goal_frac_`` of older runs."""
     first = next(iter(groups.values()))[0]
-    return [c[len("goal_frac_"):] for c in first.columns if c.startswith("goal_frac_")]
+    prefix = "goal_share_" if any(c.startswith("goal_share_") for c in first.columns) else "goal_frac_"
+    return prefix, [c[len(prefix):] for c in first.columns if c.startswith(prefix)]
 
 
 def _legend(fig, ax) -> None:
@@ -105,8 +108,9 @@ def plot_all(groups: dict[experiments.Method, list[analysis.RunData]], out: path
     perf_sets = [c for c in first.columns if c.startswith("test_") and c != "test_success"]
     cols = [("test_success", f"test performance ({first.cfg.test_sets[0]})", 1.0, "success")]
     cols += [(c, f"test performance ({c[5:]})", 1.0, "success") for c in perf_sets[1:]]
-    if analysis.TV_COLUMN in first.columns:
-        cols.append((analysis.TV_COLUMN, "sampled goals showing the active TV", 100.0, "% of goals"))
+    tv_col = analysis.tv_column(first.columns)
+    if tv_col in first.columns:
+        cols.append((tv_col, "sampled goals showing the active TV", 100.0, "% of goals"))
     fig, axes = plt.subplots(1, len(cols), figsize=(4.2 * len(cols), 3.4), squeeze=False)
     for ax, (c, t, s, yl) in zip(axes[0], cols, strict=True):
         panel(ax, groups, c, t, window, p, colors, s, yl)
@@ -117,17 +121,17 @@ def plot_all(groups: dict[experiments.Method, list[analysis.RunData]], out: path
     written += save(fig, out, "performance", overwrite)
     plt.close(fig)
 
-    cats = categories_of(groups)
+    prefix, cats = categories_of(groups)
     ncol = min(4, len(cats))
     nrow = -(-len(cats) // ncol)
     fig, axes = plt.subplots(nrow, ncol, figsize=(3.6 * ncol, 3.0 * nrow), squeeze=False)
     for k, c in enumerate(cats):
-        panel(axes[k // ncol, k % ncol], groups, f"goal_frac_{c}", f"goals: {c}", window, p, colors, 100.0,
+        panel(axes[k // ncol, k % ncol], groups, f"{prefix}{c}", f"goals: {c}", window, p, colors, 100.0,
               "% of goals" if k % ncol == 0 else "")
     for k in range(len(cats), nrow * ncol):
         axes[k // ncol, k % ncol].axis("off")
     _legend(fig, axes[0, 0])
-    fig.suptitle(f"percentage of sampled goals per category; mean ± s.e., {window}-epoch smoothing; "
+    fig.suptitle(f"percentage of sampled goals showing each category; mean ± s.e., {window}-epoch smoothing; "
                  f"dots: Welch p < {p} vs reference", fontsize=9)
     fig.tight_layout()
     written += save(fig, out, "categories", overwrite)

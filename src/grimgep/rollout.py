@@ -17,7 +17,7 @@ from tqdm import tqdm
 class RolloutConfig:
     """Roll out a uniformly random policy and summarise what it saw."""
 
-    env_id: str = "grimgep/PlaygroundRGB-v0"
+    env_id: str = "grimgep/PlaygroundRGB-v1"
     """Gymnasium id of the environment."""
     episodes: int = 20
     """Number of episodes to run."""

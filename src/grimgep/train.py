@@ -76,8 +76,11 @@ class Trainer:
         self.lazy = bool(getattr(self.tool_env, "lazy_categories", False))
         self.buffer = EpisodeBuffer(cfg.buffer_capacity, self.T, image_shape, act_dim, L,
                                     gt_dim=getattr(self.tool_env, "gt_dim", 0) if self.lazy else 0)
+        self.candidates = self.buffer.goal_candidates  # (capacity,) bool: next observations only
+        self.label_names: tuple[str, ...] = tuple(getattr(self.tool_env, "label_names", self.categories))
         self.sampler = make_sampler(cfg.sampler, self.buffer.capacity)
-        self.grim = (Grimgep(cfg.grim, cfg.cluster_sampling, self.buffer.capacity, image_shape, self.device, cfg.seed)
+        self.grim = (Grimgep(cfg.grim, cfg.cluster_sampling, self.buffer.capacity, image_shape, self.device, cfg.seed,
+                             candidates=self.candidates)
                      if cfg.sampler.grim else None)
         self.sampler_gen = torch.Generator(device=self.device).manual_seed(cfg.seed + 1)
         self.envs = make_envs(cfg, cfg.goals_per_epoch)
@@ -85,16 +88,14 @@ class Trainer:
         self.epoch = 0  # epochs completed
         self.env_steps = 0
         self.wall_offset = 0.0  # wall time of earlier sessions of this run
-        self.goal_probs: np.ndarray | None = None  # p(g) over stored states; None = uniform
+        self.goal_probs: np.ndarray | None = None  # p(g) over stored states (N,); None until the first fill
 
     # -- goal distribution -------------------------------------------------------------------
     def update_goal_distribution(self) -> None:
-        """p_imgep over the stored states, uniform before ``start_exploration``."""
+        """p_imgep over the stored states (zero on reset frames), uniform before ``start_exploration``."""
         n = self.buffer.n_states
-        if self.epoch < self.cfg.start_exploration:
-            self.goal_probs = None
-        else:
-            self.goal_probs = normalise(self.sampler.priorities(n))
+        w = np.ones(n) if self.epoch < self.cfg.start_exploration else self.sampler.priorities(n)
+        self.goal_probs = normalise(w * self.candidates[:n])
 
     @property
     def grim_active(self) -> bool:
@@ -104,12 +105,13 @@ class Trainer:
         """n flat state indices from the goal-sampling distribution (all three uses).
 
         Uniform before ``start_exploration``; then the sampler's ``p_imgep``, or with GRIMGEP a
-        cluster per goal from the ALP bandit and ``p_imgep`` masked to it.
+        cluster per goal from the ALP bandit and ``p_imgep`` masked to it. Reset frames are
+        never drawn (:attr:`EpisodeBuffer.goal_candidates`).
         """
+        if self.goal_probs is None or len(self.goal_probs) != self.buffer.n_states:
+            self.update_goal_distribution()
         if self.grim_active:
             return self.grim.sample(self.goal_probs, n, rng)[0]
-        if self.goal_probs is None:
-            return rng.integers(self.buffer.n_states, size=n)
         return categorical_sample(self.goal_probs, n, rng)
 
     # -- rollouts ----------------------------------------------------------------------------
@@ -183,6 +185,18 @@ class Trainer:
         if len(missing):
             cats[missing] = self.tool_env.categories_of_vectors(self.buffer.gt.reshape(-1, self.buffer.gt.shape[-1])[missing])
         return cats[flat_idx]
+
+    def state_labels(self, flat_idx: np.ndarray) -> np.ndarray:
+        """(n, len(label_names)) bool ground truth of stored states: every label the image shows.
+
+        Envs with ``labels_of_vectors`` (Explore3D: each visible object, the TV on/off) compute
+        them from the stored ground-truth vectors; for the others the labels are the one-hot
+        categories.
+        """
+        if self.lazy and hasattr(self.tool_env, "labels_of_vectors"):
+            return self.tool_env.labels_of_vectors(self.buffer.gt.reshape(-1, self.buffer.gt.shape[-1])[flat_idx])
+        cats = self.state_categories(flat_idx).astype(np.int64)
+        return np.eye(len(self.label_names), dtype=bool)[cats]
 
     def seeds(self, n: int) -> np.ndarray:
         return self.rng.integers(2**31 - 1, size=n)
@@ -269,7 +283,8 @@ class Trainer:
         for _ in tqdm(range(0, episodes, n), desc="warm-up", unit="batch", leave=False, disable=not self.progress):
             ep = self.rollout(None, self.seeds(n))
             self.store(ep, goal_images=ep["obs"][:, -1])  # random episodes aim at their own last state
-        self.train_vae(self.cfg.vae_schedule.warmup)  # uniform batches: no goal distribution yet
+        self.update_goal_distribution()  # uniform over the goal candidates
+        self.train_vae(self.cfg.vae_schedule.warmup)
         self.refresh_sampler()
 
     def run_epoch(self) -> dict:
@@ -283,15 +298,18 @@ class Trainer:
             goal_idx = self.sample_goal_states(n, self.rng)
         goal_images = self.buffer.flat_obs()[goal_idx].copy()
         goal_cats = self.state_categories(goal_idx)
+        goal_labels = self.state_labels(goal_idx)  # (n, labels)
         ep = self.rollout(self.goal_policy(goal_images, deterministic=False), self.seeds(n))
         if self.grim is not None:  # (goal, last state, epoch) pairs, before the buffer may drop the goal
             self.grim.record(goal_idx, goal_images, ep["obs"][:, -1], self.epoch)
         self.store(ep, goal_images)
         self.update_goal_distribution()  # cover the states just stored
         t_roll = time.perf_counter()
-        vae_stats = self.train_vae(cfg.vae_schedule.batches(self.epoch))
-        self.refresh_sampler()
-        self.update_goal_distribution()  # HER goals use the refreshed priorities
+        n_vae = cfg.vae_schedule.batches(self.epoch)
+        vae_stats = self.train_vae(n_vae)
+        if n_vae:  # as rlkit: latents and priorities are refreshed when the VAE has changed
+            self.refresh_sampler()
+            self.update_goal_distribution()  # HER goals use the refreshed priorities
         t_vae = time.perf_counter()
         sac_stats = self.train_sac(cfg.sac_updates_per_epoch)
         t_sac = time.perf_counter()
@@ -310,8 +328,10 @@ class Trainer:
             if k == 0:
                 row["test_success"] = v
             row[f"test_{name}"] = v
-        for i, c in enumerate(self.categories):
+        for i, c in enumerate(self.categories):  # exclusive: one category per goal
             row[f"goal_frac_{c}"] = float(np.mean(goal_cats == i))
+        for i, c in enumerate(self.label_names):  # every label visible in the goal
+            row[f"goal_share_{c}"] = float(np.mean(goal_labels[:, i]))
         row.update({f"vae_{k}": v for k, v in vae_stats.items()})
         for k in ("q_loss", "policy_loss", "alpha", "entropy", "q_mean"):
             row[k if k != "alpha" else "entropy_coef"] = getattr(sac_stats, k) if sac_stats else float("nan")

@@ -7,6 +7,18 @@ Decoder: a linear layer to a ``(C0, 3, 3)`` tensor, transposed convolutions, the
 transposed convolution with stride 3 whose kernel makes the image size exact
 (48x48: kernel 6, as in rlkit). Gaussian decoder with identity variance on images scaled to
 ``[0, 1]``.
+
+By default the objective is rlkit's ``ConvVAE`` (``decoder_distribution=
+"gaussian_identity_variance"``) with ``ConvVAETrainer``:
+
+* the decoder mean is clamped to ``[0, 1]``;
+* the encoder's log-variance is ``log(min_variance) + |fc(h)|`` (``min_variance = 1e-3``);
+* ``loss = -log_prob + beta * KL`` where ``log_prob = -mean((x - x_hat)^2)`` over the batch
+  *and* the pixels (``F.mse_loss`` with mean reduction), and the KL is summed over the latent
+  dimensions and averaged over the batch.
+
+``recon_reduction="sum"`` (squared error summed over the pixels, averaged over the batch)
+is the alternative reading; it weighs the KL ``H * W * C`` times less at the same beta.
 """
 
 from __future__ import annotations
@@ -20,6 +32,7 @@ from torch import nn
 from torch.nn import functional as F
 
 LOG_2PI = math.log(2 * math.pi)
+RECON_REDUCTIONS = ("mean", "sum")
 
 
 @dataclasses.dataclass
@@ -48,6 +61,14 @@ class VAEConfig:
     """Decoder transposed-conv strides (before the output layer)."""
     dec_input_channels: int = 64
     """Channels of the 3x3 tensor the decoder starts from."""
+    recon_reduction: str = "mean"
+    """`mean`: squared error averaged over batch and pixels (rlkit's `ConvVAETrainer`);
+    `sum`: summed over the pixels of an image, averaged over the batch."""
+    min_variance: float = 1e-3
+    """Posterior variance floor: logvar = log(min_variance) + |fc(h)| (rlkit); 0 = an
+    unconstrained logvar clamped to [-10, 10]."""
+    clamp_output: bool = True
+    """Clamp the decoder mean to [0, 1] (rlkit's identity-variance Gaussian decoder)."""
 
     def validate(self) -> None:
         if self.latent_dim <= 0 or self.batch_size <= 0 or self.lr <= 0 or self.beta < 0:
@@ -56,6 +77,10 @@ class VAEConfig:
             raise ValueError("VAE enc_kernels, enc_channels and enc_strides must have the same, non-zero length")
         if not len(self.dec_kernels) == len(self.dec_channels) == len(self.dec_strides):
             raise ValueError("VAE dec_kernels, dec_channels and dec_strides must have the same length")
+        if self.recon_reduction not in RECON_REDUCTIONS:
+            raise ValueError(f"VAE recon_reduction must be one of {RECON_REDUCTIONS}, got {self.recon_reduction!r}")
+        if not 0 <= self.min_variance < 1:
+            raise ValueError(f"VAE min_variance must be in [0, 1) (rlkit: 1e-3; 0 = no floor), got {self.min_variance}")
 
 
 def reward_vae_config() -> VAEConfig:
@@ -96,6 +121,11 @@ class ConvVAE(nn.Module):
         flat = cin * size * size
         self.fc_mu = nn.Linear(flat, cfg.latent_dim)
         self.fc_logvar = nn.Linear(flat, cfg.latent_dim)
+        if cfg.min_variance > 0:  # rlkit's init_w = 1e-3 for the two latent heads
+            for layer in (self.fc_mu, self.fc_logvar):
+                nn.init.uniform_(layer.weight, -1e-3, 1e-3)
+                nn.init.uniform_(layer.bias, -1e-3, 1e-3)
+        self.log_min_var = math.log(cfg.min_variance) if cfg.min_variance > 0 else None
 
         self.dec_in = (cfg.dec_input_channels, 3, 3)
         self.fc_dec = nn.Linear(cfg.latent_dim, int(np.prod(self.dec_in)))
@@ -114,23 +144,29 @@ class ConvVAE(nn.Module):
     def encode(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """x (B, 3, H, W) in [0, 1] -> mu, logvar (B, latent)."""
         hdn = self.encoder(x)
-        return self.fc_mu(hdn), self.fc_logvar(hdn).clamp(-10.0, 10.0)
+        if self.log_min_var is None:
+            return self.fc_mu(hdn), self.fc_logvar(hdn).clamp(-10.0, 10.0)
+        return self.fc_mu(hdn), self.log_min_var + self.fc_logvar(hdn).abs()
 
     def decode(self, z: torch.Tensor) -> torch.Tensor:
-        """z (B, latent) -> mean image (B, 3, H, W) (unbounded; identity-variance Gaussian)."""
-        return self.decoder(F.relu(self.fc_dec(z)).view(-1, *self.dec_in))
+        """z (B, latent) -> mean image (B, 3, H, W) of the identity-variance Gaussian decoder
+        (clamped to [0, 1] when ``clamp_output``)."""
+        out = self.decoder(F.relu(self.fc_dec(z)).view(-1, *self.dec_in))
+        return out.clamp(0.0, 1.0) if self.cfg.clamp_output else out
 
     def loss(self, x: torch.Tensor, generator: torch.Generator | None = None) -> tuple[torch.Tensor, dict[str, float]]:
-        """beta-VAE loss on a batch: mean over the batch of sum-squared error + beta * KL.
+        """beta-VAE loss on a batch: ``recon + beta * KL``.
 
-        The reconstruction term is rlkit's: ``sum((x - x_hat)^2)`` per image, i.e. the negative
-        identity-variance Gaussian log-likelihood up to a factor 1/2 and a constant.
+        ``recon`` is ``mean((x - x_hat)^2)`` over batch and pixels (rlkit, ``recon_reduction=
+        "mean"``) or the per-image sum of squared errors averaged over the batch (``"sum"``);
+        ``KL`` is summed over latent dimensions and averaged over the batch.
         """
         mu, logvar = self.encode(x)
         eps = torch.randn(mu.shape, generator=generator, device=mu.device)
         z = mu + eps * (0.5 * logvar).exp()
         recon = self.decode(z)
-        rec = (recon - x).pow(2).flatten(1).sum(1).mean()
+        sq = (recon - x).pow(2)
+        rec = sq.mean() if self.cfg.recon_reduction == "mean" else sq.flatten(1).sum(1).mean()
         kl = (0.5 * (mu.pow(2) + logvar.exp() - 1.0 - logvar).sum(1)).mean()
         total = rec + self.cfg.beta * kl
         return total, {"recon": rec.detach(), "kl": kl.detach()}

@@ -4,23 +4,29 @@ from __future__ import annotations
 
 import gymnasium as gym
 
-ENV_IDS: tuple[str, ...] = ("grimgep/PlaygroundRGB-v0", "grimgep/Explore3D-v0")
+#: Registered ids -> (entry point, kwargs). ``-v1`` are the paper's readings (the defaults of
+#: the env classes); ``-v0`` keep the first release's rules, for old runs:
+#: PlaygroundRGB-v0 turns the TV on only by closing over it and counts an active TV as a TV goal
+#: even when hidden; Explore3D-v0 toggles the TV only within 3 m and 40 degrees of it and
+#: needs 4 pixels for an object to be visible.
+REGISTRY: dict[str, tuple[str, dict]] = {
+    "grimgep/PlaygroundRGB-v1": ("grimgep.envs.playground:PlaygroundRGBEnv", {}),
+    "grimgep/Explore3D-v1": ("grimgep.envs.explore3d:Explore3DEnv", {}),
+    "grimgep/PlaygroundRGB-v0": ("grimgep.envs.playground:PlaygroundRGBEnv",
+                                 {"tv_trigger": "over", "tv_on_needs_visible": False}),
+    "grimgep/Explore3D-v0": ("grimgep.envs.explore3d:Explore3DEnv", {"tv_toggle": "reach", "min_pixels": 4}),
+}
+ENV_IDS: tuple[str, ...] = tuple(REGISTRY)
+#: The current version of each env, used by every preset.
+PLAYGROUND_ID = "grimgep/PlaygroundRGB-v1"
+EXPLORE3D_ID = "grimgep/Explore3D-v1"
 
 
 def register_envs() -> None:
     """Register every grimgep env (idempotent). Explore3D's module (MiniWorld, OpenGL) loads lazily."""
-    if "grimgep/PlaygroundRGB-v0" not in gym.registry:
-        gym.register(
-            id="grimgep/PlaygroundRGB-v0",
-            entry_point="grimgep.envs.playground:PlaygroundRGBEnv",
-            max_episode_steps=50,
-        )
-    if "grimgep/Explore3D-v0" not in gym.registry:
-        gym.register(
-            id="grimgep/Explore3D-v0",
-            entry_point="grimgep.envs.explore3d:Explore3DEnv",
-            max_episode_steps=50,
-        )
+    for env_id, (entry_point, kwargs) in REGISTRY.items():
+        if env_id not in gym.registry:
+            gym.register(id=env_id, entry_point=entry_point, max_episode_steps=50, kwargs=kwargs)
 
 
 def one_per_process(env_id: str) -> bool:

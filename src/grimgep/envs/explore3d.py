@@ -40,10 +40,13 @@ CATEGORIES_OBJECTS: tuple[str, ...] = (
 ROOMS: tuple[str, ...] = ("tv_room", "gallery", "office")
 #: Goal categories: each object but the TV, the TV on/off, or nothing visible.
 CATEGORIES: tuple[str, ...] = tuple(o for o in CATEGORIES_OBJECTS if o != "tv") + ("tv_on", "tv_off", "nothing")
+#: Multi-label goal ground truth: each object but the TV, then the TV on / off (15 labels).
+LABELS: tuple[str, ...] = tuple(o for o in CATEGORIES_OBJECTS if o != "tv") + ("tv_on", "tv_off")
+TV_TOGGLES: tuple[str, ...] = ("anywhere", "reach")
 
 MAX_FORWARD = 0.25  # metres per step at full action
 MAX_TURN = 20.0  # degrees per step at full action
-TV_REACH = 3.0  # metres: the toggle works within this distance of the TV ...
+TV_REACH = 3.0  # metres: with tv_toggle="reach", the toggle works within this distance of the TV ...
 TV_CONE = math.radians(40)  # ... and with the TV within this angle of the view direction
 START_POS = np.array([3.0, 0.0, 4.2])
 START_DIR = math.pi / 2  # facing -z: the clock on the north wall
@@ -98,8 +101,10 @@ class Explore3DEnv(mw.MiniWorldEnv):
     minus backward and right minus left, times 0.25 m, are the step and the sideways drift,
     collision-checked by MiniWorld's `move_agent`), turn left, turn right (the difference times
     20 degrees, `turn_agent`), and the TV toggle: a press (the value going from <= 0 to > 0)
-    switches the TV on or off when the agent is within 3 m of it and it lies within 40 degrees of
-    the view direction; elsewhere the press does nothing.
+    switches the TV on or off. With `tv_toggle="anywhere"` (the default, the paper's reading: one
+    action turns the TV on or off, with no condition) it works wherever the agent is; with
+    `tv_toggle="reach"` (`grimgep/Explore3D-v0`) only when the agent is within 3 m of the TV and
+    the TV lies within 40 degrees of the view direction, elsewhere the press does nothing.
 
     ## Observation space
     `Box(0, 255, (height, width, 3), uint8)`, 48x48 by default.
@@ -115,11 +120,24 @@ class Explore3DEnv(mw.MiniWorldEnv):
 
     ## Ground truth (analysis only)
     `info`: `room`, `tv_on`, `pos`, `dir`, and, when `info_visibility=True`, `visible` (the set of
-    visible objects) and the goal `category` (each object but the TV, `tv_on`, `tv_off`,
-    `nothing`; the object covering most pixels, the TV taking its on/off category).
+    visible objects), the goal `labels` and the goal `category`.
     `get_state()` / `set_state(state)` save and restore the agent pose and TV; `visible_objects()`
     tests visibility against the real rendered geometry (depth pass, then one occlusion query per
-    object counting its pixels that survive the depth test; an object needs `min_pixels`).
+    object counting its pixels that survive the depth test; an object needs `min_pixels`, 1 by
+    default as in the paper's appendix, where an object seen with a pixel or two counts as fully
+    present; `grimgep/Explore3D-v0` uses 4).
+
+    Goal `labels` (multi-label, the paper's reading; `LABELS` / `label_names`, bool
+    `(len(LABELS),)`): one label per object but the TV, True when the object is visible, plus
+    `tv_on` / `tv_off`, True when the TV is visible and on / off. A goal "depicts the active TV"
+    when at least `min_pixels` of the TV are visible while it is on, whatever else covers more
+    of the view; per-object goal shares count a goal for every object visible in it.
+    `labels_of_counts(counts, tv_on, min_pixels)` computes them from `pixel_counts()`, and
+    `labels_of_vectors(vectors)` from state vectors.
+
+    Goal `category` (exclusive, a separate measure; `CATEGORIES`): each object but the TV,
+    `tv_on`, `tv_off`, `nothing`; the object covering most pixels, the TV taking its on/off
+    category. `categories_of_vectors(vectors)` computes it from state vectors.
 
     ## Test set
     `test_states()`: 20 goal poses stored in the package showing every object but the TV;
@@ -128,6 +146,7 @@ class Explore3DEnv(mw.MiniWorldEnv):
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10, "one_per_process": True}
     categories = CATEGORIES
+    label_names = LABELS
 
     def __init__(
         self,
@@ -136,17 +155,25 @@ class Explore3DEnv(mw.MiniWorldEnv):
         max_episode_steps: int = 50,
         tv_images: str | None = None,
         tv_change_prob: float = 0.1,
-        min_pixels: int = 4,
+        min_pixels: int = 1,
         info_visibility: bool = False,
         render_mode: str | None = None,
+        tv_toggle: str = "anywhere",
     ):
         if height < 8 or width < 8:
             raise ValueError(f"observation size {height}x{width} is too small; use at least 8x8 (default 48x48)")
         if not 0 <= tv_change_prob <= 1:
             raise ValueError(f"tv_change_prob must be in [0, 1], got {tv_change_prob}")
+        if isinstance(min_pixels, bool) or not isinstance(min_pixels, (int, np.integer)) or min_pixels < 1:
+            raise ValueError(f"min_pixels must be an int >= 1 (1: the paper's reading, 4: Explore3D-v0), "
+                             f"got {min_pixels!r}")
+        if tv_toggle not in TV_TOGGLES:
+            raise ValueError(f"tv_toggle must be one of {TV_TOGGLES} ('anywhere': the paper's reading, "
+                             f"'reach': within {TV_REACH} m and facing the TV), got {tv_toggle!r}")
+        self.tv_toggle = tv_toggle
         self.tv_source = assets.TVImages(folder=tv_images)
         self.tv_change_prob = tv_change_prob
-        self.min_pixels = min_pixels
+        self.min_pixels = int(min_pixels)
         self.info_visibility = info_visibility
         self._asset_dir = assets.asset_dir()
         self._meshes = assets.write_meshes(self._asset_dir)
@@ -305,6 +332,7 @@ class Explore3DEnv(mw.MiniWorldEnv):
             counts = self.pixel_counts()
             info["visible"] = frozenset(n for n, c in counts.items() if c >= self.min_pixels)
             info["category"] = self.category_of_counts(counts)
+            info["labels"] = labels_of_counts(counts, self.tv_on, self.min_pixels)
         return info
 
     # -- lazy ground truth for the training loop --------------------------------------------
@@ -320,15 +348,30 @@ class Explore3DEnv(mw.MiniWorldEnv):
         return np.column_stack([pos[:, 0], pos[:, 2], np.asarray(info["dir"]).reshape(-1),
                                 np.asarray(info["tv_on"]).reshape(-1)]).astype(np.float32)
 
+    def _ground_truth_of_vectors(self, vectors: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Category indices (n,) int8 and labels (n, len(LABELS)) bool of state vectors (n, 4),
+        by rendering each pose (the current pose and TV flag are restored)."""
+        vectors = np.asarray(vectors, np.float64).reshape(-1, 4)  # (n, 4): x, z, dir, tv_on
+        keep = (self.agent.pos.copy(), float(self.agent.dir), self.tv_on)
+        cats = np.empty(len(vectors), np.int8)  # (n,)
+        labels = np.zeros((len(vectors), len(LABELS)), bool)  # (n, 15)
+        try:
+            for i, (x, z, d, on) in enumerate(vectors):
+                self.agent.pos, self.agent.dir, self.tv_on = np.array([x, 0.0, z]), d, bool(on)
+                counts = self.pixel_counts()
+                cats[i] = CATEGORIES.index(self.category_of_counts(counts))
+                labels[i] = labels_of_counts(counts, self.tv_on, self.min_pixels)
+        finally:
+            self.agent.pos, self.agent.dir, self.tv_on = keep
+        return cats, labels
+
     def categories_of_vectors(self, vectors: np.ndarray) -> np.ndarray:
         """Category index (into ``CATEGORIES``) of each state vector (n, 4), by rendering it."""
-        keep = (self.agent.pos.copy(), float(self.agent.dir), self.tv_on)
-        out = np.empty(len(vectors), np.int8)
-        for i, (x, z, d, on) in enumerate(np.asarray(vectors, np.float64)):
-            self.agent.pos, self.agent.dir, self.tv_on = np.array([x, 0.0, z]), d, bool(on)
-            out[i] = CATEGORIES.index(self.category_of_counts(self.pixel_counts()))
-        self.agent.pos, self.agent.dir, self.tv_on = keep
-        return out
+        return self._ground_truth_of_vectors(vectors)[0]
+
+    def labels_of_vectors(self, vectors: np.ndarray) -> np.ndarray:
+        """Goal labels (n, len(LABELS)) bool of each state vector (n, 4), by rendering it."""
+        return self._ground_truth_of_vectors(vectors)[1]
 
     # -- test set ---------------------------------------------------------------------------
     @staticmethod
@@ -386,7 +429,7 @@ class Explore3DEnv(mw.MiniWorldEnv):
             self.move_agent(fwd, drift)
         press = a[6] > 0 and self._prev_toggle <= 0
         self._prev_toggle = a[6]
-        if press and self._tv_in_reach():
+        if press and (self.tv_toggle == "anywhere" or self._tv_in_reach()):
             self.tv_on = not self.tv_on
             self._show_tv(self.tv_source.sample(self.np_random) if self.tv_on else None)
         elif self.tv_on and self.np_random.random() < self.tv_change_prob:
@@ -406,6 +449,18 @@ class Explore3DEnv(mw.MiniWorldEnv):
                 pass
             self._query = None
         super().close()
+
+
+def labels_of_counts(counts: dict[str, int], tv_on: bool, min_pixels: int) -> np.ndarray:
+    """Goal labels (len(LABELS),) bool from pixel counts: each object but the TV when it has
+    ``min_pixels``, ``tv_on`` / ``tv_off`` when the TV has ``min_pixels`` and is on / off."""
+    out = np.zeros(len(LABELS), bool)  # (15,)
+    for i, name in enumerate(LABELS[:-2]):
+        out[i] = counts.get(name, 0) >= min_pixels
+    tv_seen = counts.get("tv", 0) >= min_pixels
+    out[LABELS.index("tv_on")] = tv_seen and bool(tv_on)
+    out[LABELS.index("tv_off")] = tv_seen and not tv_on
+    return out
 
 
 def f1_score(goal_vis: frozenset[str], final_vis: frozenset[str]) -> float:

@@ -3,7 +3,8 @@
 Chosen by scoring a 7x7 grid of positions per room x 16 directions: for each non-TV object,
 the poses where it covers the most pixels (minus 0.3 x the pixels of everything else), the TV
 never visible; two rounds over the 13 objects, stopping at 20. The comment of each pose lists
-the objects visible from it (at 48x48, at least 4 pixels).
+the objects visible from it (at 48x48, at least 4 pixels; the same sets at 1 pixel, the
+Explore3D-v1 threshold, none of them showing any pixel of the TV).
 """
 
 TEST_POSES: list[tuple[float, float, float]] = [

@@ -46,6 +46,8 @@ GOAL_LOCATIONS: dict[str, tuple[float, float]] = {
     "SE": (0.55, -0.55),
 }
 SUCCESS_TOLERANCE = 0.2  # L-inf distance for an object (or the gripper) to count as in place
+#: What turns the TV on: closing the gripper anywhere in the TV room, or only over the TV.
+TV_TRIGGERS = ("room", "over")
 
 # Colours (RGB uint8).
 FLOOR = {START: (200, 200, 200), OBJECT: (222, 205, 160), TV: (120, 110, 150)}
@@ -83,13 +85,18 @@ class PlaygroundState:
 
     @property
     def category(self) -> str:
+        """Category by room and TV switch alone (see :func:`category_of`)."""
         return category_of(self.room, self.tv_on)
 
 
-def category_of(room: int, tv_on: bool) -> str:
-    """Ground-truth goal category of a state: ``start``, ``object``, ``tv_off`` or ``tv_on``."""
+def category_of(room: int, tv_on: bool, tv_visible: bool = True) -> str:
+    """Ground-truth goal category of a state: ``start``, ``object``, ``tv_off`` or ``tv_on``.
+
+    ``tv_on`` needs the TV switched on *and* visible in the image (at least one pixel not
+    covered by the gripper); a TV-room state whose active TV is hidden counts as ``tv_off``.
+    """
     if room == TV:
-        return "tv_on" if tv_on else "tv_off"
+        return "tv_on" if tv_on and tv_visible else "tv_off"
     return ROOM_NAMES[room]
 
 
@@ -191,6 +198,26 @@ class _Renderer:
         c0, c1 = self._cols(cx - hx, cx + hx)
         img[r0:r1, c0:c1] = colour
 
+    def tv_pixels(self, s: PlaygroundState) -> int:
+        """Pixels of the TV (frame and screen) visible in :meth:`render`'s image of ``s``.
+
+        0 outside the TV room. The gripper hides what its square covers: the closed gripper's
+        filled square, or the open gripper's whole square (its "U" gap shows the floor).
+        """
+        if s.room != TV:
+            return 0
+        mask = np.zeros((self.h, self.w), bool)
+        x, y = s.tv_pos
+        r0, r1 = self._rows(y - TV_HALF[1], y + TV_HALF[1])
+        c0, c1 = self._cols(x - TV_HALF[0], x + TV_HALF[0])
+        mask[r0:r1, c0:c1] = True
+        gx, gy = s.gripper
+        g = GRIPPER_HALF * (0.75 if s.closed else 1.0)
+        r0, r1 = self._rows(gy - g, gy + g)
+        c0, c1 = self._cols(gx - g, gx + g)
+        mask[r0:r1, c0:c1] = False
+        return int(mask.sum())
+
     def _background(self, room: int, floor) -> np.ndarray:
         img = np.empty((self.h, self.w, 3), np.uint8)
         img[:] = floor
@@ -235,15 +262,17 @@ class PlaygroundRGBEnv(gym.Env):
     The 2D *PlaygroundRGB* of the GRIMGEP paper: three rooms (TV | Start | Object) seen from
     above, one room at a time. A gripper moves, closes and opens. The Object room holds two
     movable objects (the learnable part); the TV room holds a TV, an action-induced distractor:
-    closing the gripper over it turns it on, and while it is on its position and the room's
-    background colour (one of 5) are randomised every step.
+    closing the gripper anywhere in the TV room turns it on (the paper: "a TV that can be turned
+    on by closing the gripper"; `tv_trigger="over"`: only with the gripper over the TV), and
+    while it is on its position and the room's background colour (one of 5) are randomised
+    every step.
 
     ## Action space
     `Box(-1, 1, (3,), float32)`: `dx, dy` (scaled by `max_step`) and close/open (closed when `> 0`).
     Closing (open -> closed) with the gripper within L-inf 0.2 of an object grasps the nearest;
     a grasped object follows the gripper while it stays closed and is released on opening or when
-    the gripper leaves the room (objects never leave the Object room). Closing over the TV turns
-    it on for the rest of the episode. Walking through a door opening (|y| < 0.3 on a wall that
+    the gripper leaves the room (objects never leave the Object room). Closing in the TV room
+    (with `tv_trigger="over"`: closing over the TV) turns it on for the rest of the episode. Walking through a door opening (|y| < 0.3 on a wall that
     has one) moves the gripper into the adjacent room.
 
     ## Observation space
@@ -257,9 +286,15 @@ class PlaygroundRGBEnv(gym.Env):
     (`max_episode_steps` of the registration); the env itself never terminates.
 
     ## Ground truth (analysis only, never an observation)
-    `info` holds `room`, `gripper`, `closed`, `objects`, `tv_on` and the goal `category`
-    (`start`, `object`, `tv_off`, `tv_on`). `get_state()` / `set_state(state)` return and
+    `info` holds `room`, `gripper`, `closed`, `objects`, `tv_on`, `tv_pixels` (TV pixels visible
+    in the observation) and the goal `category` (`start`, `object`, `tv_off`, `tv_on`; `tv_on`
+    means the TV is on *and* at least one of its pixels is visible, unless
+    `tv_on_needs_visible=False`). `get_state()` / `set_state(state)` return and
     restore a :class:`PlaygroundState`; `render_state(state)` draws one without changing the env.
+
+    ## Versions
+    `grimgep/PlaygroundRGB-v1`: the defaults above. `grimgep/PlaygroundRGB-v0`: `tv_trigger="over"`,
+    `tv_on_needs_visible=False` (the first release's rules).
 
     ## Test sets
     `test_states("object")`: the paper's 25 Object-room goals; `test_states("start")`: 25
@@ -273,6 +308,8 @@ class PlaygroundRGBEnv(gym.Env):
         height: int = 48,
         width: int = 48,
         max_step: float = 0.15,
+        tv_trigger: str = "room",
+        tv_on_needs_visible: bool = True,
         render_mode: str | None = None,
     ):
         if height < 8 or width < 8:
@@ -281,6 +318,10 @@ class PlaygroundRGBEnv(gym.Env):
             raise ValueError(f"max_step must be in (0, 1], got {max_step}")
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        if tv_trigger not in TV_TRIGGERS:
+            raise ValueError(f"tv_trigger must be one of {TV_TRIGGERS} ('room': closing anywhere in the TV room, "
+                             f"the paper; 'over': closing over the TV), got {tv_trigger!r}")
+        self.tv_trigger, self.tv_on_needs_visible = tv_trigger, bool(tv_on_needs_visible)
         self.height, self.width, self.max_step = height, width, max_step
         self.render_mode = render_mode
         self.action_space = spaces.Box(-1.0, 1.0, (3,), np.float32)
@@ -314,15 +355,23 @@ class PlaygroundRGBEnv(gym.Env):
 
     categories = CATEGORIES
 
+    def category_of_state(self, s: PlaygroundState, tv_pixels: int | None = None) -> str:
+        """Goal category of ``s`` as its image shows it (see the Ground truth section)."""
+        if tv_pixels is None:
+            tv_pixels = self._renderer.tv_pixels(s)
+        return category_of(s.room, s.tv_on, (not self.tv_on_needs_visible) or tv_pixels > 0)
+
     def _info(self) -> dict[str, Any]:
         s = self._state
+        tv_pixels = self._renderer.tv_pixels(s)
         return {
             "room": ROOM_NAMES[s.room],
             "gripper": s.gripper.copy(),
             "closed": s.closed,
             "objects": s.objects.copy(),
             "tv_on": s.tv_on,
-            "category": s.category,
+            "tv_pixels": tv_pixels,
+            "category": self.category_of_state(s, tv_pixels),
         }
 
     # -- dynamics ---------------------------------------------------------------------------
@@ -367,7 +416,8 @@ class PlaygroundRGBEnv(gym.Env):
                 if dist[k] <= GRASP_RADIUS:
                     s.held = k
             elif s.room == TV and not s.tv_on:
-                if np.all(np.abs(s.tv_pos - s.gripper) <= TV_HALF + GRIPPER_HALF * 0.5):
+                over = np.all(np.abs(s.tv_pos - s.gripper) <= TV_HALF + GRIPPER_HALF * 0.5)
+                if self.tv_trigger == "room" or over:
                     s.tv_on = True
         if s.held >= 0:
             olim = INNER - OBJECT_HALF
