@@ -1,12 +1,12 @@
 """How much the reward VAE's latents say about the state, per loss reading and beta.
 
 Trains the reward VAE (or the clustering VAE) on random-action PlaygroundRGB-v1 frames from
-episodes started in a random room, and reports the KL per image, the R^2 of a linear probe
+episodes started at the reset or in a random room (``--rooms``), and reports the KL per image, the R^2 of a linear probe
 from latent means to the gripper position and the accuracy of a linear classifier of the
 category (start, object, tv_off, tv_on), both on held-out frames. A collapsed posterior gives KL ~ 0 and R^2 ~ 0: its latent
 reward then carries no information about where the gripper is.
 
-    python benchmarks/vae_beta_probe.py --batches 400 1400 [--settings mean:20 sum:2 ...]
+    python benchmarks/vae_beta_probe.py --rooms start --batches 400 1400 [--settings mean:20 sum:2 ...]
 """
 
 from __future__ import annotations
@@ -23,17 +23,19 @@ from grimgep.envs import playground as pg
 from grimgep.vae import VAEConfig, VAETrainer, clustering_vae_config
 
 
-def frames(n_steps: int, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def frames(n_steps: int, seed: int, random_room: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Random-action frames (N, 48, 48, 3), gripper positions (N, 2), category indices (N,).
 
-    Episodes start in a random room (set_state) so that all four categories occur."""
+    Episodes start at the reset (the Start room, as the warm-up does) or, with ``random_room``,
+    in a random room (set_state) so that all four categories occur."""
     env = gym.make("grimgep/PlaygroundRGB-v1").unwrapped
     rng = np.random.default_rng(seed)
     obs, grip, cat = [], [], []
     for t in range(n_steps):
         if t % 50 == 0:
             env.reset(seed=seed + t)
-            env.set_state(pg.PlaygroundState(room=int(rng.integers(3))))
+            if random_room:
+                env.set_state(pg.PlaygroundState(room=int(rng.integers(3))))
         o, _, _, _, info = env.step(rng.uniform(-1, 1, 3).astype(np.float32))
         obs.append(o)
         grip.append(info["gripper"])
@@ -65,10 +67,12 @@ def main() -> None:
                     help="recon_reduction:beta pairs")
     ap.add_argument("--vae", choices=["reward", "clustering"], default="reward",
                     help="the reward VAE (latent 16) or GRIMGEP's clustering VAE (latent 3)")
+    ap.add_argument("--rooms", choices=["start", "random"], default="random",
+                    help="episodes start at the reset (Start room) or in a random room")
     args = ap.parse_args()
     torch.set_num_threads(2)
-    x_tr, y_tr, c_tr = frames(args.steps, 0)
-    x_te, y_te, c_te = frames(1000, 10_000)
+    x_tr, y_tr, c_tr = frames(args.steps, 0, args.rooms == "random")
+    x_te, y_te, c_te = frames(1000, 10_000, args.rooms == "random")
     arch = VAEConfig() if args.vae == "reward" else clustering_vae_config()
     settings = [(r, float(b)) for r, b in (s.split(":") for s in args.settings)]
     dev = torch.device("cpu")
