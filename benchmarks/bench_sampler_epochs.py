@@ -58,7 +58,9 @@ def main() -> None:
                 for k in PHASES:
                     phases[name][k].append(row[k])
     ref = np.mean(times.get("onlinerig", times[args.samplers[0]]))
-    print(f"preset {args.preset} (torch threads {base.torch_threads}), {args.rounds} epochs each from epoch {at + 1}")
+    first = at + 2  # metrics.csv numbering: the untimed epoch is at + 1
+    print(f"preset {args.preset} (torch threads {base.torch_threads}), epochs {first} to {first + args.rounds - 1} "
+          "of each sampler (metrics.csv numbering)")
     print(f"| sampler | epoch (s) | ratio to OnlineRIG | rollout | VAE + refresh | SAC | GRIMGEP |")
     print("|---|---:|---:|---:|---:|---:|---:|")
     for name in trainers:

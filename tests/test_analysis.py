@@ -20,7 +20,7 @@ EPOCHS = 30
 
 
 def write_run(path: pathlib.Path, method: Method, seed: int, perf: np.ndarray, tv: np.ndarray,
-              eval_every: int = 5) -> None:
+              eval_every: int = 5, labels: bool = False) -> None:
     """A run folder: config.json of ``method``/``seed``, metrics.csv with the given columns."""
     path.mkdir(parents=True)
     cfg = dataclasses.replace(method.apply(config.tiny()), seed=seed, epochs=len(tv), eval_every=eval_every)
@@ -32,6 +32,8 @@ def write_run(path: pathlib.Path, method: Method, seed: int, perf: np.ndarray, t
         row["test_object"] = row["test_success"]
         rest = (1.0 - tv[e - 1]) / 3
         row.update({f"goal_frac_{c}": (tv[e - 1] if c == "tv_on" else rest) for c in CATS})
+        if labels:  # the multi-label shares (here the TV share twice the exclusive one, capped)
+            row.update({f"goal_share_{c}": (min(1.0, 2 * tv[e - 1]) if c == "tv_on" else rest) for c in CATS})
         w.write(row)
 
 
@@ -169,7 +171,21 @@ def test_significance_dots_mark_separated_epochs(sweep_dir) -> None:
     root, _ = sweep_dir
     groups = analysis.group_by_method(analysis.find_runs([root]))
     fig, ax = plt.subplots()
-    plots.panel(ax, groups, analysis.TV_COLUMN, "tv", 5, 0.05, plots._colors(groups), 100.0)
+    col = analysis.tv_column(next(iter(groups.values()))[0].columns)
+    assert col == analysis.TV_COLUMN_EXCLUSIVE  # these logs predate the multi-label shares
+    plots.panel(ax, groups, col, "tv", 5, 0.05, plots._colors(groups), 100.0)
     dots = [c for c in ax.collections if c.get_offsets().shape[0] and c.__class__.__name__ == "PathCollection"]
     assert len(dots) == 1 and dots[0].get_offsets().shape[0] == EPOCHS
     plt.close(fig)
+
+
+def test_tv_share_prefers_the_multi_label_column(tmp_path):
+    """The table's TV column is `goal_share_tv_on` (TV on and visible) when a run logged it."""
+    m = Method("skewfit", -1.0)
+    tv = np.full(10, 0.2)
+    write_run(tmp_path / "new" / m.key / "seed0", m, 0, np.zeros(10), tv, labels=True)
+    write_run(tmp_path / "old" / m.key / "seed0", m, 0, np.zeros(10), tv)
+    for sub, want in (("new", 0.4), ("old", 0.2)):
+        groups = analysis.group_by_method(analysis.find_runs([tmp_path / sub]))
+        (row,) = analysis.table_rows(groups, 10)
+        assert row.tv[0] == pytest.approx(want)

@@ -32,7 +32,9 @@ def test_gallery_rows_describe_the_checkpoint(grim_run: pathlib.Path) -> None:
     assert epoch == ckpt["epoch"] == 3
     images = ckpt["buffer"]["obs"].reshape(-1, *ckpt["buffer"]["obs"].shape[2:])
     labels = ckpt["grim"]["labels"][: len(images)]
-    assert sum(r.size for r in rows) == len(images) and len(rows) == len(ckpt["grim"]["sizes"])
+    T1 = ckpt["buffer"]["obs"].shape[1]  # states per episode: the reset frame (step 0) is in no cluster
+    assert np.all(labels[::T1] == -1)
+    assert sum(r.size for r in rows) == len(images) - len(images) // T1 and len(rows) == len(ckpt["grim"]["sizes"])
     for r in rows:
         assert r.size == int(np.sum(labels == r.cluster))
         assert r.alp == pytest.approx(float(ckpt["grim"]["alp"][r.cluster]))

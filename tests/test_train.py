@@ -28,6 +28,9 @@ def test_tiny_end_to_end_each_sampler(tmp_path, sampler):
         assert rows[-1][col] != "", col
     fracs = sum(float(rows[-1][f"goal_frac_{c}"]) for c in ("start", "object", "tv_off", "tv_on"))
     assert fracs == pytest.approx(1.0)
+    for r in rows:  # in 2D the labels are the one-hot categories: the shares equal the fractions
+        for c in ("start", "object", "tv_off", "tv_on"):
+            assert r[f"goal_share_{c}"] == r[f"goal_frac_{c}"]
     assert (tmp_path / "run" / runs.DONE).exists() and (tmp_path / "run" / runs.CHECKPOINT).exists()
     assert config_mod.load(tmp_path / "run" / runs.CONFIG) == cfg
     assert set(res.last_test) == {"object", "start"}
@@ -113,3 +116,20 @@ def test_cli_train_tiny(tmp_path, capsys):
     assert cfg.sampler.name == "countbased" and cfg.sampler.alpha == -0.25 and cfg.epochs == 1
     with pytest.raises(SystemExit):
         cli_main(["train", "tiny", "--sampler.alpha", "0.5", "--run-dir", str(tmp_path / "bad")])
+
+
+def test_old_run_configs_keep_the_vae_objective_they_were_written_with(tmp_path):
+    """A config.json from before the rlkit objective has no recon_reduction: it meant `sum`."""
+    import json
+
+    cfg = tiny()
+    config_mod.save(cfg, tmp_path / "config.json")
+    d = json.loads((tmp_path / "config.json").read_text())
+    assert config_mod.load(tmp_path / "config.json").vae.recon_reduction == "mean"
+    for sub in (d["vae"], d["grim"]["clustering"]["vae"]):
+        for k in ("recon_reduction", "min_variance", "clamp_output"):
+            del sub[k]
+    (tmp_path / "config.json").write_text(json.dumps(d))
+    old = config_mod.load(tmp_path / "config.json")
+    for v in (old.vae, old.grim.clustering.vae):
+        assert (v.recon_reduction, v.min_variance, v.clamp_output) == ("sum", 0.0, False)
