@@ -139,7 +139,7 @@ def test_pretrained_embedder_efficientnet_caches_features_and_pca():
     emb.add_states(np.arange(30), imgs)
     assert emb.features.shape == (30, 1280)  # EfficientNet-Lite0 + global average pooling
     np.testing.assert_allclose(emb.features[:5], emb.features_of(imgs[:5]), rtol=1e-4, atol=1e-5)
-    emb.train(None, 30)
+    emb.train(None, np.arange(30))
     x = emb.embed_stored(imgs, 30)
     assert x.shape == (30, 4)
     np.testing.assert_allclose(emb.embed_goals(None, emb.goal_cache(np.array([3, 7]))), x[[3, 7]], rtol=1e-5)

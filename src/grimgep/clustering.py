@@ -68,8 +68,9 @@ class Embedder(Protocol):
     def add_states(self, flat_idx: np.ndarray, images: np.ndarray) -> None:
         """New stored states (for embedders that cache per state)."""
 
-    def train(self, sample_images, n_states: int) -> dict[str, float]:
-        """Per-epoch training; ``sample_images(batch_size)`` draws uniform stored states."""
+    def train(self, sample_images, candidates: np.ndarray) -> dict[str, float]:
+        """Per-epoch training; ``sample_images(batch_size)`` draws uniform goal candidates, whose
+        flat indices (Nc,) among the stored states are ``candidates``."""
 
     def embed_stored(self, images: np.ndarray, n_states: int) -> np.ndarray:
         """Embeddings (n_states, d) of all stored states (``images`` is their (N, H, W, 3) view)."""
@@ -99,7 +100,7 @@ class VAEEmbedder:
     def add_states(self, flat_idx, images) -> None:
         pass
 
-    def train(self, sample_images, n_states: int) -> dict[str, float]:
+    def train(self, sample_images, candidates: np.ndarray) -> dict[str, float]:
         bs = self.cfg.vae.batch_size
         return self.trainer.train_batches(sample_images(bs) for _ in range(self.cfg.vae_batches_per_epoch))
 
@@ -176,9 +177,9 @@ class PretrainedEmbedder:
             self.features = np.zeros((self.capacity, f.shape[1]), np.float32)
         self.features[flat_idx] = f
 
-    def train(self, sample_images, n_states: int) -> dict[str, float]:
-        feats = self.features[:n_states]
-        sub = feats[self.rng.choice(n_states, min(n_states, self.cfg.fit_max_states), replace=False)]
+    def train(self, sample_images, candidates: np.ndarray) -> dict[str, float]:
+        n = len(candidates)
+        sub = self.features[np.sort(self.rng.choice(candidates, min(n, self.cfg.fit_max_states), replace=False))]
         self.pca = PCA(min(self.cfg.pca_dim, *sub.shape), random_state=int(self.rng.integers(2**31)))
         self.pca.fit(sub)
         return {"pca_explained": float(self.pca.explained_variance_ratio_.sum())}

@@ -157,7 +157,7 @@ class Grimgep:
         n = len(images)
         self.n_stored = n
         cand = np.flatnonzero(self.candidates[:n])  # (Nc,) the goal candidates among the stored states
-        emb_stats = self.embedder.train(lambda bs: images[cand[np.sort(rng.integers(len(cand), size=bs))]], n)
+        emb_stats = self.embedder.train(lambda bs: images[cand[np.sort(rng.integers(len(cand), size=bs))]], cand)
         x = self.embedder.embed_stored(images, n)  # (N, d)
         fit = x[cand[np.sort(rng.choice(len(cand), min(len(cand), self.cfg.clustering.fit_max_states),
                                         replace=False))]]
