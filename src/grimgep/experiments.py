@@ -141,14 +141,14 @@ def playground_repro_2d() -> TrainConfig:
     """PlaygroundRGB-v1 reduced so that 6 seeds of 4 methods run in about 150 minutes on 2 cores.
 
     The `quick` config (200 SAC updates of batch 256; the rlkit VAE objective at the betas
-    measured to keep the latents informative, ``benchmarks/vae_beta_probe.py``) for 40 epochs,
+    measured to keep the latents informative, ``benchmarks/vae_beta_probe.py``) for 32 epochs,
     exploration and skewing from epoch 5, a 10,000-state buffer, evaluation every 5 epochs,
     Skew-Fit's log p(x) from 4 latent samples, and the VAE trained (and everything refreshed)
     every 3rd epoch from epoch 10 (``benchmarks/bench_sampler_epochs.py`` sized it).
     """
     cfg = config_mod.quick()
     return dataclasses.replace(
-        cfg, epochs=40, start_exploration=5, eval_every=5, buffer_capacity=10_000, torch_threads=1,
+        cfg, epochs=32, start_exploration=5, eval_every=5, buffer_capacity=10_000, torch_threads=1,
         sampler=dataclasses.replace(cfg.sampler, start_skew_epoch=5, skew_num_samples=4),
         # from epoch 10 the reward VAE trains 75 batches every 3rd epoch (the same 25 batches per
         # epoch as `quick`), and latents and Skew-Fit's log p(x) are refreshed after each training,
