@@ -206,17 +206,16 @@ class _Renderer:
         """
         if s.room != TV:
             return 0
-        mask = np.zeros((self.h, self.w), bool)
         x, y = s.tv_pos
         r0, r1 = self._rows(y - TV_HALF[1], y + TV_HALF[1])
         c0, c1 = self._cols(x - TV_HALF[0], x + TV_HALF[0])
-        mask[r0:r1, c0:c1] = True
         gx, gy = s.gripper
         g = GRIPPER_HALF * (0.75 if s.closed else 1.0)
-        r0, r1 = self._rows(gy - g, gy + g)
-        c0, c1 = self._cols(gx - g, gx + g)
-        mask[r0:r1, c0:c1] = False
-        return int(mask.sum())
+        g0, g1 = self._rows(gy - g, gy + g)
+        h0, h1 = self._cols(gx - g, gx + g)
+        # both are pixel rectangles: the TV's area minus its overlap with the gripper's square
+        hidden = max(0, min(r1, g1) - max(r0, g0)) * max(0, min(c1, h1) - max(c0, h0))
+        return (r1 - r0) * (c1 - c0) - hidden
 
     def _background(self, room: int, floor) -> np.ndarray:
         img = np.empty((self.h, self.w, 3), np.uint8)
@@ -272,8 +271,9 @@ class PlaygroundRGBEnv(gym.Env):
     Closing (open -> closed) with the gripper within L-inf 0.2 of an object grasps the nearest;
     a grasped object follows the gripper while it stays closed and is released on opening or when
     the gripper leaves the room (objects never leave the Object room). Closing in the TV room
-    (with `tv_trigger="over"`: closing over the TV) turns it on for the rest of the episode. Walking through a door opening (|y| < 0.3 on a wall that
-    has one) moves the gripper into the adjacent room.
+    (with `tv_trigger="over"`: closing over the TV) turns it on for the rest of the episode.
+    Walking through a door opening (|y| < 0.3 on a wall that has one) moves the gripper into the
+    adjacent room.
 
     ## Observation space
     `Box(0, 255, (height, width, 3), uint8)`: the top-down view of the current room
@@ -416,8 +416,7 @@ class PlaygroundRGBEnv(gym.Env):
                 if dist[k] <= GRASP_RADIUS:
                     s.held = k
             elif s.room == TV and not s.tv_on:
-                over = np.all(np.abs(s.tv_pos - s.gripper) <= TV_HALF + GRIPPER_HALF * 0.5)
-                if self.tv_trigger == "room" or over:
+                if self.tv_trigger == "room" or np.all(np.abs(s.tv_pos - s.gripper) <= TV_HALF + GRIPPER_HALF * 0.5):
                     s.tv_on = True
         if s.held >= 0:
             olim = INNER - OBJECT_HALF
