@@ -30,6 +30,7 @@ def main() -> None:
     p.add_argument("--alpha", type=float, default=None, help="sampler alpha (default -0.5; onlinerig -1)")
     p.add_argument("--at-epoch", type=int, default=10)
     p.add_argument("--epochs", type=int, default=1)
+    p.add_argument("--device", default=None, help="override the preset's device (`cpu`, `cuda`, `auto`)")
     args = p.parse_args()
     tune_malloc()  # as training does
     if args.preset in config_mod.PRESETS:
@@ -39,6 +40,8 @@ def main() -> None:
     alpha = args.alpha if args.alpha is not None else (-0.5 if args.sampler != "onlinerig" else -1.0)
     cfg.sampler = dataclasses.replace(cfg.sampler, name=args.sampler, alpha=alpha)
     cfg.vae_schedule.warmup = 5
+    if args.device is not None:
+        cfg.device = args.device
     cfg.eval_every = 10**9
     with tempfile.TemporaryDirectory() as d:
         tr = Trainer(cfg, pathlib.Path(d))
@@ -51,9 +54,14 @@ def main() -> None:
             t0 = time.perf_counter()
             row = tr.run_epoch()
             total = time.perf_counter() - t0
-            print(f"preset {args.preset}, sampler {args.sampler}, epoch {row['epoch']}: {total:.1f} s "
+            work = total - row["time_log"]  # ground-truth logging is not part of the algorithm's epoch
+            print(f"preset {args.preset}, sampler {args.sampler}, {tr.device}, epoch {row['epoch']}: {total:.1f} s "
                   f"(rollout {row['time_rollout']:.1f}, VAE+refresh {row['time_vae']:.1f}, SAC {row['time_sac']:.1f}, "
-                  f"GRIMGEP {row['time_grim']:.1f})")
+                  f"GRIMGEP {row['time_grim']:.1f}, ground-truth logging {row['time_log']:.1f}); "
+                  f"GRIMGEP's share of the epoch without logging: {row['time_grim'] / work:.1%}")
+            if tr.grim is not None:
+                t = tr.last_grim_stats["timings"]
+                print("  GRIMGEP by phase (s): " + ", ".join(f"{k} {v:.2f}" for k, v in t.items()))
 
 
 if __name__ == "__main__":

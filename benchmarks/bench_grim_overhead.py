@@ -58,9 +58,9 @@ def main() -> None:
                 g = rng.integers(len(imgs), size=cfg.goals_per_epoch)
                 tr.grim.record(g, imgs[g], imgs[rng.integers(len(imgs), size=cfg.goals_per_epoch)], ep)
             grim: Grimgep = tr.grim
-            grim.update(imgs, tr.state_categories, len(tr.categories), tr.encode, rng)  # warm-up call
+            grim.update(imgs, tr.encode, rng)  # warm-up call
             t0 = time.perf_counter()
-            grim.update(imgs, tr.state_categories, len(tr.categories), tr.encode, rng)
+            grim.update(imgs, tr.encode, rng)
             t_update = time.perf_counter() - t0
             tr.epoch = cfg.start_exploration + 1
             tr.update_goal_distribution()

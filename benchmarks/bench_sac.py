@@ -38,7 +38,7 @@ from grimgep.sac import SAC, SACBatch, SACConfig
 OBS_DIM, ACT_DIM = 32, 3
 
 
-def make_sb3(buffer_size: int, batch_size: int, hidden: list[int], seed: int):
+def make_sb3(buffer_size: int, batch_size: int, hidden: list[int], seed: int, device: str = "cpu"):
     """SB3 SAC with a replay buffer full of random transitions."""
     try:
         import gymnasium as gym
@@ -72,7 +72,7 @@ def make_sb3(buffer_size: int, batch_size: int, hidden: list[int], seed: int):
         gamma=0.99,
         policy_kwargs=dict(net_arch=hidden),
         seed=seed,
-        device="cpu",
+        device=device,
     )
     model.set_logger(configure(None, []))
     rb = model.replay_buffer
@@ -89,19 +89,20 @@ def make_sb3(buffer_size: int, batch_size: int, hidden: list[int], seed: int):
 class TensorBuffer:
     """Preallocated random transitions, sampled with ``torch.randint`` + indexing."""
 
-    def __init__(self, size: int, batch_size: int, seed: int):
-        self.gen = torch.Generator().manual_seed(seed)
-        g = self.gen
-        self.obs = torch.randn(size, OBS_DIM, generator=g)
-        self.next_obs = torch.randn(size, OBS_DIM, generator=g)
-        self.actions = torch.rand(size, ACT_DIM, generator=g) * 2 - 1
-        self.rewards = torch.randn(size, generator=g)
-        self.dones = (torch.rand(size, generator=g) < 0.02).float()
-        self.size, self.batch_size = size, batch_size
+    def __init__(self, size: int, batch_size: int, seed: int, device: torch.device = torch.device("cpu")):
+        self.gen = torch.Generator(device=device).manual_seed(seed)
+        g, kw = self.gen, {"generator": self.gen, "device": device}
+        self.obs = torch.randn(size, OBS_DIM, **kw)
+        self.next_obs = torch.randn(size, OBS_DIM, **kw)
+        self.actions = torch.rand(size, ACT_DIM, **kw) * 2 - 1
+        self.rewards = torch.randn(size, **kw)
+        self.dones = (torch.rand(size, **kw) < 0.02).float()
+        self.size, self.batch_size, self.device = size, batch_size, device
+        del g
 
     def batches(self, n: int) -> Iterator[SACBatch]:
         for _ in range(n):
-            idx = torch.randint(self.size, (self.batch_size,), generator=self.gen)
+            idx = torch.randint(self.size, (self.batch_size,), generator=self.gen, device=self.device)
             yield SACBatch(self.obs[idx], self.actions[idx], self.rewards[idx], self.next_obs[idx], self.dones[idx])
 
 
@@ -115,17 +116,23 @@ def main() -> None:
     p.add_argument("--buffer", type=int, default=10_000, help="replay buffer transitions")
     p.add_argument("--hidden", type=int, nargs="+", default=[400, 300])
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--device", default="cpu", help="`cpu` or `cuda` (both sides)")
+    p.add_argument("--no-sb3", action="store_true", help="time grimgep's SAC alone (Stable-Baselines3 not installed)")
     p.add_argument("--default-malloc", action="store_true",
                    help="keep glibc's default allocator settings (training calls grimgep.perf.tune_malloc)")
     args = p.parse_args()
     torch.set_num_threads(args.threads)
     tuned = False if args.default_malloc else tune_malloc()  # process-wide: both sides get it
 
-    sb3 = make_sb3(args.buffer, args.batch_size, args.hidden, args.seed)
-    ours = SAC(OBS_DIM, ACT_DIM, SACConfig(hidden_sizes=tuple(args.hidden), batch_size=args.batch_size), seed=args.seed)
-    buf = TensorBuffer(args.buffer, args.batch_size, args.seed)
+    device = torch.device(args.device)
+    sb3 = None if args.no_sb3 else make_sb3(args.buffer, args.batch_size, args.hidden, args.seed, args.device)
+    ours = SAC(OBS_DIM, ACT_DIM, SACConfig(hidden_sizes=tuple(args.hidden), batch_size=args.batch_size), device,
+               seed=args.seed)
+    buf = TensorBuffer(args.buffer, args.batch_size, args.seed, device)
 
     def time_sb3() -> float:
+        if sb3 is None:
+            return float("nan")
         t0 = time.perf_counter()
         sb3.train(gradient_steps=args.steps, batch_size=args.batch_size)
         return args.steps / (time.perf_counter() - t0)
@@ -135,7 +142,8 @@ def main() -> None:
         ours.update_many(buf.batches(args.steps))  # stats synced once at the end
         return args.steps / (time.perf_counter() - t0)
 
-    sb3.train(gradient_steps=args.warmup, batch_size=args.batch_size)
+    if sb3 is not None:
+        sb3.train(gradient_steps=args.warmup, batch_size=args.batch_size)
     ours.update_many(buf.batches(args.warmup))
     sb3_runs, our_runs = [], []
     for r in range(args.rounds):
@@ -149,7 +157,7 @@ def main() -> None:
     print()
     print(
         f"batch {args.batch_size}, hidden {args.hidden}, obs {OBS_DIM}, act {ACT_DIM}, "
-        f"{args.threads} torch threads, {args.steps} steps x {args.rounds} rounds, best-of, "
+        f"{args.device}, {args.threads} torch threads, {args.steps} steps x {args.rounds} rounds, best-of, "
         f"{'tuned' if tuned else 'default'} malloc"
     )
     print()

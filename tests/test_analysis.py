@@ -189,3 +189,48 @@ def test_tv_share_prefers_the_multi_label_column(tmp_path):
         groups = analysis.group_by_method(analysis.find_runs([tmp_path / sub]))
         (row,) = analysis.table_rows(groups, 10)
         assert row.tv[0] == pytest.approx(want)
+
+
+def test_bandit_figure_and_probability_by_majority(tmp_path) -> None:
+    from grimgep import plots
+
+    run = tmp_path / "run"
+    run.mkdir()
+    log = runs.JsonLog(run / runs.CLUSTERS)
+    # epoch 1: clusters mostly tv_on (0.6), start, tv_on (0.1 each); epoch 2: one cluster, object
+    log.write({"epoch": 1, "categories": list(CATS), "alp": [0.0, 0.5, 0.1], "probs": [0.6, 0.3, 0.1],
+               "sizes": [10, 5, 5], "composition": [[0, 0, 0.1, 0.9], [1, 0, 0, 0], [0, 0.2, 0.2, 0.6]]})
+    log.write({"epoch": 2, "categories": list(CATS), "alp": [0.2], "probs": [1.0], "sizes": [20],
+               "composition": [[0.2, 0.5, 0.1, 0.2]]})
+    epochs, summed = plots.probability_by_majority(runs.read_jsonl(run / runs.CLUSTERS))
+    np.testing.assert_array_equal(epochs, [1, 2])
+    np.testing.assert_allclose(summed, [[0.3, 0, 0, 0.7, 0], [0, 1.0, 0, 0, 0]])
+    # a cluster none of the logged states fell in counts apart, not as the first category
+    np.testing.assert_array_equal(plots.majority([[0, 0, 0, 0], [0, 0.4, 0.6, 0]], 4), [4, 2])
+    r = subprocess.run([sys.executable, "-m", "grimgep.cli", "bandit", str(run)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert (run / "bandit.png").stat().st_size > 1000 and (run / "bandit.pdf").exists()
+    again = subprocess.run([sys.executable, "-m", "grimgep.cli", "bandit", str(run)], capture_output=True, text=True)
+    assert again.returncode != 0 and "--overwrite" in again.stderr
+    bad = subprocess.run([sys.executable, "-m", "grimgep.cli", "bandit", str(tmp_path)], capture_output=True, text=True)
+    assert bad.returncode != 0 and "grim-* run folder" in bad.stderr
+
+
+def test_plot_writes_cluster_quality_for_grim_runs(tmp_path) -> None:
+    from grimgep import plots
+
+    rng = np.random.default_rng(1)
+    for m in (Method("skewfit", -1.0), Method("grim-skewfit", -1.0)):
+        for seed in range(2):
+            path = tmp_path / m.key / f"seed{seed}"
+            write_run(path, m, seed, rng.uniform(size=EPOCHS), rng.uniform(size=EPOCHS))
+            if m.grim:  # add the cluster-quality columns a grim run logs
+                rows = runs.read_metrics(path / runs.METRICS)
+                (path / runs.METRICS).unlink()
+                w = runs.MetricsWriter(path / runs.METRICS)
+                for r in rows:
+                    w.write({**{k: (float(v) if v != "" else math.nan) for k, v in r.items()},
+                             "grim_tv_isolation": 0.5, "grim_room_purity": 0.9, "grim_n_clusters": 5})
+    groups = analysis.group_by_method(analysis.find_runs([tmp_path]))
+    written = plots.plot_all(groups, tmp_path / "fig", window=1)
+    assert tmp_path / "fig" / "cluster_quality.png" in written

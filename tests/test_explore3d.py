@@ -249,6 +249,15 @@ def label_set(labels):
     return {LABELS[j] for j in np.flatnonzero(labels)}
 
 
+def test_rooms_of_vectors(env):
+    e = env.unwrapped
+    vectors = np.array([[3.0, 4.2, 0.0, 0.0], [9.0, 3.0, 1.0, 1.0], [3.0, 9.0, 2.0, 0.0], [6.0, 3.0, 0.0, 0.0],
+                        [3.0, 6.0, 0.0, 0.0]], np.float32)
+    # the start pose, the gallery, the office; x = 6 and z = 6 lie on shared walls: the first room listed
+    assert [e.room_names[i] for i in e.rooms_of_vectors(vectors)] == ["tv_room", "gallery", "office", "tv_room",
+                                                                     "tv_room"]
+
+
 def test_labels_of_counts_hand_made():
     counts = {n: 0 for n in ("tv", "clock", "couch", "barrel")}
     one_px_tv = {**counts, "tv": 1, "clock": 300}
@@ -305,3 +314,6 @@ def test_tiny_grim_countbased_pretrained_run_on_explore3d(tmp_path):
 
     rows = runs.read_metrics(tmp_path / "run" / runs.METRICS)
     assert [r["epoch"] for r in rows] == ["1", "2"] and rows[-1]["test_objects"] != ""
+    assert 0 < float(rows[-1]["grim_room_purity"]) <= 1  # cluster quality from the 3D ground truth
+    rec = runs.read_jsonl(tmp_path / "run" / runs.CLUSTERS)[-1]
+    assert rec["rooms"] == ["tv_room", "gallery", "office", "doorway"] and len(rec["tv_on_fraction"]) == 3

@@ -72,7 +72,7 @@ def test_resume_with_grim_reproduces(tmp_path, monkeypatch):
         train(cfg, tmp_path / "b", progress=False)
     monkeypatch.setattr(Trainer, "run_epoch", original)
     train(cfg, tmp_path / "b", resume=True, progress=False)
-    drop = ("wall_time", "time_rollout", "time_vae", "time_sac", "time_grim", "time_eval")
+    drop = ("wall_time", "time_rollout", "time_vae", "time_sac", "time_grim", "time_log", "time_eval")
     a = [{k: v for k, v in r.items() if k not in drop} for r in runs.read_metrics(tmp_path / "a" / runs.METRICS)]
     b = [{k: v for k, v in r.items() if k not in drop} for r in runs.read_metrics(tmp_path / "b" / runs.METRICS)]
     assert a == b
@@ -90,7 +90,7 @@ def test_new_states_get_labels_and_cluster_sizes_follow_the_ring():
     bright = np.full((20, 48, 48, 3), 250, np.uint8)
     imgs = np.concatenate([dark, bright])
     g.add_states(np.arange(40), imgs)
-    g.update(imgs, lambda idx: np.zeros(len(idx), np.int64), 1, lambda x: x.reshape(len(x), -1)[:, :4].astype(np.float32), rng)
+    g.update(imgs, lambda x: x.reshape(len(x), -1)[:, :4].astype(np.float32), rng)
     assert sorted(g.sizes.tolist()) == [20, 20]
     bright_label = g.labels[39]
     g.add_states(np.arange(10), bright[:10])  # overwrite 10 dark states with bright ones
@@ -193,3 +193,59 @@ def test_reset_frames_are_never_goals_nor_vae_data(tmp_path, name):
         n = tr.buffer.n_states
         assert np.all(tr.grim.labels[:n:tr.T + 1] == -1) and np.all(np.delete(tr.grim.labels[:n],
                                                                           np.arange(0, n, tr.T + 1)) >= 0)
+
+
+@pytest.mark.parametrize("size", [48, 64, 96])
+def test_onnx_backbone_equals_the_pytorch_backbone(size):
+    """EfficientNet-Lite0 exported to ONNX Runtime gives PyTorch's pooled features within 1e-4."""
+    from grimgep.clustering import backbone_features, load_backbone
+
+    cpu = torch.device("cpu")
+    imgs = np.random.default_rng(size).integers(0, 255, (6, 48, 48, 3), dtype=np.uint8)
+    ref = backbone_features(load_backbone("efficientnet-lite0", cpu, "torch"), imgs, cpu, size)
+    onnx = backbone_features(load_backbone("efficientnet-lite0", cpu, "onnx"), imgs, cpu, size)
+    assert ref.shape == onnx.shape == (6, 1280)
+    np.testing.assert_allclose(onnx, ref, rtol=1e-4, atol=1e-4)
+    assert np.abs(ref).max() > 0.5  # the comparison is not between near-zero features
+    assert load_backbone("efficientnet-lite0", cpu, "auto").runtime == "onnx"  # a CPU device: ONNX Runtime
+
+
+def test_backbone_input_resizes_before_the_backbone():
+    from grimgep.clustering import backbone_features
+
+    seen = []
+
+    def backbone(x):
+        seen.append(tuple(x.shape))
+        return x.mean((2, 3)).numpy()
+
+    imgs = np.full((3, 48, 48, 3), 255, np.uint8)
+    f = backbone_features(backbone, imgs, torch.device("cpu"), size=96, batch=2)
+    assert seen == [(2, 3, 96, 96), (1, 3, 96, 96)]
+    np.testing.assert_allclose(f, (255 - 127) / 128, rtol=1e-6)  # a constant image stays constant
+    seen.clear()
+    backbone_features(backbone, imgs, torch.device("cpu"), size=0)
+    assert seen == [(3, 3, 48, 48)]
+    with pytest.raises(ValueError, match="backbone_input"):
+        ClusteringConfig(backbone_input=16).validate()
+    with pytest.raises(ValueError, match="backbone_runtime"):
+        ClusteringConfig(backbone_runtime="tensorrt").validate()
+
+
+def test_grim_run_logs_cluster_quality(tmp_path):
+    cfg = config_mod.tiny()
+    cfg.sampler.name = "grim-countbased"
+    train(cfg, tmp_path / "run", progress=False)
+    rows = runs.read_metrics(tmp_path / "run" / runs.METRICS)
+    assert 0 < float(rows[-1]["grim_room_purity"]) <= 1 and rows[-1]["grim_tv_clusters"] != ""
+    assert float(rows[-1]["time_grim"]) > 0 and float(rows[-1]["time_log"]) >= 0
+    rec = runs.read_jsonl(tmp_path / "run" / runs.CLUSTERS)[-1]
+    K = rec["n_clusters"]
+    assert rec["rooms"] == ["start", "object", "tv"]
+    assert len(rec["tv_on_fraction"]) == len(rec["room_composition"]) == len(rec["composition"]) == K
+    assert set(rec["quality"]) == {"tv_isolation", "tv_clusters", "tv_state_share", "room_purity"}
+    assert set(rec["timings"]) == {"add_states", "embedder_train", "embed_stored", "gmm_fit", "predict", "alp"}
+    # the room composition agrees with the category composition (start, object, tv_off + tv_on)
+    for rooms, cats, size in zip(rec["room_composition"], rec["composition"], rec["sizes"]):
+        if size:
+            np.testing.assert_allclose(rooms, [cats[0], cats[1], cats[2] + cats[3]], atol=2e-4)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import pathlib
@@ -12,7 +13,7 @@ import time
 
 import pytest
 
-from grimgep import runs
+from grimgep import experiments, runs, sweep
 
 CLI = [sys.executable, "-m", "grimgep.cli", "sweep", "smoke-2d"]
 RUN_DIRS = {f"{m}/seed{s}" for m in ("skewfit-a1", "grim-skewfit-a1") for s in (0, 1)}
@@ -102,3 +103,32 @@ def test_sweep_rejects_bad_options(tmp_path: pathlib.Path) -> None:
 def test_every_subcommand_has_help(cmd: str) -> None:
     r = subprocess.run([sys.executable, "-m", "grimgep.cli", cmd, "--help"], capture_output=True, text=True)
     assert r.returncode == 0 and "usage" in r.stdout.lower()
+
+
+def test_config_check_ignores_only_the_other_embedders_fields(tmp_path: pathlib.Path) -> None:
+    """An older run's config.json lacks the pretrained embedder's newer fields: a run on the
+    clustering VAE never reads them, so the sweep accepts it; a real difference is refused."""
+    import json
+
+    from grimgep import config as config_mod
+
+    exp = experiments.get("smoke-2d")
+    spec = sweep.plan(exp, tmp_path, None, None)[1]  # grim-skewfit, clustering VAE
+    spec.path.mkdir(parents=True)
+    d = config_mod.to_dict(spec.cfg)
+    for k in ("backbone_runtime", "backbone_input"):
+        del d["grim"]["clustering"][k]
+    (spec.path / "config.json").write_text(json.dumps(d))
+    sweep.check_config(spec)  # accepted
+    d["grim"]["clustering"]["vae_batches_per_epoch"] += 1
+    (spec.path / "config.json").write_text(json.dumps(d))
+    with pytest.raises(ValueError, match="different config"):
+        sweep.check_config(spec)
+    pre = dataclasses.replace(spec, cfg=dataclasses.replace(
+        spec.cfg, grim=dataclasses.replace(spec.cfg.grim, clustering=dataclasses.replace(
+            spec.cfg.grim.clustering, embedder="pretrained", backbone_input=96))))
+    d = config_mod.to_dict(pre.cfg)
+    d["grim"]["clustering"]["backbone_input"] = 0
+    (spec.path / "config.json").write_text(json.dumps(d))
+    with pytest.raises(ValueError, match="different config"):
+        sweep.check_config(pre)  # the pretrained embedder reads backbone_input

@@ -133,3 +133,16 @@ def test_old_run_configs_keep_the_vae_objective_they_were_written_with(tmp_path)
     old = config_mod.load(tmp_path / "config.json")
     for v in (old.vae, old.grim.clustering.vae):
         assert (v.recon_reduction, v.min_variance, v.clamp_output) == ("sum", 0.0, False)
+
+
+def test_metrics_of_an_older_run_gain_new_columns_on_resume(tmp_path):
+    """A run logged by an earlier version (fewer columns) resumed by this one: the header widens,
+    earlier rows keep their values and read blank in the new columns."""
+    path = tmp_path / runs.METRICS
+    w = runs.MetricsWriter(path)
+    w.write({"epoch": 1, "a": 0.5})
+    w = runs.MetricsWriter(path)  # a later process
+    w.write({"epoch": 2, "a": 0.25, "b": 3})
+    assert runs.read_metrics(path) == [{"epoch": "1", "a": "0.5", "b": ""}, {"epoch": "2", "a": "0.25", "b": "3"}]
+    w.truncate_after(1)
+    assert runs.read_metrics(path) == [{"epoch": "1", "a": "0.5", "b": ""}]

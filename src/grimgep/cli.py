@@ -228,6 +228,30 @@ def gallery_main(argv: list[str]) -> None:
 
 
 @dataclasses.dataclass
+class BanditCommand:
+    """Figure (PNG and PDF) of one GRIMGEP run's cluster bandit over time, from its clusters.jsonl:
+    each cluster's ALP and probability per epoch, coloured by its majority ground-truth category."""
+
+    run_dir: Annotated[pathlib.Path, tyro.conf.Positional]
+    """A grim-* run folder."""
+    out: pathlib.Path | None = None
+    """Output folder of bandit.png / bandit.pdf (default: the run folder)."""
+    overwrite: bool = False
+    """Replace existing figures."""
+
+
+def bandit_main(argv: list[str]) -> None:
+    from grimgep import plots
+
+    cmd = tyro.cli(BanditCommand, args=argv, prog="grimgep bandit")
+    try:
+        written = plots.bandit_figure(cmd.run_dir, cmd.out or cmd.run_dir, cmd.overwrite)
+    except (ValueError, FileNotFoundError, FileExistsError) as e:
+        raise SystemExit(f"grimgep bandit: error: {e}") from None
+    print("wrote " + ", ".join(map(str, written)))
+
+
+@dataclasses.dataclass
 class EvalCommand:
     """Evaluate a checkpoint on the env's test goals; save each final frame next to its goal image (PNG)."""
 
@@ -262,6 +286,7 @@ def eval_main(argv: list[str]) -> None:
 
 SUBCOMMANDS = {
     "sweep": sweep_main, "plot": plot_main, "table": table_main, "gallery": gallery_main, "eval": eval_main,
+    "bandit": bandit_main,
 }
 
 
@@ -272,6 +297,7 @@ def main(argv: list[str] | None = None) -> None:
                 "plot": "figures (PNG, PDF) from run folders, Welch-test dots against references",
                 "table": "the paper's Table 1 (Markdown, LaTeX) from run folders",
                 "gallery": "PNG grid of a GRIMGEP checkpoint's clusters",
+                "bandit": "figure of a GRIMGEP run's cluster ALPs and bandit probabilities over epochs",
                 "eval": "evaluate a checkpoint on the test goals; final frames next to goals (PNG)",
                 "rollout": "random-policy rollout: PNG strip and goal-category counts"}
     if argv and argv[0] == "train":

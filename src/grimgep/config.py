@@ -191,11 +191,29 @@ SUBCONFIGS: dict[tuple[type, str], type] = {
 #: code that behaved as these values say, so a resumed or re-evaluated old run keeps its meaning.
 LEGACY_DEFAULTS: dict[type, dict[str, Any]] = {
     VAEConfig: {"recon_reduction": "sum", "min_variance": 0.0, "clamp_output": False},
+    ClusteringConfig: {"backbone_runtime": "torch", "backbone_input": 0},
 }
 
 
 def to_dict(cfg: Any) -> dict:
     return dataclasses.asdict(cfg)
+
+
+#: Fields of the clustering config that only one embedder reads.
+EMBEDDER_FIELDS = {"vae": ("vae", "vae_batches_per_epoch"),
+                   "pretrained": ("backbone", "backbone_runtime", "backbone_input", "pca_dim")}
+
+
+def used_fields(d: dict) -> dict:
+    """A config dict (:func:`to_dict`) without the fields its run never reads: the other embedder's
+    settings. Two runs whose used fields agree train identically (what sweeps compare)."""
+    out = json.loads(json.dumps(d, default=str))
+    clustering = out.get("grim", {}).get("clustering", {})
+    for embedder, fields in EMBEDDER_FIELDS.items():
+        if clustering.get("embedder") != embedder:
+            for f in fields:
+                clustering.pop(f, None)
+    return out
 
 
 def from_dict(d: dict) -> TrainConfig:

@@ -157,6 +157,27 @@ def playground_repro_2d() -> TrainConfig:
     )
 
 
+def explore3d_repro_3d() -> TrainConfig:
+    """Explore3D-v1 reduced so that 4 seeds of CountBased and GRIM-CountBased run in under 150 minutes on 2 cores.
+
+    `repro-2d`'s reductions (the `quick` config: 200 SAC updates of batch 256, the reduced VAE
+    schedule with the reward VAE trained every 3rd epoch from epoch 10, the betas of
+    ``benchmarks/vae_beta_probe.py``; exploration from epoch 5, a 10,000-state buffer) on
+    Explore3D, with the paper's 3D clustering (EfficientNet-Lite0 features, PCA 25, k = 25, fit
+    on at most 2,000 states), evaluation on the 20 test goals every 5 epochs, 10 at a time.
+    """
+    cfg = playground_repro_2d()
+    return dataclasses.replace(
+        cfg, env_id="grimgep/Explore3D-v1", test_sets=("objects",), epochs=REPRO_3D_EPOCHS, eval_parallel=10,
+        grim=dataclasses.replace(cfg.grim, clustering=ClusteringConfig(embedder="pretrained", n_clusters=25,
+                                                                       fit_max_states=2000)),
+    )
+
+
+#: Epochs of `repro-3d` (sized with its own pilot: see the README's wall-time table).
+REPRO_3D_EPOCHS = 100
+
+
 def playground_smoke() -> TrainConfig:
     """Seconds per run: for tests of the sweep machinery (learns nothing)."""
     return dataclasses.replace(config_mod.tiny(), torch_threads=1)
@@ -219,6 +240,14 @@ EXPERIMENTS: dict[str, Experiment] = {
             playground_repro_2d,
             _pairs(Method("skewfit", -1.0), Method("countbased", -1.0)),
             seeds=6,
+        ),
+        Experiment(
+            "repro-3d",
+            "Table 1's distractor effect at a 2-core scale: CountBased with and without GRIMGEP on Explore3D-v1, "
+            "4 seeds",
+            explore3d_repro_3d,
+            _pairs(Method("countbased", -1.0)),
+            seeds=4,
         ),
         Experiment(
             "smoke-2d",

@@ -18,6 +18,7 @@ and the reward VAE's training batches.
 from __future__ import annotations
 
 import dataclasses
+import time
 from typing import Callable
 
 import numpy as np
@@ -45,10 +46,6 @@ class GrimConfig:
         if self.temperature < 0 or not 0 <= self.uniform_share <= 1 or self.window < 2:
             raise ValueError("grim temperature must be >= 0, uniform_share in [0, 1], window >= 2")
         self.clustering.validate()
-
-
-#: Stored states whose ground-truth category feeds the per-cluster composition log.
-COMPOSITION_SAMPLE = 2000
 
 
 class PerformanceHistory:
@@ -120,6 +117,7 @@ class Grimgep:
         self.sampled = np.zeros(0, np.int64)  # clusters drawn since the last update (all uses)
         self._cdf: tuple | None = None  # (p_imgep object, labels version, ClusterCDF) cache
         self._version = 0  # bumped whenever labels change
+        self.time_add_states = 0.0  # seconds in add_states since the last update (embedding new states)
 
     @property
     def ready(self) -> bool:
@@ -127,6 +125,11 @@ class Grimgep:
 
     def add_states(self, flat_idx: np.ndarray, images: np.ndarray) -> None:
         """New stored states: cache their embedding inputs and label them with the current GMM."""
+        t0 = time.perf_counter()
+        self._add_states(flat_idx, images)
+        self.time_add_states += time.perf_counter() - t0
+
+    def _add_states(self, flat_idx: np.ndarray, images: np.ndarray) -> None:
         self.embedder.add_states(flat_idx, images)
         self.n_stored = max(self.n_stored, int(np.max(flat_idx)) + 1) if len(flat_idx) else self.n_stored
         if not self.fitted:
@@ -148,22 +151,34 @@ class Grimgep:
     def update(
         self,
         images: np.ndarray,  # (N, H, W, 3) stored states
-        categories: Callable[[np.ndarray], np.ndarray],  # flat indices -> category index (logging only)
-        n_categories: int,
         reward_encode: Callable[[np.ndarray], np.ndarray],
         rng: np.random.Generator,
     ) -> dict:
-        """Refit the clustering, relabel states, recompute ALPs and the bandit. Returns log stats."""
+        """Refit the clustering, relabel states, recompute ALPs and the bandit. Returns log stats,
+        with the seconds each phase took (``timings``; ``add_states``: embedding the states
+        stored since the last update). Ground truth plays no part: the training loop logs each
+        cluster's composition from :attr:`labels`."""
+        clock = [time.perf_counter()]
+        timings: dict[str, float] = {"add_states": self.time_add_states}
+
+        def lap(name: str) -> None:
+            clock.append(time.perf_counter())
+            timings[name] = clock[-1] - clock[-2]
+
         n = len(images)
         self.n_stored = n
         cand = np.flatnonzero(self.candidates[:n])  # (Nc,) the goal candidates among the stored states
         emb_stats = self.embedder.train(lambda bs: images[cand[np.sort(rng.integers(len(cand), size=bs))]], cand)
+        lap("embedder_train")
         x = self.embedder.embed_stored(images, n)  # (N, d)
+        lap("embed_stored")
         fit = x[cand[np.sort(rng.choice(len(cand), min(len(cand), self.cfg.clustering.fit_max_states),
                                         replace=False))]]
         self.gmm, aics = fit_gmm(fit, self.cfg.clustering, rng)
+        lap("gmm_fit")
         self.labels[:] = -1
         self.labels[cand] = self.gmm.predict(x[cand])
+        lap("predict")
         K = self.gmm.n_components
         self.sizes = sizes = np.bincount(self.labels[cand], minlength=K)
         self.fitted = True
@@ -181,21 +196,18 @@ class Grimgep:
             self.alp, lengths = np.zeros(K), np.zeros(K, np.int64)
         self.probs = alp_math.cluster_probabilities(self.alp, sizes > 0, self.cfg.temperature,
                                                     self.cfg.uniform_share, self.mode)
-        # ground-truth composition of each cluster, on at most COMPOSITION_SAMPLE random states
-        sample = cand[np.sort(rng.choice(len(cand), min(len(cand), COMPOSITION_SAMPLE), replace=False))]
-        composition = np.zeros((K, n_categories))
-        np.add.at(composition, (self.labels[sample], categories(sample).astype(np.int64)), 1.0)
-        composition /= np.maximum(composition.sum(1, keepdims=True), 1)
+        lap("alp")
+        self.time_add_states = 0.0
         stats = {
             "n_clusters": K,
             "alp": self.alp.tolist(),
             "probs": self.probs.tolist(),
             "sizes": sizes.tolist(),
             "history_lengths": lengths.tolist(),
-            "composition": composition.round(4).tolist(),
             "sampled_all": np.bincount(self.sampled, minlength=K).tolist() if len(self.sampled) else [0] * K,
             "aic": {str(k): v for k, v in aics.items()},
             **{f"embedder_{k}": v for k, v in emb_stats.items()},
+            "timings": {k: round(v, 4) for k, v in timings.items()},
         }
         self.sampled = np.zeros(0, np.int64)
         return stats

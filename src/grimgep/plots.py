@@ -3,7 +3,11 @@
 * ``performance``: test performance and the percentage of sampled goals that show the
   active TV, smoothed over ``smooth`` epochs (25, as in the paper's 2D figures);
 * ``categories``: one panel per ground-truth goal category (room / object), the
-  per-object and per-room sampling panels of the ablation figures.
+  per-object and per-room sampling panels of the ablation figures;
+* ``cluster_quality`` (GRIM methods): how well the clusters isolate the active TV and the
+  rooms (:mod:`grimgep.cluster_quality`), and how many clusters there are;
+* :func:`bandit_figure` (one run, ``grimgep bandit``): each cluster's ALP and bandit
+  probability per epoch, coloured by its majority ground-truth category.
 
 Dots along the bottom of a panel mark the epochs where a Welch t-test (p < ``p``)
 separates a method from its reference (GRIM from its unwrapped counterpart, GRIM-UNI
@@ -17,6 +21,7 @@ import pathlib
 import numpy as np
 
 from grimgep import analysis, experiments, runs
+from grimgep.cluster_quality import TV_CLUSTER_THRESHOLD
 
 FORMATS = ("png", "pdf")
 
@@ -135,5 +140,92 @@ def plot_all(groups: dict[experiments.Method, list[analysis.RunData]], out: path
                  f"dots: Welch p < {p} vs reference", fontsize=9)
     fig.tight_layout()
     written += save(fig, out, "categories", overwrite)
+    plt.close(fig)
+
+    grim_groups = {m: rs for m, rs in groups.items() if "grim_tv_isolation" in rs[0].columns}
+    if grim_groups:
+        cols = [("grim_tv_isolation", f"TV-on states in clusters ≥{TV_CLUSTER_THRESHOLD:.0%} TV-on", "share"),
+                ("grim_room_purity", "room purity of the clusters", "share"),
+                ("grim_n_clusters", "clusters", "")]
+        fig, axes = plt.subplots(1, len(cols), figsize=(4.2 * len(cols), 3.4), squeeze=False)
+        for ax, (c, t, yl) in zip(axes[0], cols, strict=True):
+            panel(ax, grim_groups, c, t, window, p, colors, 1.0, yl)
+        _legend(fig, axes[0, 0])
+        fig.suptitle(f"GRIMGEP's clusters against the ground truth (logging only); mean ± s.e. over seeds, "
+                     f"{window}-epoch smoothing", fontsize=9)
+        fig.tight_layout()
+        written += save(fig, out, "cluster_quality", overwrite)
+        plt.close(fig)
+    return written
+
+
+def _category_colors(categories: list[str]) -> dict[str, tuple]:
+    """A fixed colour per ground-truth category; the active TV always red."""
+    plt = _pyplot()
+    cmap = plt.get_cmap("tab20")
+    others = [c for c in categories if c != "tv_on"]
+    colors = {c: cmap((2 * i + (i >= 10)) % 20) for i, c in enumerate(others)}
+    colors["tv_on"] = (0.85, 0.1, 0.1, 1.0)
+    return colors
+
+
+def probability_by_majority(records: list[dict]) -> tuple[np.ndarray, np.ndarray]:
+    """``(epochs (E,), probability (E, C + 1))``: per epoch record of ``clusters.jsonl``, the bandit's
+    probability summed over the clusters whose majority ground-truth category is each category
+    (column C: clusters none of the logged states fell in)."""
+    n_cat = len(records[0]["categories"])
+    summed = np.zeros((len(records), n_cat + 1))  # last column: clusters none of the logged sample fell in
+    for i, r in enumerate(records):
+        np.add.at(summed[i], majority(r["composition"], n_cat), np.asarray(r["probs"], float))
+    return np.array([r["epoch"] for r in records]), summed
+
+
+def majority(composition, n_categories: int) -> np.ndarray:
+    """(K,) majority category of each cluster; ``n_categories`` for a cluster with no logged state."""
+    comp = np.asarray(composition, float).reshape(-1, n_categories)  # (K, C)
+    return np.where(comp.sum(1) > 0, comp.argmax(1), n_categories)
+
+
+def bandit_figure(run_dir: pathlib.Path, out: pathlib.Path, overwrite: bool = False) -> list[pathlib.Path]:
+    """``bandit.{png,pdf}`` of one GRIMGEP run, from its ``clusters.jsonl``: per epoch, every cluster's
+    ALP and bandit probability (a dot each, area by cluster size, colour by the cluster's majority
+    ground-truth category), and the bandit's probability summed by majority category."""
+    path = pathlib.Path(run_dir) / runs.CLUSTERS
+    if not path.exists():
+        raise FileNotFoundError(f"{path} not found: the bandit figure needs a grim-* run folder")
+    records = runs.read_jsonl(path)
+    if not records or "composition" not in records[0]:
+        raise ValueError(f"{path} holds no per-cluster composition (written by grim-* runs)")
+    categories = list(records[0]["categories"]) + ["no logged state"]
+    colors = _category_colors(categories)
+    colors["no logged state"] = (0.6, 0.6, 0.6, 1.0)
+    plt = _pyplot()
+    fig, axes = plt.subplots(3, 1, figsize=(7.5, 8.4), sharex=True)
+    epochs, summed = probability_by_majority(records)
+    for r in records:
+        sizes = np.asarray(r["sizes"], float)
+        major = majority(r["composition"], len(categories) - 1)  # (K,)
+        probs, alp = np.asarray(r["probs"]), np.asarray(r["alp"])
+        area = 4 + 60 * np.sqrt(sizes / max(sizes.sum(), 1))
+        c = [colors[categories[k]] for k in major]
+        axes[0].scatter(np.full(len(alp), r["epoch"]), alp, s=area, c=c, alpha=0.7, lw=0)
+        axes[1].scatter(np.full(len(probs), r["epoch"]), probs, s=area, c=c, alpha=0.7, lw=0)
+    present = [k for k in range(len(categories)) if summed[:, k].any()]
+    axes[2].stackplot(epochs, summed[:, present].T, colors=[colors[categories[k]] for k in present],
+                      labels=[categories[k] for k in present], alpha=0.85)
+    axes[0].set_ylabel("ALP per cluster")
+    axes[1].set_ylabel("bandit probability")
+    axes[2].set_ylabel("probability by majority")
+    axes[2].set_ylim(0, 1)
+    axes[2].set_xlabel("epoch")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    handles = [plt.Line2D([], [], marker="o", ls="", color=colors[categories[k]], label=categories[k]) for k in present]
+    fig.legend(handles=handles, loc="upper center", ncol=min(len(handles), 6), fontsize=8, frameon=False,
+               bbox_to_anchor=(0.5, 0.0))
+    fig.suptitle(f"{run_dir}: GRIMGEP's clusters per epoch (dot area: cluster size; colour: majority "
+                 "ground-truth category)", fontsize=8)
+    fig.tight_layout()
+    written = save(fig, pathlib.Path(out), "bandit", overwrite)
     plt.close(fig)
     return written

@@ -83,9 +83,16 @@ class MetricsWriter:
         new = self.columns is None
         if new:
             self.columns = list(row)
-        extra = set(row) - set(self.columns)
-        if extra:
-            raise KeyError(f"metrics row has columns not in {self.path.name}'s header: {sorted(extra)}")
+        extra = [k for k in row if k not in self.columns]
+        if extra:  # a run written by an earlier version, resumed: widen the header, old rows blank
+            rows = read_metrics(self.path)
+            self.columns += extra
+            tmp = self.path.with_suffix(".tmp")
+            with tmp.open("w", newline="") as f:
+                w = csv.DictWriter(f, self.columns)
+                w.writeheader()
+                w.writerows(rows)
+            os.replace(tmp, self.path)
         with self.path.open("a", newline="") as f:
             w = csv.DictWriter(f, self.columns)
             if new:

@@ -67,8 +67,8 @@ def check_config(spec: RunSpec) -> None:
     path = spec.path / runs.CONFIG
     if not path.exists():
         return
-    have = config_mod.to_dict(config_mod.load(path))
-    want = config_mod.to_dict(spec.cfg)
+    have = config_mod.used_fields(config_mod.to_dict(config_mod.load(path)))
+    want = config_mod.used_fields(config_mod.to_dict(spec.cfg))
     if have != want:
         diff = sorted(k for k in set(have) | set(want) if have.get(k) != want.get(k))
         raise ValueError(

@@ -18,6 +18,7 @@ import torch
 from tqdm import tqdm
 
 import grimgep  # noqa: F401  (registers the envs)
+from grimgep import cluster_quality
 from grimgep import config as config_mod
 from grimgep import runs
 from grimgep.buffer import EpisodeBuffer
@@ -27,6 +28,10 @@ from grimgep.perf import tune_malloc
 from grimgep.sac import SAC, SACBatch
 from grimgep.samplers import RefreshContext, categorical_sample, make_sampler, normalise
 from grimgep.vae import VAETrainer, to_float
+
+
+#: Stored states whose ground truth feeds the per-cluster composition and quality log.
+COMPOSITION_SAMPLE = 2000
 
 
 def pick_device(name: str) -> torch.device:
@@ -78,6 +83,10 @@ class Trainer:
                                     gt_dim=getattr(self.tool_env, "gt_dim", 0) if self.lazy else 0)
         self.candidates = self.buffer.goal_candidates  # (capacity,) bool: next observations only
         self.label_names: tuple[str, ...] = tuple(getattr(self.tool_env, "label_names", self.categories))
+        # goal labels of stored states, computed once per state (lazy envs render them)
+        self._labels = np.zeros((self.buffer.capacity, len(self.label_names)), bool)  # (capacity, labels)
+        self._labels_known = np.zeros(self.buffer.capacity, bool)  # (capacity,)
+        self.room_names: tuple[str, ...] = tuple(getattr(self.tool_env, "room_names", ()))
         self.sampler = make_sampler(cfg.sampler, self.buffer.capacity)
         self.grim = (Grimgep(cfg.grim, cfg.cluster_sampling, self.buffer.capacity, image_shape, self.device, cfg.seed,
                              candidates=self.candidates)
@@ -174,29 +183,68 @@ class Trainer:
             lat = self.encode(ep["obs"].reshape(-1, *ep["obs"].shape[2:])).reshape(*ep["obs"].shape[:2], -1)
         flat = self.buffer.add_episodes(ep["obs"], ep["actions"], goal_images, lat, self.encode(goal_images),
                                         ep["categories"], ep["gt"])
+        self._labels_known[flat] = False
         self.sampler.add_states(flat, ep["obs"].reshape(-1, *ep["obs"].shape[2:]))
         if self.grim is not None:
             self.grim.add_states(flat, ep["obs"].reshape(-1, *ep["obs"].shape[2:]))
 
+    def _fill_ground_truth(self, flat_idx: np.ndarray) -> None:
+        """Compute (once per stored state) the category and labels of lazy envs, one render each."""
+        missing = np.unique(flat_idx[~self._labels_known[flat_idx]])
+        if not len(missing):
+            return
+        cats = self.buffer.categories.reshape(-1)  # flat view over all slots
+        if self.lazy and hasattr(self.tool_env, "ground_truth_of_vectors"):
+            c, labels = self.tool_env.ground_truth_of_vectors(self.buffer.gt.reshape(-1, self.buffer.gt.shape[-1])[missing])
+            cats[missing], self._labels[missing] = c, labels
+        else:
+            if self.lazy and np.any(cats[missing] < 0):
+                todo = missing[cats[missing] < 0]
+                cats[todo] = self.tool_env.categories_of_vectors(self.buffer.gt.reshape(-1, self.buffer.gt.shape[-1])[todo])
+            self._labels[missing] = np.eye(len(self.label_names), dtype=bool)[cats[missing].astype(np.int64)]
+        self._labels_known[missing] = True
+
     def state_categories(self, flat_idx: np.ndarray) -> np.ndarray:
         """Ground-truth category index of stored states; lazy envs compute (and cache) them here."""
-        cats = self.buffer.categories.reshape(-1)  # flat view over all slots
-        missing = np.unique(flat_idx[cats[flat_idx] < 0])
-        if len(missing):
-            cats[missing] = self.tool_env.categories_of_vectors(self.buffer.gt.reshape(-1, self.buffer.gt.shape[-1])[missing])
-        return cats[flat_idx]
+        self._fill_ground_truth(flat_idx)
+        return self.buffer.categories.reshape(-1)[flat_idx]
 
     def state_labels(self, flat_idx: np.ndarray) -> np.ndarray:
         """(n, len(label_names)) bool ground truth of stored states: every label the image shows.
 
-        Envs with ``labels_of_vectors`` (Explore3D: each visible object, the TV on/off) compute
-        them from the stored ground-truth vectors; for the others the labels are the one-hot
-        categories.
+        Envs with ``ground_truth_of_vectors`` (Explore3D: each visible object, the TV on/off)
+        compute them from the stored ground-truth vectors, with the category, in one render;
+        for the others the labels are the one-hot categories.
         """
-        if self.lazy and hasattr(self.tool_env, "labels_of_vectors"):
-            return self.tool_env.labels_of_vectors(self.buffer.gt.reshape(-1, self.buffer.gt.shape[-1])[flat_idx])
-        cats = self.state_categories(flat_idx).astype(np.int64)
-        return np.eye(len(self.label_names), dtype=bool)[cats]
+        self._fill_ground_truth(flat_idx)
+        return self._labels[flat_idx]
+
+    def state_rooms(self, flat_idx: np.ndarray) -> np.ndarray:
+        """Room index (into :attr:`room_names`) (n,) of stored states, from the env's ground truth."""
+        if hasattr(self.tool_env, "rooms_of_vectors"):
+            return self.tool_env.rooms_of_vectors(self.buffer.gt.reshape(-1, self.buffer.gt.shape[-1])[flat_idx])
+        room_of = np.array([self.tool_env.room_of_category[c] for c in self.categories], np.int64)
+        return room_of[self.state_categories(flat_idx).astype(np.int64)]
+
+    def cluster_log(self, rng: np.random.Generator) -> dict:
+        """Ground-truth view of GRIMGEP's clusters, on at most ``COMPOSITION_SAMPLE`` random goal
+        candidates: each cluster's category composition and the clustering's quality
+        (:mod:`grimgep.cluster_quality`). Logging only: the algorithm never sees it."""
+        n = self.buffer.n_states
+        cand = np.flatnonzero(self.candidates[:n])
+        sample = cand[np.sort(rng.choice(len(cand), min(len(cand), COMPOSITION_SAMPLE), replace=False))]
+        K = len(self.grim.sizes)
+        clusters = self.grim.labels[sample]
+        counts = cluster_quality.composition(clusters, self.state_categories(sample), K, len(self.categories))
+        out = {"composition": (counts / np.maximum(counts.sum(1, keepdims=True), 1)).round(4).tolist()}
+        if self.room_names and "tv_on" in self.label_names:
+            q = cluster_quality.cluster_quality(clusters, self.state_labels(sample)[:, self.label_names.index("tv_on")],
+                                                self.state_rooms(sample), K, len(self.room_names))
+            out["quality"] = {k: q[k] for k in ("tv_isolation", "tv_clusters", "tv_state_share", "room_purity")}
+            out["tv_on_fraction"] = q["tv_on_fraction"].round(4).tolist()
+            out["room_composition"] = q["room_composition"].round(4).tolist()
+            out["rooms"] = list(self.room_names)
+        return out
 
     def seeds(self, n: int) -> np.ndarray:
         return self.rng.integers(2**31 - 1, size=n)
@@ -305,6 +353,7 @@ class Trainer:
         self.store(ep, goal_images)
         self.update_goal_distribution()  # cover the states just stored
         t_roll = time.perf_counter()
+        t_grim_states = self.grim.time_add_states if self.grim is not None else 0.0  # embedding the new states
         n_vae = cfg.vae_schedule.batches(self.epoch)
         vae_stats = self.train_vae(n_vae)
         if n_vae:  # as rlkit: latents and priorities are refreshed when the VAE has changed
@@ -315,10 +364,12 @@ class Trainer:
         t_sac = time.perf_counter()
         grim_stats = None
         if self.grim is not None:  # fit the clustering, recompute ALPs and the bandit for the next epoch
-            grim_stats = self.grim.update(self.buffer.flat_obs(), self.state_categories,
-                                          len(self.categories), self.encode, self.rng)
+            grim_stats = self.grim.update(self.buffer.flat_obs(), self.encode, self.rng)
             grim_stats["exploration_clusters"] = [] if goal_clusters is None else goal_clusters.tolist()
         t_grim = time.perf_counter()
+        if self.grim is not None:  # ground truth of the clusters: logging, not GRIMGEP's time
+            grim_stats.update(self.cluster_log(self.rng))
+        t_log = time.perf_counter()
         self.epoch += 1
         row = {"epoch": self.epoch, "env_steps": self.env_steps}
         evaluate = self.epoch % cfg.eval_every == 0 or self.epoch == cfg.epochs
@@ -339,9 +390,14 @@ class Trainer:
             row["grim_n_clusters"] = grim_stats["n_clusters"]
             row["grim_alp_max"] = max(grim_stats["alp"])
             row["grim_active"] = int(goal_clusters is not None)
+            for k in ("tv_isolation", "room_purity", "tv_clusters"):
+                row[f"grim_{k}"] = grim_stats["quality"][k] if "quality" in grim_stats else float("nan")
             self.last_grim_stats = grim_stats
-        row.update(time_rollout=t_roll - t0, time_vae=t_vae - t_roll, time_sac=t_sac - t_vae,
-                   time_grim=t_grim - t_sac, time_eval=time.perf_counter() - t_grim)
+        # time_grim: GRIMGEP's own work (embedding new states during the rollout, the update);
+        # time_log: ground truth for logs (cluster composition and quality)
+        row.update(time_rollout=t_roll - t0 - t_grim_states, time_vae=t_vae - t_roll, time_sac=t_sac - t_vae,
+                   time_grim=t_grim - t_sac + t_grim_states, time_log=t_log - t_grim,
+                   time_eval=time.perf_counter() - t_log)
         return row
 
     def run(self, resume: bool, progress: bool = True) -> RunResult:

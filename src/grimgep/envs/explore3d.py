@@ -365,6 +365,18 @@ class Explore3DEnv(mw.MiniWorldEnv):
             self.agent.pos, self.agent.dir, self.tv_on = keep
         return cats, labels
 
+    #: Rooms of :meth:`rooms_of_vectors` (a pose in a doorway counts as `doorway`).
+    room_names = ROOMS + ("doorway",)
+
+    def rooms_of_vectors(self, vectors: np.ndarray) -> np.ndarray:
+        """Room index (into ``room_names``) (n,) of each state vector (n, 4), from its position alone."""
+        vectors = np.asarray(vectors, np.float64).reshape(-1, 4)
+        return np.array([self.room_names.index(self.room_of((x, 0.0, z))) for x, z in vectors[:, :2]], np.int64)
+
+    def ground_truth_of_vectors(self, vectors: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Category indices (n,) and goal labels (n, len(LABELS)) of state vectors (n, 4), one render each."""
+        return self._ground_truth_of_vectors(vectors)
+
     def categories_of_vectors(self, vectors: np.ndarray) -> np.ndarray:
         """Category index (into ``CATEGORIES``) of each state vector (n, 4), by rendering it."""
         return self._ground_truth_of_vectors(vectors)[0]

@@ -354,6 +354,9 @@ class PlaygroundRGBEnv(gym.Env):
         return reached_batch(goals, finals)
 
     categories = CATEGORIES
+    #: Rooms, and the room of each category (what cluster-quality logging asks of an env).
+    room_names = ROOM_NAMES
+    room_of_category = {"start": START, "object": OBJECT, "tv_off": TV, "tv_on": TV}
 
     def category_of_state(self, s: PlaygroundState, tv_pixels: int | None = None) -> str:
         """Goal category of ``s`` as its image shows it (see the Ground truth section)."""
