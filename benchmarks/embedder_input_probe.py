@@ -10,7 +10,8 @@ in training: EfficientNet-Lite0 features (ONNX Runtime, one thread) at that side
 dimensions, a full-covariance GMM with k = 25 (the paper's 3D setting), refit with
 ``--gmm-seeds`` seeds. Reported per side: images/s of the features, and the cluster quality
 of :mod:`grimgep.cluster_quality` (mean and range over GMM seeds): the share of TV-on states in
-clusters at least 80% TV-on, and the room purity.
+clusters at least 80% TV-on (and, looser, 50%), the largest TV-on share of any cluster, and the
+room purity.
 """
 
 from __future__ import annotations
@@ -70,20 +71,25 @@ def main() -> None:
           f"{tv_on.mean():.1%} show the active TV; rooms {np.bincount(rooms, minlength=n_rooms).tolist()}")
     cpu = torch.device("cpu")
     backbone = load_backbone("efficientnet-lite0", cpu, "onnx")
-    print(f"| backbone input | features images/s | TV-on states in TV clusters | TV clusters | room purity |")
-    print("|---|---:|---:|---:|---:|")
+    print("| backbone input | features images/s | TV-on states in clusters >= 80% TV-on | same, >= 50% "
+          "| largest TV-on share of a cluster | room purity |")
+    print("|---|---:|---:|---:|---:|---:|")
     for size in args.sizes:
         t0 = time.perf_counter()
         f = backbone_features(backbone, imgs, cpu, 0 if size == 48 else size)
         speed = len(imgs) / (time.perf_counter() - t0)
         x = PCA(25, random_state=0).fit_transform(f)
-        iso, pur, ntv = [], [], []
+        iso, iso50, top, pur = [], [], [], []
         for s in range(args.gmm_seeds):
-            gmm = GaussianMixture(args.k, covariance_type="full", reg_covar=1e-4, random_state=s).fit(x)
-            q = cluster_quality(gmm.predict(x), tv_on, rooms, args.k, n_rooms)
-            iso.append(q["tv_isolation"]), pur.append(q["room_purity"]), ntv.append(q["tv_clusters"])
-        print(f"| {size}x{size} | {speed:.0f} | {np.mean(iso):.3f} ({min(iso):.3f}-{max(iso):.3f}) "
-              f"| {np.mean(ntv):.1f} | {np.mean(pur):.3f} ({min(pur):.3f}-{max(pur):.3f}) |")
+            labels = GaussianMixture(args.k, covariance_type="full", reg_covar=1e-4, random_state=s).fit(x).predict(x)
+            q = cluster_quality(labels, tv_on, rooms, args.k, n_rooms)
+            iso.append(q["tv_isolation"]), pur.append(q["room_purity"]), top.append(q["tv_on_fraction"].max())
+            iso50.append(cluster_quality(labels, tv_on, rooms, args.k, n_rooms, threshold=0.5)["tv_isolation"])
+
+        def cell(v):
+            return f"{np.mean(v):.3f} ({min(v):.3f}-{max(v):.3f})"
+
+        print(f"| {size}x{size} | {speed:.0f} | {cell(iso)} | {cell(iso50)} | {cell(top)} | {cell(pur)} |")
 
 
 if __name__ == "__main__":

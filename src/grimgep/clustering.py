@@ -55,9 +55,10 @@ class ClusteringConfig:
     backbone_runtime: str = "auto"
     """Embedder `pretrained` with `efficientnet-lite0`: `auto` (ONNX Runtime on a CPU device, PyTorch on CUDA),
     `torch`, or `onnx` (the backbone exported to ONNX once per process, in memory, and run by ONNX Runtime)."""
-    backbone_input: int = 0
+    backbone_input: int = 96
     """Embedder `pretrained`: side (pixels) the frames are resized to, bilinearly, before the backbone; 0 keeps
-    them as they are (48x48 gives EfficientNet-Lite0 a 2x2 last feature map)."""
+    them as they are (48x48 gives EfficientNet-Lite0 a 2x2 last feature map). 96: rooms separate better than
+    at 48 (purity 0.72 vs 0.53) at a quarter of 224's cost (``benchmarks/embedder_input_probe.py``)."""
     pca_dim: int = 25
     """Embedder `pretrained`: PCA dimension (paper: 25)."""
 
@@ -190,6 +191,8 @@ def _onnx_session(model) -> Backbone:
     opts = ort.SessionOptions()
     opts.intra_op_num_threads = torch.get_num_threads()
     opts.inter_op_num_threads = 1
+    # no busy-waiting between calls: spinning ORT threads otherwise take the cores from PyTorch's SAC updates
+    opts.add_session_config_entry("session.intra_op.allow_spinning", "0")
     sess = ort.InferenceSession(model if isinstance(model, bytes) else str(model), opts,
                                 providers=["CPUExecutionProvider"])
     name = sess.get_inputs()[0].name

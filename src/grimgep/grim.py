@@ -156,7 +156,7 @@ class Grimgep:
     ) -> dict:
         """Refit the clustering, relabel states, recompute ALPs and the bandit. Returns log stats,
         with the seconds each phase took (``timings``; ``add_states``: embedding the states
-        stored since the last update). Ground truth plays no part: the training loop logs each
+        stored since the last update, the warm-up's too at the first). Ground truth plays no part: the training loop logs each
         cluster's composition from :attr:`labels`."""
         clock = [time.perf_counter()]
         timings: dict[str, float] = {"add_states": self.time_add_states}

@@ -338,6 +338,7 @@ class Trainer:
     def run_epoch(self) -> dict:
         cfg, n = self.cfg, self.envs.num_envs
         t0 = time.perf_counter()
+        grim_states_before = self.grim.time_add_states if self.grim is not None else 0.0
         self.update_goal_distribution()
         goal_clusters = None
         if self.grim_active:
@@ -353,7 +354,8 @@ class Trainer:
         self.store(ep, goal_images)
         self.update_goal_distribution()  # cover the states just stored
         t_roll = time.perf_counter()
-        t_grim_states = self.grim.time_add_states if self.grim is not None else 0.0  # embedding the new states
+        # GRIMGEP's embedding of the states just stored
+        t_grim_states = self.grim.time_add_states - grim_states_before if self.grim is not None else 0.0
         n_vae = cfg.vae_schedule.batches(self.epoch)
         vae_stats = self.train_vae(n_vae)
         if n_vae:  # as rlkit: latents and priorities are refreshed when the VAE has changed
