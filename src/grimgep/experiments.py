@@ -158,7 +158,7 @@ def playground_repro_2d() -> TrainConfig:
 
 
 def explore3d_repro_3d() -> TrainConfig:
-    """Explore3D-v1 reduced so that 4 seeds of CountBased and GRIM-CountBased run in under 150 minutes on 2 cores.
+    """Explore3D-v1 reduced so that 5 seeds of CountBased and GRIM-CountBased run in about 125 minutes on 2 cores.
 
     `repro-2d`'s reductions (the `quick` config: 200 SAC updates of batch 256, the reduced VAE
     schedule with the reward VAE trained every 3rd epoch from epoch 10, the betas of
@@ -174,7 +174,9 @@ def explore3d_repro_3d() -> TrainConfig:
     )
 
 
-#: Epochs of `repro-3d` (sized with its own pilot: see the README's wall-time table).
+#: Epochs of `repro-3d`. A 16-epoch pilot of both methods at once (2 runs, one thread each) took
+#: 66-76 s to start, 18 and 24 s per early epoch, 11.9 and 14.9 s per later one (CountBased,
+#: GRIM-CountBased): 5 seeds of 100 epochs come to about 124 minutes.
 REPRO_3D_EPOCHS = 100
 
 
@@ -244,10 +246,10 @@ EXPERIMENTS: dict[str, Experiment] = {
         Experiment(
             "repro-3d",
             "Table 1's distractor effect at a 2-core scale: CountBased with and without GRIMGEP on Explore3D-v1, "
-            "4 seeds",
+            "5 seeds",
             explore3d_repro_3d,
             _pairs(Method("countbased", -1.0)),
-            seeds=4,
+            seeds=5,
         ),
         Experiment(
             "smoke-2d",
