@@ -151,7 +151,7 @@ def test_pretrained_embedder_loads_a_torchscript_backbone(tmp_path):
     net = torch.nn.Sequential(torch.nn.Conv2d(3, 6, 3, 2), torch.nn.ReLU())  # (B, 6, h, w) maps
     path = tmp_path / "backbone.pt"
     torch.jit.script(net).save(str(path))
-    cfg = ClusteringConfig(embedder="pretrained", backbone=str(path), pca_dim=2)
+    cfg = ClusteringConfig(embedder="pretrained", backbone=str(path), pca_dim=2, backbone_input=0)
     emb = PretrainedEmbedder(cfg, capacity=8, image_shape=(48, 48, 3), device=torch.device("cpu"), seed=0)
     imgs = np.random.default_rng(0).integers(0, 255, (8, 48, 48, 3), dtype=np.uint8)
     emb.add_states(np.arange(8), imgs)
