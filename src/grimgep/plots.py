@@ -163,8 +163,10 @@ def _category_colors(categories: list[str]) -> dict[str, tuple]:
     """A fixed colour per ground-truth category; the active TV always red."""
     plt = _pyplot()
     cmap = plt.get_cmap("tab20")
+    # tab20 without its reds and pinks (kept for the active TV) and its dark grey
+    palette = [cmap(i) for i in (0, 2, 4, 8, 10, 16, 18, 1, 3, 5, 9, 11, 15, 17, 19)]
     others = [c for c in categories if c != "tv_on"]
-    colors = {c: cmap((2 * i + (i >= 10)) % 20) for i, c in enumerate(others)}
+    colors = {c: palette[i % len(palette)] for i, c in enumerate(others)}
     colors["tv_on"] = (0.85, 0.1, 0.1, 1.0)
     return colors
 
