@@ -163,6 +163,9 @@ def main() -> None:
     print()
     print("| implementation | gradient steps/s | ratio vs SB3 |")
     print("|---|---:|---:|")
+    if sb3 is None:  # --no-sb3
+        print(f"| grimgep `SAC.update_many` | {best_ours:.2f} | |")
+        return
     print(f"| Stable-Baselines3 `SAC.train()` | {best_sb3:.2f} | 1.00 |")
     print(f"| grimgep `SAC.update_many` | {best_ours:.2f} | {best_ours / best_sb3:.2f} |")
     print()
