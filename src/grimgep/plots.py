@@ -94,6 +94,16 @@ def _legend(fig, ax) -> None:
                bbox_to_anchor=(0.5, 0.0))  # below the figure; savefig(bbox_inches="tight") keeps it
 
 
+def _finish(fig, first_ax, title: str, out: pathlib.Path, stem: str, overwrite: bool) -> list[pathlib.Path]:
+    """Legend below the panels, title, layout, then ``save`` and close."""
+    _legend(fig, first_ax)
+    fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    paths = save(fig, out, stem, overwrite)
+    _pyplot().close(fig)
+    return paths
+
+
 def save(fig, out: pathlib.Path, stem: str, overwrite: bool) -> list[pathlib.Path]:
     paths = [out / f"{stem}.{fmt}" for fmt in FORMATS]
     runs.refuse_existing(paths, overwrite)
@@ -119,12 +129,8 @@ def plot_all(groups: dict[experiments.Method, list[analysis.RunData]], out: path
     fig, axes = plt.subplots(1, len(cols), figsize=(4.2 * len(cols), 3.4), squeeze=False)
     for ax, (c, t, s, yl) in zip(axes[0], cols, strict=True):
         panel(ax, groups, c, t, window, p, colors, s, yl)
-    _legend(fig, axes[0, 0])
-    fig.suptitle(title or f"mean ± s.e. over seeds, {window}-epoch smoothing; dots: Welch p < {p} vs reference",
-                 fontsize=9)
-    fig.tight_layout()
-    written += save(fig, out, "performance", overwrite)
-    plt.close(fig)
+    written += _finish(fig, axes[0, 0], title or f"mean ± s.e. over seeds, {window}-epoch smoothing; "
+                       f"dots: Welch p < {p} vs reference", out, "performance", overwrite)
 
     prefix, cats = categories_of(groups)
     ncol = min(4, len(cats))
@@ -135,12 +141,8 @@ def plot_all(groups: dict[experiments.Method, list[analysis.RunData]], out: path
               "% of goals" if k % ncol == 0 else "")
     for k in range(len(cats), nrow * ncol):
         axes[k // ncol, k % ncol].axis("off")
-    _legend(fig, axes[0, 0])
-    fig.suptitle(f"percentage of sampled goals showing each category; mean ± s.e., {window}-epoch smoothing; "
-                 f"dots: Welch p < {p} vs reference", fontsize=9)
-    fig.tight_layout()
-    written += save(fig, out, "categories", overwrite)
-    plt.close(fig)
+    written += _finish(fig, axes[0, 0], f"percentage of sampled goals showing each category; mean ± s.e., "
+                       f"{window}-epoch smoothing; dots: Welch p < {p} vs reference", out, "categories", overwrite)
 
     grim_groups = {m: rs for m, rs in groups.items() if "grim_tv_isolation" in rs[0].columns}
     if grim_groups:
@@ -150,12 +152,8 @@ def plot_all(groups: dict[experiments.Method, list[analysis.RunData]], out: path
         fig, axes = plt.subplots(1, len(cols), figsize=(4.2 * len(cols), 3.4), squeeze=False)
         for ax, (c, t, yl) in zip(axes[0], cols, strict=True):
             panel(ax, grim_groups, c, t, window, p, colors, 1.0, yl)
-        _legend(fig, axes[0, 0])
-        fig.suptitle(f"GRIMGEP's clusters against the ground truth (logging only); mean ± s.e. over seeds, "
-                     f"{window}-epoch smoothing", fontsize=9)
-        fig.tight_layout()
-        written += save(fig, out, "cluster_quality", overwrite)
-        plt.close(fig)
+        written += _finish(fig, axes[0, 0], f"GRIMGEP's clusters against the ground truth (logging only); mean ± "
+                           f"s.e. over seeds, {window}-epoch smoothing", out, "cluster_quality", overwrite)
     return written
 
 
