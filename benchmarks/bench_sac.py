@@ -91,14 +91,13 @@ class TensorBuffer:
 
     def __init__(self, size: int, batch_size: int, seed: int, device: torch.device = torch.device("cpu")):
         self.gen = torch.Generator(device=device).manual_seed(seed)
-        g, kw = self.gen, {"generator": self.gen, "device": device}
+        kw = {"generator": self.gen, "device": device}
         self.obs = torch.randn(size, OBS_DIM, **kw)
         self.next_obs = torch.randn(size, OBS_DIM, **kw)
         self.actions = torch.rand(size, ACT_DIM, **kw) * 2 - 1
         self.rewards = torch.randn(size, **kw)
         self.dones = (torch.rand(size, **kw) < 0.02).float()
         self.size, self.batch_size, self.device = size, batch_size, device
-        del g
 
     def batches(self, n: int) -> Iterator[SACBatch]:
         for _ in range(n):
