@@ -317,3 +317,66 @@ def test_tiny_grim_countbased_pretrained_run_on_explore3d(tmp_path):
     assert 0 < float(rows[-1]["grim_room_purity"]) <= 1  # cluster quality from the 3D ground truth
     rec = runs.read_jsonl(tmp_path / "run" / runs.CLUSTERS)[-1]
     assert rec["rooms"] == ["tv_room", "gallery", "office", "doorway"] and len(rec["tv_on_fraction"]) == 3
+
+
+BAD_INPUTS = [  # (call on the env, text the ValueError must hold)
+    (lambda e: e.step(np.array([np.nan, 0, 0, 0, 1.0, 0, 1.0])), "action must be finite"),
+    (lambda e: e.step(np.full(7, np.inf)), "action must be finite"),
+    (lambda e: e.step("forward"), "action must be 7 numbers"),
+    (lambda e: e.step(np.zeros(3)), "action must have shape (7,)"),
+    (lambda e: e.set_state(None), "state must be a dict with pos, dir and tv_on"),
+    (lambda e: e.set_state({"pos": [1.0, 0.0]}), "state must be a dict with pos, dir and tv_on"),
+    (lambda e: e.set_state({"pos": [1.0, 0.0], "dir": 0.0, "tv_on": False}), "state pos must be 3 finite numbers"),
+    (lambda e: e.set_state({"pos": [np.nan, 0.0, 1.0], "dir": 0.0, "tv_on": False}), "state pos must be 3 finite"),
+    (lambda e: e.set_state({"pos": ["a", 0.0, 1.0], "dir": 0.0, "tv_on": False}), "state pos must be 3 numbers"),
+    (lambda e: e.set_state({**START, "tv_image": np.zeros((4, 4))}), "tv_image must be None or a uint8"),
+    (lambda e: e.render_state(None), "state must be a dict"),
+]
+
+
+@pytest.mark.parametrize("k", range(len(BAD_INPUTS)))
+def test_bad_input_raises_and_leaves_the_env_unchanged(env, k):
+    call, expected = BAD_INPUTS[k]
+    env.reset(seed=0)
+    for _ in range(3):
+        env.step(PRESS)  # the TV on: its image is part of the state
+    state, steps, obs = env.get_state(), env.step_count, env.render_obs()
+    with pytest.raises(ValueError, match=expected.replace("(", r"\(").replace(")", r"\)")):
+        call(env)
+    after = env.get_state()
+    np.testing.assert_array_equal(after["pos"], state["pos"])
+    assert (after["dir"], after["tv_on"], env.step_count) == (state["dir"], state["tv_on"], steps)
+    np.testing.assert_array_equal(env.render_obs(), obs)
+
+
+@pytest.mark.parametrize("when", ["starting envs", "training"])
+def test_killed_trainer_leaves_no_env_worker(tmp_path, when):
+    """SIGKILL a 3D training while its MiniWorld env processes start, or mid-run: they end with it."""
+    import signal
+    import time
+
+    from procs import session_processes, wait_until_gone
+
+    from grimgep import runs
+
+    cmd = [sys.executable, "-m", "grimgep.cli", "train", "tiny", "--env-id", "grimgep/Explore3D-v1", "--test-sets",
+           "objects", "--eval-parallel", "2", "--epochs", "50", "--run-dir", str(tmp_path / "run")]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    try:
+        deadline = time.time() + 300
+        metrics = tmp_path / "run" / runs.METRICS
+        while time.time() < deadline:
+            assert proc.poll() is None, "the run ended early"
+            if when == "training" and metrics.exists() and runs.read_metrics(metrics):
+                break
+            if when == "starting envs" and len(session_processes(proc.pid)) >= 3:  # the trainer and 2 env workers
+                break
+            time.sleep(0.05)
+        os.kill(proc.pid, signal.SIGKILL)  # the trainer only
+        proc.wait()
+        assert wait_until_gone(proc.pid, timeout=60) == []  # env workers notice once their imports are done
+    finally:
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass

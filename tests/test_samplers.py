@@ -59,9 +59,13 @@ def test_categorical_sample_matches_probabilities():
     assert freq[1] == 0
 
 
-def test_normalise_rejects_zero():
-    with pytest.raises(ValueError, match="not all zero"):
+def test_normalise_rejects_zero_negative_and_nan():
+    with pytest.raises(ValueError, match="all zero"):
         normalise(np.zeros(3))
+    with pytest.raises(ValueError, match="goal priorities must be >= 0"):
+        normalise(np.array([1.0, -0.5, 2.0]))  # a positive sum no longer hides a negative weight
+    with pytest.raises(ValueError, match="goal priorities must be finite"):
+        normalise(np.array([1.0, np.nan]))
 
 
 class FakeVAE:

@@ -14,6 +14,7 @@ import time
 import pytest
 
 from grimgep import experiments, runs, sweep
+from procs import wait_until_gone
 
 CLI = [sys.executable, "-m", "grimgep.cli", "sweep", "smoke-2d"]
 RUN_DIRS = {f"{m}/seed{s}" for m in ("skewfit-a1", "grim-skewfit-a1") for s in (0, 1)}
@@ -32,6 +33,37 @@ def assert_complete(out: pathlib.Path, epochs: int, expected: set[str] = RUN_DIR
         assert (out / d / runs.DONE).exists()
     manifest = json.loads((out / "sweep.json").read_text())
     assert {k for k, v in manifest["runs"].items() if v["status"] == "done"} == expected
+
+
+@pytest.mark.parametrize("backend", ["local", "ray"])
+def test_sweep_driver_killed_then_rerun_at_once_has_each_epoch_once(tmp_path: pathlib.Path, backend: str) -> None:
+    """SIGKILL the sweep's driver alone, mid-run: its workers end on their own; the sweep re-run at
+    once completes, and no run folder ever had two writers (each epoch logged exactly once)."""
+    out = tmp_path / "sweep"
+    args = [*CLI, "--out", str(out), "--epochs", "4", "--jobs", "1", "--backend", backend]
+    proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
+    deadline = time.time() + 240
+    try:  # kill the driver once one run is done and the next has logged an epoch
+        while time.time() < deadline and proc.poll() is None:
+            done = [d for d in RUN_DIRS if (out / d / runs.DONE).exists()]
+            started = [d for d in RUN_DIRS if d not in done and (out / d / runs.METRICS).exists()
+                       and runs.read_metrics(out / d / runs.METRICS)]
+            if done and started:
+                break
+            time.sleep(0.1)
+        assert proc.poll() is None, "the sweep ended before it could be interrupted: " + proc.stderr.read().decode()
+        os.kill(proc.pid, signal.SIGKILL)  # the driver only: its workers must notice
+        proc.wait()
+        r = subprocess.run(args, capture_output=True, text=True, timeout=300)  # at once
+        assert r.returncode == 0, r.stderr
+        assert "4/4 runs complete" in r.stdout
+        assert_complete(out, 4)
+        assert wait_until_gone(proc.pid) == []  # pool workers, Ray tasks and Ray's daemons ended with it
+    finally:
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)  # whatever is left of the killed sweep
+        except ProcessLookupError:
+            pass
 
 
 def test_ray_sweep_killed_then_rerun_completes_every_run(tmp_path: pathlib.Path) -> None:
@@ -57,6 +89,28 @@ def test_ray_sweep_killed_then_rerun_completes_every_run(tmp_path: pathlib.Path)
     assert_complete(out, 3)
     again = subprocess.run(args, capture_output=True, text=True, timeout=300)  # nothing left to do
     assert again.returncode == 0 and "(4 were already)" in again.stdout
+
+
+def test_second_driver_on_a_sweep_folder_is_refused(tmp_path: pathlib.Path) -> None:
+    out = tmp_path / "sweep"
+    out.mkdir()
+    (out / sweep.MANIFEST).write_text(json.dumps({"experiment": "smoke-2d", "runs": {}}))
+    with runs.RunLock(out, name=sweep.SWEEP_LOCK):  # a driver at work
+        r = subprocess.run([*CLI, "--out", str(out), "--backend", "local"], capture_output=True, text=True,
+                           timeout=120)
+    assert r.returncode != 0 and f"is in use by process {os.getpid()}" in r.stderr
+    assert "Traceback" not in r.stderr
+
+
+def test_sweep_worker_skips_a_run_another_process_trains(tmp_path: pathlib.Path, monkeypatch) -> None:
+    exp = experiments.get("smoke-2d")
+    spec = sweep.plan(exp, tmp_path, seeds=1, epochs=1)[0]
+    spec.path.mkdir(parents=True)
+    monkeypatch.setattr(sweep, "LOCK_WAIT", 0.5)
+    with runs.RunLock(spec.path):
+        res = sweep.train_one(dataclasses.asdict(spec.cfg), str(spec.path))
+    assert "is in use by process" in res["locked"]
+    assert sorted(p.name for p in spec.path.iterdir()) == [runs.LOCK]  # nothing written
 
 
 def test_local_backend_skips_done_runs_and_refuses_other_configs(tmp_path: pathlib.Path) -> None:
@@ -85,7 +139,8 @@ def test_failing_run_is_retried_then_reported(tmp_path: pathlib.Path) -> None:
     assert "failed: skewfit-a1/seed0" in r.stderr and "1/2 runs complete" in r.stdout
     entry = json.loads((out / "sweep.json").read_text())["runs"]["skewfit-a1/seed0"]
     assert entry["status"] == "failed" and entry["attempts"] == 2 and "Traceback" in entry["error"]
-    (bad / runs.CHECKPOINT).unlink()  # fix the cause; the next call resumes that run only
+    assert "checkpoint.prev.pt, epoch 1) is whole" in r.stderr
+    os.replace(bad / runs.PREV_CHECKPOINT, bad / runs.CHECKPOINT)  # the fix the message gives; resumes that run only
     r = subprocess.run(args, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     assert "(1 were already)" in r.stdout

@@ -71,4 +71,4 @@ def test_eval_matches_the_logged_test_metric(grim_run: pathlib.Path, tmp_path: p
         img = Image.open(tmp_path / f"eval-epoch3-{name}.png")
         assert img.size[0] > 5 * 2 * 48  # 5 (goal | final) pairs per row
     bad = subprocess.run([*CLI, "eval", str(tmp_path / "nope")], capture_output=True, text=True)
-    assert bad.returncode != 0 and "has no checkpoint.pt" in bad.stderr
+    assert bad.returncode != 0 and "holds no config.json" in bad.stderr

@@ -13,6 +13,8 @@ import dataclasses
 
 import numpy as np
 
+from grimgep import checks
+
 
 def alp_of_history(h: np.ndarray) -> float:
     """ALP of one history ``h`` (n,) of per-epoch mean performances, oldest first.
@@ -42,12 +44,15 @@ def cluster_histories(
     ``values[c, :lengths[c]]``. An epoch in which no goal of cluster c was attempted adds no
     entry to c's history.
     """
+    if n_clusters < 0 or window <= 0:
+        raise ValueError(f"need n_clusters >= 0 and window > 0, got {n_clusters} and {window}")
+    performance = checks.finite("performance", checks.vector("performance", performance))
+    clusters = checks.indices("clusters", clusters, n_clusters, length=len(performance))
+    epochs = checks.indices("epochs", epochs, np.iinfo(np.int64).max, length=len(performance))
     values = np.zeros((n_clusters, window))
     lengths = np.zeros(n_clusters, np.int64)
     if len(performance) == 0:
         return values, lengths
-    clusters = np.asarray(clusters, np.int64)
-    epochs = np.asarray(epochs, np.int64)
     # group pairs by (cluster, epoch): a key ordered by cluster, then epoch
     key = clusters * (epochs.max() + 1) + epochs
     uniq, inv = np.unique(key, return_inverse=True)  # uniq sorted by (cluster, epoch)
@@ -70,7 +75,12 @@ def cluster_histories(
 
 def alp_from_histories(values: np.ndarray, lengths: np.ndarray) -> np.ndarray:
     """Batched :func:`alp_of_history` over histories ``values[c, :lengths[c]]`` -> (C,)."""
+    values = np.asarray(values, np.float64)
+    if values.ndim != 2:
+        raise ValueError(f"values must be (C, window), got shape {values.shape}")
     C, W = values.shape
+    lengths = checks.indices("lengths", lengths, W + 1, length=C)
+    checks.finite("values", values)
     m = lengths // 2  # (C,)
     col = np.arange(W)[None, :]
     first = col < m[:, None]
@@ -97,12 +107,15 @@ def cluster_probabilities(
     """
     if mode not in ("lp", "uni"):
         raise ValueError(f"cluster sampling must be 'lp' or 'uni', got {mode!r}")
-    available = np.asarray(available, bool)
+    available = checks.vector("available", available, dtype=bool)
+    alp = checks.weights("alp", alp, length=len(available))
+    if temperature <= 0 or not 0 <= uniform_share <= 1:
+        raise ValueError(f"need temperature > 0 and uniform_share in [0, 1], got {temperature} and {uniform_share}")
     C = int(available.sum())
     if C == 0:
         raise ValueError("no cluster holds a stored state: nothing to sample from")
     uniform = np.where(available, 1.0 / C, 0.0)
-    a = np.where(available, np.asarray(alp, dtype=np.float64), 0.0)
+    a = np.where(available, alp, 0.0)
     top = a.max()
     if mode == "uni" or top <= 0:
         return uniform
@@ -112,7 +125,8 @@ def cluster_probabilities(
 
 def masked_distribution(prior: np.ndarray, p_imgep: np.ndarray) -> np.ndarray:
     """``p(g) = prior(g) p_imgep(g) / sum_g prior(g) p_imgep(g)`` over the stored states."""
-    w = np.asarray(prior, np.float64) * np.asarray(p_imgep, np.float64)
+    prior = checks.weights("prior", prior)
+    w = prior * checks.weights("p_imgep", p_imgep, length=len(prior))
     total = w.sum()
     if total <= 0:
         raise ValueError("prior and p_imgep do not overlap: their product is zero everywhere")
@@ -142,8 +156,8 @@ class ClusterCDF:
 
 def prepare_cluster_cdf(p_imgep: np.ndarray, labels: np.ndarray, n_clusters: int) -> ClusterCDF:
     """Sort states by cluster once (O(N log N)); reuse the result for many draws."""
-    labels = np.asarray(labels, np.int64)
-    p_all = np.asarray(p_imgep, np.float64)
+    p_all = checks.weights("p_imgep", p_imgep)
+    labels = checks.indices("labels", labels, n_clusters, length=len(p_all))
     order = np.argsort(labels, kind="stable")
     sizes = np.bincount(labels, minlength=n_clusters)
     first = np.cumsum(sizes) - sizes
@@ -156,7 +170,7 @@ def prepare_cluster_cdf(p_imgep: np.ndarray, labels: np.ndarray, n_clusters: int
 
 def sample_from_cluster_cdf(c: ClusterCDF, goal_clusters: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     """One state per goal from its cluster's stretch of the cdf (one ``searchsorted``)."""
-    goal_clusters = np.asarray(goal_clusters, np.int64)
+    goal_clusters = checks.indices("goal_clusters", goal_clusters, len(c.sizes))
     if np.any(c.sizes[goal_clusters] == 0):
         raise ValueError("a goal was assigned a cluster that holds no stored state")
     u = rng.random(len(goal_clusters))
@@ -183,5 +197,9 @@ def sample_in_clusters(
     one ``searchsorted`` serves all goals. A cluster whose states all have ``p_imgep == 0``
     falls back to uniform over its states.
     """
-    k = int(max(np.max(labels), np.max(goal_clusters))) + 1
+    labels = checks.indices("labels", labels, np.iinfo(np.int64).max, length=len(checks.vector("p_imgep", p_imgep)))
+    goal_clusters = checks.indices("goal_clusters", goal_clusters, np.iinfo(np.int64).max)
+    if not len(labels):
+        raise ValueError("no stored state to sample from (labels is empty)")
+    k = int(max(labels.max(), goal_clusters.max(initial=0))) + 1
     return sample_from_cluster_cdf(prepare_cluster_cdf(p_imgep, labels, k), goal_clusters, rng)

@@ -173,8 +173,20 @@ def perf_column(test_set: str | None) -> str:
     return "test_success" if test_set is None else f"test_{test_set}"
 
 
+def check_test_set(groups: dict[experiments.Method, list[RunData]], test_set: str | None) -> None:
+    """``ValueError`` unless every run evaluated ``test_set`` (None: each run's first)."""
+    if test_set is None:
+        return
+    for rs in groups.values():
+        for r in rs:
+            if test_set not in r.cfg.test_sets:
+                raise ValueError(f"unknown test set {test_set!r}: {r.path} evaluated "
+                                 f"{', '.join(map(repr, r.cfg.test_sets))} (--test-set)")
+
+
 def table_epoch(groups: dict[experiments.Method, list[RunData]], test_set: str | None = None) -> int:
     """The last epoch at which every run has a test performance."""
+    check_test_set(groups, test_set)
     common = None
     col = perf_column(test_set)
     for rs in groups.values():
@@ -190,6 +202,7 @@ def table_rows(groups: dict[experiments.Method, list[RunData]], epoch: int,
                test_set: str | None = None) -> list[TableRow]:
     """Per method: performance at ``epoch`` (on ``test_set``, default each run's first) and the
     TV-on share of the goals of epochs 1..epoch."""
+    check_test_set(groups, test_set)
     values: dict[experiments.Method, tuple[np.ndarray, np.ndarray]] = {}
     col = perf_column(test_set)
     for m, rs in groups.items():

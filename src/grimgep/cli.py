@@ -6,6 +6,7 @@
 from __future__ import annotations
 
 import dataclasses
+import os
 import pathlib
 import sys
 from typing import Annotated, Literal
@@ -39,9 +40,17 @@ def fresh_dir(base: pathlib.Path) -> pathlib.Path:
     return path
 
 
-def train_main(argv: list[str]) -> None:
-    from grimgep.train import train
+def user_errors(*extra: type[BaseException]) -> tuple[type[BaseException], ...]:
+    """Exceptions that are the user's to fix: printed as one message, no traceback
+    (``GRIMGEP_TRACEBACK=1`` shows it anyway)."""
+    from grimgep.runs import RunLockedError
 
+    if os.environ.get("GRIMGEP_TRACEBACK") == "1":
+        return ()
+    return (ValueError, FileExistsError, FileNotFoundError, RunLockedError, *extra)
+
+
+def train_main(argv: list[str]) -> None:
     presets = {
         name: (fn.__doc__.strip().splitlines()[0], TrainCommand(config=fn()))
         for name, fn in config_mod.PRESETS.items()
@@ -50,12 +59,23 @@ def train_main(argv: list[str]) -> None:
         argv = ["quick", *argv]  # the default preset
     cmd = tyro.extras.overridable_config_cli(presets, args=argv, prog="grimgep train")
     cfg = cmd.config
-    preset = argv[0] if argv and argv[0] in presets else "run"
+    preset = argv[0] if argv and argv[0] in presets else "quick"
+    if cmd.resume and cmd.run_dir is None:
+        raise SystemExit("grimgep train: error: --resume needs the --run-dir of the run to continue")
     run_dir = cmd.run_dir or fresh_dir(pathlib.Path("runs") / f"{preset}-{cfg.sampler.name}-seed{cfg.seed}")
+    print(f"grimgep train: {'resuming' if cmd.resume else 'preset ' + repr(preset) + ','} run folder {run_dir}",
+          flush=True)
+    from grimgep import runs
+    from grimgep.train import train
+
     try:
-        cfg.validate()
+        if cmd.resume and (run_dir / runs.CONFIG).exists():
+            # the options typed on this command line, over the stored config (train() refuses most changes)
+            typed = {tok[2:].split("=")[0].replace("-", "_") for tok in argv if tok.startswith("--")}
+            given = {k: v for k, v in config_mod.flatten(config_mod.to_dict(cfg)).items() if k in typed}
+            cfg = config_mod.with_overrides(config_mod.load(run_dir / runs.CONFIG), given)
         result = train(cfg, run_dir, resume=cmd.resume, overwrite=cmd.overwrite)
-    except (ValueError, FileExistsError) as e:
+    except user_errors() as e:
         raise SystemExit(f"grimgep train: error: {e}") from None
     tests = ", ".join(f"{k} {v:.3f}" for k, v in result.last_test.items())
     print(f"done: {result.epochs_done} epochs in {result.wall_time:.0f} s; test success: {tests}; run folder: {run_dir}")
@@ -96,14 +116,17 @@ def sweep_main(argv: list[str]) -> None:
     try:
         result = sweep.run_sweep(exp, out, seeds=cmd.seeds, epochs=cmd.epochs, backend=cmd.backend,
                                  address=cmd.address, jobs=cmd.jobs, retries=cmd.retries)
-    except (ValueError, FileExistsError) as e:
+    except user_errors(FileExistsError) as e:
         raise SystemExit(f"grimgep sweep: error: {e}") from None
-    n = len(result.done) + len(result.failed)
+    n = len(result.done) + len(result.failed) + len(result.locked)
     print(f"sweep {exp.name}: {len(result.done)}/{n} runs complete ({len(result.skipped)} were already), "
-          f"{len(result.failed)} failed, {result.wall_time:.0f} s; folder: {out}")
-    if result.failed:
+          f"{len(result.failed)} failed" + (f", {len(result.locked)} skipped (in use)" if result.locked else "")
+          + f", {result.wall_time:.0f} s; folder: {out}")
+    if result.failed or result.locked:
         for name, err in result.failed.items():
             print(f"  failed: {name}: {err}", file=sys.stderr)
+        for name, err in result.locked.items():
+            print(f"  skipped: {name}: {err}", file=sys.stderr)
         print(f"re-run the same command to retry them (details in {out / sweep.MANIFEST})", file=sys.stderr)
         raise SystemExit(1)
 
@@ -138,11 +161,13 @@ def plot_main(argv: list[str]) -> None:
     from grimgep import analysis, plots
 
     cmd = tyro.cli(PlotCommand, args=argv, prog="grimgep plot")
+    if not 0 < cmd.p < 1:
+        raise SystemExit(f"grimgep plot: error: --p must be in (0, 1), got {cmd.p}")
     try:
         groups = analysis.group_by_method(analysis.find_runs(cmd.paths))
         out = cmd.out or cmd.paths[0] / "figures"
         written = plots.plot_all(groups, out, window=cmd.smooth, p=cmd.p, overwrite=cmd.overwrite)
-    except (ValueError, FileNotFoundError, FileExistsError, KeyError) as e:
+    except user_errors(KeyError) as e:
         raise SystemExit(f"grimgep plot: error: {e}") from None
     n = sum(len(v) for v in groups.values())
     print(f"{n} runs of {len(groups)} methods; wrote " + ", ".join(map(str, written)))
@@ -173,11 +198,13 @@ def table_main(argv: list[str]) -> None:
     from grimgep import analysis
 
     cmd = tyro.cli(TableCommand, args=argv, prog="grimgep table")
+    if not 0 < cmd.p < 1:
+        raise SystemExit(f"grimgep table: error: --p must be in (0, 1), got {cmd.p}")
     try:
         groups = analysis.group_by_method(analysis.find_runs(cmd.paths))
         epoch = cmd.epoch if cmd.epoch is not None else analysis.table_epoch(groups, cmd.test_set)
         rows = analysis.table_rows(groups, epoch, cmd.test_set)
-    except (ValueError, FileNotFoundError, KeyError) as e:
+    except user_errors(KeyError) as e:
         raise SystemExit(f"grimgep table: error: {e}") from None
     texts = {}
     if cmd.format in ("markdown", "both"):
@@ -218,7 +245,7 @@ def gallery_main(argv: list[str]) -> None:
         raise SystemExit("grimgep gallery: error: --per-cluster must be > 0")
     try:
         epoch, rows = gallery.cluster_rows(cmd.run_dir, cmd.per_cluster, cmd.seed)
-    except (ValueError, FileNotFoundError) as e:
+    except user_errors() as e:
         raise SystemExit(f"grimgep gallery: error: {e}") from None
     out = cmd.out or cmd.run_dir / f"gallery-epoch{epoch}.png"
     _check_out([out], cmd.overwrite)
@@ -246,7 +273,7 @@ def bandit_main(argv: list[str]) -> None:
     cmd = tyro.cli(BanditCommand, args=argv, prog="grimgep bandit")
     try:
         written = plots.bandit_figure(cmd.run_dir, cmd.out or cmd.run_dir, cmd.overwrite)
-    except (ValueError, FileNotFoundError, FileExistsError) as e:
+    except user_errors() as e:
         raise SystemExit(f"grimgep bandit: error: {e}") from None
     print("wrote " + ", ".join(map(str, written)))
 
@@ -273,7 +300,7 @@ def eval_main(argv: list[str]) -> None:
     cmd = tyro.cli(EvalCommand, args=argv, prog="grimgep eval")
     try:
         epoch, results = evaluation.evaluate_checkpoint(cmd.run_dir, cmd.test_sets, cmd.device)
-    except (ValueError, FileNotFoundError) as e:
+    except user_errors() as e:
         raise SystemExit(f"grimgep eval: error: {e}") from None
     out = cmd.out or cmd.run_dir
     paths = [out / f"eval-epoch{epoch}-{r.name}.png" for r in results]
@@ -305,7 +332,11 @@ def main(argv: list[str] | None = None) -> None:
     if argv and argv[0] in SUBCOMMANDS:
         return SUBCOMMANDS[argv[0]](argv[1:])
     if argv and argv[0] == "rollout":
-        return rollout.main(tyro.cli(rollout.RolloutConfig, args=argv[1:], prog="grimgep rollout"))
+        cfg = tyro.cli(rollout.RolloutConfig, args=argv[1:], prog="grimgep rollout")
+        try:
+            return rollout.main(cfg)
+        except user_errors() as e:
+            raise SystemExit(f"grimgep rollout: error: {e}") from None
     print("usage: grimgep {" + ",".join(commands) + "} [--help]\n")
     for k, v in commands.items():
         print(f"  {k:10s} {v}")

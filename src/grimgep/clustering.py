@@ -207,7 +207,7 @@ def _runs_on(runtime: str, fn: Backbone) -> Backbone:
 
 def _pool(f) -> np.ndarray:
     """(B, F) or feature maps (B, F, h, w) -> (B, F) float32 numpy, by global average pooling."""
-    f = f.float().cpu().numpy() if isinstance(f, torch.Tensor) else np.asarray(f, np.float32)
+    f = f.detach().float().cpu().numpy() if isinstance(f, torch.Tensor) else np.asarray(f, np.float32)
     return f.mean((2, 3)) if f.ndim == 4 else f
 
 
@@ -231,6 +231,29 @@ def load_backbone(spec: str, device: torch.device, runtime: str = "auto") -> Bac
         return _onnx_session(path)
     net = torch.jit.load(str(path), map_location=device).eval()
     return _runs_on("torch", lambda x: _pool(net(x)))
+
+
+def check_backbone(spec: str, device: torch.device, runtime: str = "auto", size: int = 96) -> None:
+    """``ValueError`` unless ``spec`` is `efficientnet-lite0` or a model file that maps a
+    (2, 3, size, size) batch to features (B, F) or feature maps (B, F, h, w)."""
+    if spec == "efficientnet-lite0":
+        return
+    path = pathlib.Path(spec)
+    if not path.is_file():
+        raise ValueError(f"backbone {spec!r} is neither 'efficientnet-lite0' nor an existing file "
+                         "(--grim.clustering.backbone: a TorchScript .pt or an ONNX .onnx file)")
+    try:
+        fn = load_backbone(spec, device, runtime)
+        with torch.no_grad():
+            f = fn(torch.zeros(2, 3, size, size, device=device))
+    except Exception as e:  # not TorchScript, not ONNX, or a model of other inputs
+        kind = "an ONNX model" if path.suffix == ".onnx" else "a TorchScript model"
+        raise ValueError(f"backbone {spec} is not {kind} of (B, 3, {size}, {size}) images "
+                         f"({type(e).__name__}: {str(e).strip().split('. ')[0][:160]}); "
+                         "give a TorchScript .pt (torch.jit.save) or an ONNX .onnx file") from None
+    if f.ndim != 2 or f.shape[0] != 2:
+        raise ValueError(f"backbone {spec} gives outputs of shape {tuple(f.shape)} for 2 images; it must give "
+                         "features (B, F) or feature maps (B, F, h, w)")
 
 
 class PretrainedEmbedder:

@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import pathlib
+import types
+import typing
 from typing import Any
 
 from grimgep.buffer import HERConfig
@@ -105,6 +108,8 @@ class TrainConfig:
         for name in ("warmup_steps", "sac_updates_per_epoch", "start_exploration", "torch_threads"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
+        if self.image_size < 8:
+            raise ValueError(f"image_size must be >= 8 (the envs' smallest observation), got {self.image_size}")
         if not self.test_sets:
             raise ValueError("test_sets must name at least one test set of the env")
         self.sampler.validate()
@@ -174,19 +179,6 @@ def tiny() -> TrainConfig:
 PRESETS = {"paper": paper, "quick": quick, "tiny": tiny}
 
 
-#: (dataclass, field) -> the dataclass of a nested config, for rebuilding from JSON.
-SUBCONFIGS: dict[tuple[type, str], type] = {
-    (TrainConfig, "sampler"): SamplerConfig,
-    (TrainConfig, "vae"): VAEConfig,
-    (TrainConfig, "vae_schedule"): VAEScheduleConfig,
-    (TrainConfig, "sac"): SACConfig,
-    (TrainConfig, "her"): HERConfig,
-    (TrainConfig, "grim"): GrimConfig,
-    (GrimConfig, "clustering"): ClusteringConfig,
-    (ClusteringConfig, "vae"): VAEConfig,
-}
-
-
 #: Fields added after runs were already stored: a ``config.json`` without them was written by
 #: code that behaved as these values say, so a resumed or re-evaluated old run keeps its meaning.
 LEGACY_DEFAULTS: dict[type, dict[str, Any]] = {
@@ -216,10 +208,85 @@ def used_fields(d: dict) -> dict:
     return out
 
 
-def from_dict(d: dict) -> TrainConfig:
-    """Rebuild a :class:`TrainConfig` from its JSON dict (tuples restored)."""
+def flatten(d: dict, prefix: str = "") -> dict[str, Any]:
+    """Nested config dict -> ``{"grim.clustering.n_clusters": 0, ...}``."""
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out.update(flatten(v, f"{prefix}{k}."))
+        else:
+            out[prefix + k] = v
+    return out
 
-    def build(cls, data):
+
+def differences(a: TrainConfig, b: TrainConfig) -> dict[str, tuple[Any, Any]]:
+    """``{dotted field: (value in a, value in b)}`` of the fields a run reads (:func:`used_fields`)."""
+    fa, fb = flatten(used_fields(to_dict(a))), flatten(used_fields(to_dict(b)))
+    return {k: (fa.get(k), fb.get(k)) for k in sorted(set(fa) | set(fb)) if fa.get(k) != fb.get(k)}
+
+
+def with_overrides(cfg: TrainConfig, overrides: dict[str, Any]) -> TrainConfig:
+    """``cfg`` with dotted fields (:func:`flatten`'s keys) set to new values."""
+    d = json.loads(json.dumps(to_dict(cfg), default=str))
+    for key, v in overrides.items():
+        *path, last = key.split(".")
+        node = d
+        for part in path:
+            node = node[part]
+        node[last] = list(v) if isinstance(v, tuple) else v
+    return from_dict(d)
+
+
+class ConfigError(ValueError):
+    """A config dict with an unknown field or a value of the wrong type."""
+
+
+@functools.cache
+def _hints(cls: type) -> dict[str, Any]:
+    return typing.get_type_hints(cls)
+
+
+def _convert(where: str, hint: Any, v: Any) -> Any:
+    """``v`` (from JSON) as a value of type ``hint``; :class:`ConfigError` naming ``where`` if it is not one."""
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if origin in (types.UnionType, typing.Union):
+        if v is None and type(None) in args:
+            return None
+        (hint,) = [a for a in args if a is not type(None)]
+        return _convert(where, hint, v)
+    if origin is tuple:
+        if not isinstance(v, (list, tuple)):
+            raise ConfigError(f"{where} must be a list, got {v!r}")
+        return tuple(_convert(f"{where}[{i}]", args[0], x) for i, x in enumerate(v))
+    if hint is bool:
+        ok = isinstance(v, bool)
+    elif hint is int:
+        ok = isinstance(v, int) and not isinstance(v, bool)
+    elif hint is float:
+        ok = isinstance(v, (int, float)) and not isinstance(v, bool)
+        v = float(v) if ok else v
+    elif hint is str:
+        ok = isinstance(v, str)
+    else:
+        raise TypeError(f"no JSON reading of type {hint} ({where})")
+    if not ok:
+        raise ConfigError(f"{where} must be {hint.__name__}, got {v!r}")
+    return v
+
+
+def from_dict(d: dict) -> TrainConfig:
+    """Rebuild a :class:`TrainConfig` from its JSON dict (tuples restored, every type checked).
+
+    Raises :class:`ConfigError` naming the field for an unknown field or a value of the wrong type.
+    """
+
+    def build(cls, data, where):
+        if not isinstance(data, dict):
+            raise ConfigError(f"{where or 'the config'} must be an object of fields, got {data!r}")
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - names)
+        if unknown:
+            raise ConfigError(f"unknown field{'s' * (len(unknown) > 1)} {', '.join(where + k for k in unknown)}")
         kwargs = {}
         legacy = LEGACY_DEFAULTS.get(cls, {})
         for f in dataclasses.fields(cls):
@@ -227,16 +294,14 @@ def from_dict(d: dict) -> TrainConfig:
                 if f.name in legacy:
                     kwargs[f.name] = legacy[f.name]
                 continue
-            v = data[f.name]
-            sub = SUBCONFIGS.get((cls, f.name))
-            if sub is not None:
-                v = build(sub, v)
-            elif isinstance(v, list):
-                v = tuple(v)
-            kwargs[f.name] = v
+            hint = _hints(cls)[f.name]
+            if dataclasses.is_dataclass(hint):
+                kwargs[f.name] = build(hint, data[f.name], f"{where}{f.name}.")
+            else:
+                kwargs[f.name] = _convert(where + f.name, hint, data[f.name])
         return cls(**kwargs)
 
-    return build(TrainConfig, d)
+    return build(TrainConfig, d, "")
 
 
 def save(cfg: TrainConfig, path: pathlib.Path) -> None:
@@ -244,4 +309,20 @@ def save(cfg: TrainConfig, path: pathlib.Path) -> None:
 
 
 def load(path: pathlib.Path) -> TrainConfig:
-    return from_dict(json.loads(path.read_text()))
+    """A run's ``config.json``; a :class:`grimgep.runs.RunFileError` names what is wrong with it."""
+    from grimgep.runs import RunFileError
+
+    path = pathlib.Path(path)
+    remedy = "fix the file (see `grimgep train --help` for the fields), or pass --overwrite to start the run again"
+    if not path.exists():
+        raise RunFileError(path, "is missing: the folder is not a grimgep run", "choose another --run-dir")
+    try:
+        data = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise RunFileError(path, f"is not valid JSON ({e})", remedy) from None
+    try:
+        cfg = from_dict(data)
+        cfg.validate()
+    except ValueError as e:
+        raise RunFileError(path, f"is not a valid config: {e}", remedy) from None
+    return cfg

@@ -31,20 +31,24 @@ def evaluate_checkpoint(run_dir: pathlib.Path, test_sets: tuple[str, ...] = (), 
 
     from grimgep.train import Trainer
 
+    from grimgep.train import check_runnable
+
     run_dir = pathlib.Path(run_dir)
-    if not (run_dir / runs.CHECKPOINT).exists():
-        raise FileNotFoundError(f"{run_dir} has no {runs.CHECKPOINT}: train (or resume) the run first")
+    if not (run_dir / runs.CONFIG).exists():
+        raise FileNotFoundError(f"{run_dir} holds no {runs.CONFIG}: give the folder of a grimgep run")
     cfg = config_mod.load(run_dir / runs.CONFIG)
     if device is not None:
         cfg = dataclasses.replace(cfg, device=device)
+    check_runnable(dataclasses.replace(cfg, test_sets=test_sets or cfg.test_sets))  # names the bad option
+    checkpoint = runs.load_checkpoint(run_dir, "cpu")  # before any env starts: a damaged file is reported at once
     trainer = Trainer(cfg, run_dir)
     try:
-        trainer.load_state_dict(runs.load_checkpoint(run_dir, "cpu"))
+        trainer.load_state_dict(checkpoint)
         out = []
         for name in tqdm(test_sets or cfg.test_sets, desc="eval", unit="set", disable=not progress):
             goals = trainer.test_goals.get(name)
             if goals is None:
-                goals = trainer.tool_env.test_states(name)  # raises, naming the env's test sets
+                goals = trainer.tool_env.test_states(name)
             out.append(TestSetResult(name, *trainer.evaluate_set(name, goals)))
         return trainer.epoch, out
     finally:

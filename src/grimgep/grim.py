@@ -25,6 +25,7 @@ import numpy as np
 import torch
 
 from grimgep import alp as alp_math
+from grimgep import checks
 from grimgep.clustering import EMBEDDERS, ClusteringConfig, fit_gmm
 from grimgep.samplers import categorical_sample
 
@@ -130,6 +131,7 @@ class Grimgep:
         self.time_add_states += time.perf_counter() - t0
 
     def _add_states(self, flat_idx: np.ndarray, images: np.ndarray) -> None:
+        flat_idx, images = checks.new_states(flat_idx, images, len(self.labels))
         self.embedder.add_states(flat_idx, images)
         self.n_stored = max(self.n_stored, int(np.max(flat_idx)) + 1) if len(flat_idx) else self.n_stored
         if not self.fitted:

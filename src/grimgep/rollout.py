@@ -41,8 +41,10 @@ def unique_path(folder: pathlib.Path, stem: str, suffix: str) -> pathlib.Path:
 
 def random_rollout(cfg: RolloutConfig) -> tuple[pathlib.Path, collections.Counter]:
     if cfg.episodes <= 0 or cfg.frames <= 0:
-        raise ValueError("episodes and frames must be positive")
-    import grimgep  # noqa: F401  (registers the envs)
+        raise ValueError(f"--episodes and --frames must be > 0, got {cfg.episodes} and {cfg.frames}")
+    from grimgep.envs import env_class
+
+    env_class(cfg.env_id)  # an unknown id is named before anything starts
 
     env = gym.make(cfg.env_id)
     env.action_space.seed(cfg.seed)

@@ -36,6 +36,8 @@ from typing import Any, Protocol
 import numpy as np
 import torch
 
+from grimgep import checks
+
 
 GRIM_PREFIX = "grim-"
 
@@ -129,15 +131,18 @@ class GoalSampler(Protocol):
 
 def normalise(weights: np.ndarray) -> np.ndarray:
     """Weights (N,) >= 0 -> probabilities (N,). Raises if they sum to zero."""
-    w = np.asarray(weights, dtype=np.float64)
+    w = checks.weights("goal priorities", weights)
     total = w.sum()
-    if not np.isfinite(total) or total <= 0:
-        raise ValueError("goal priorities must be finite, non-negative and not all zero")
+    if total <= 0:
+        raise ValueError("goal priorities are all zero: nothing to sample")
     return w / total
 
 
 def categorical_sample(probs: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
     """n indices drawn i.i.d. from ``probs`` (N,) (batched: one cumsum, one searchsorted)."""
+    probs = checks.weights("probs", probs)
+    if n < 0 or not len(probs) or probs.sum() <= 0:
+        raise ValueError(f"need n >= 0 (got {n}) and probs with positive mass (got {len(probs)} entries)")
     cdf = np.cumsum(probs)
     u = rng.random(n) * cdf[-1]
     return np.minimum(np.searchsorted(cdf, u, side="right"), len(probs) - 1)
@@ -145,7 +150,10 @@ def categorical_sample(probs: np.ndarray, n: int, rng: np.random.Generator) -> n
 
 def skew_weights(log_px: np.ndarray, alpha: float) -> np.ndarray:
     """Skew-Fit's p_skewed: ``p(x)^alpha`` normalised, from log-densities (N,)."""
-    la = alpha * np.asarray(log_px, dtype=np.float64)
+    log_px = checks.vector("log_px", log_px)
+    if np.any(np.isnan(log_px)) or np.any(log_px == np.inf):
+        raise ValueError("log_px must hold no NaN or +inf (log-densities of the stored states)")
+    la = alpha * log_px
     w = np.exp(la - la.max())  # shift-invariant after normalisation; avoids overflow
     return w / w.sum()
 
@@ -172,7 +180,10 @@ def count_codes(images: np.ndarray, grid: int = 3, levels: int = 4) -> np.ndarra
 
 def count_priorities(counts: np.ndarray, alpha: float) -> np.ndarray:
     """CountBased priority ``count^alpha`` for counts (N,) >= 1."""
-    return np.asarray(counts, dtype=np.float64) ** alpha
+    c = checks.finite("counts", checks.vector("counts", counts))
+    if np.any(c < 1):
+        raise ValueError(f"counts must be >= 1 (every stored state counts itself), got min {c.min():g}")
+    return c ** alpha
 
 
 # ----------------------------------------------------------------------------- samplers
@@ -182,10 +193,10 @@ class OnlineRIG:
     """Uniform priorities over the stored states (RIG with online goals)."""
 
     def __init__(self, cfg: SamplerConfig, capacity: int):
-        self.cfg = cfg
+        self.cfg, self.capacity = cfg, capacity
 
     def add_states(self, flat_idx: np.ndarray, images: np.ndarray) -> None:
-        pass
+        checks.new_states(flat_idx, images, self.capacity)
 
     def refresh(self, ctx: RefreshContext) -> None:
         pass
@@ -207,12 +218,13 @@ class SkewFit:
     """
 
     def __init__(self, cfg: SamplerConfig, capacity: int):
-        self.cfg = cfg
+        self.cfg, self.capacity = cfg, capacity
         self.log_px = np.zeros(capacity)
         self.stale = np.ones(capacity, bool)  # states written since the last refresh
         self.active = False
 
     def add_states(self, flat_idx: np.ndarray, images: np.ndarray) -> None:
+        flat_idx, _ = checks.new_states(flat_idx, images, self.capacity)
         self.stale[flat_idx] = True
 
     def refresh(self, ctx: RefreshContext) -> None:
@@ -248,12 +260,13 @@ class CountBased:
     """
 
     def __init__(self, cfg: SamplerConfig, capacity: int):
-        self.cfg = cfg
+        self.cfg, self.capacity = cfg, capacity
         self.codes = np.zeros(capacity, np.int64)  # code of the state in each buffer slot
         self.keys = np.zeros(0, np.int64)  # sorted distinct codes seen so far
         self.counts = np.zeros(0, np.int64)  # counts[i]: times keys[i] was seen
 
     def add_states(self, flat_idx: np.ndarray, images: np.ndarray) -> None:
+        flat_idx, images = checks.new_states(flat_idx, images, self.capacity)
         codes = count_codes(images, self.cfg.count_grid, self.cfg.count_levels)
         self.codes[flat_idx] = codes
         new_keys, new_counts = np.unique(codes, return_counts=True)

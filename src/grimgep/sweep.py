@@ -25,6 +25,8 @@ import json
 import multiprocessing
 import os
 import pathlib
+import socket
+import threading
 import time
 import traceback
 from typing import Any
@@ -57,9 +59,7 @@ def run_state(spec: RunSpec) -> str:
         rows = runs.read_metrics(spec.path / runs.METRICS)
         if len(rows) >= spec.cfg.epochs:
             return "done"
-    if spec.path.exists() and any(spec.path.iterdir()):
-        return "partial"
-    return "new"
+    return "new" if runs.is_empty_run_dir(spec.path) else "partial"
 
 
 def check_config(spec: RunSpec) -> None:
@@ -77,21 +77,69 @@ def check_config(spec: RunSpec) -> None:
         )
 
 
-def train_one(cfg_dict: dict, run_dir: str) -> dict:
-    """Worker entry point (a Ray task or a pool process): train or resume one run."""
+#: Seconds a worker waits for a run folder's lock (held by a worker of a killed sweep that is exiting).
+LOCK_WAIT = 15.0
+SWEEP_LOCK = "sweep.lock"
+
+
+def _alive(pid: int) -> bool:
+    """Whether process ``pid`` runs (a zombie, dead but not reaped, counts as gone)."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False
+    except OSError:  # no /proc: ask the kernel
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return False
+        except PermissionError:
+            return True
+        return True
+
+
+_watching: list[int] = []
+
+
+def exit_with_driver(driver: tuple[str, int], period: float = 0.5) -> None:
+    """End this worker process as soon as the sweep's driver (``(hostname, pid)``) is gone, so that a
+    killed sweep leaves no run training on: a daemon thread polls the driver, once per process."""
+    host, pid = driver
+    if host != socket.gethostname() or pid in _watching:  # a driver on another node: Ray ends its tasks
+        return
+    _watching.append(pid)
+
+    def watch() -> None:
+        while _alive(pid):
+            time.sleep(period)
+        os._exit(70)  # like SIGKILL: the run resumes from its last checkpoint
+
+    threading.Thread(target=watch, name="grimgep-driver-watch", daemon=True).start()
+
+
+def train_one(cfg_dict: dict, run_dir: str, driver: tuple[str, int] | None = None) -> dict:
+    """Worker entry point (a Ray task or a pool process): train or resume one run.
+
+    Returns ``{"locked": message}`` when another process holds the run folder.
+    """
     from grimgep.train import train
 
+    if driver is not None:
+        exit_with_driver(driver)
     cfg = config_mod.from_dict(cfg_dict)
     path = pathlib.Path(run_dir)
-    resume = path.exists() and any(path.iterdir())
-    result = train(cfg, path, resume=resume, progress=False)
+    try:
+        result = train(cfg, path, resume=not runs.is_empty_run_dir(path), progress=False, lock_wait=LOCK_WAIT)
+    except runs.RunLockedError as e:
+        return {"locked": str(e)}
     return {"epochs": result.epochs_done, "wall_time": result.wall_time, "last_test": result.last_test}
 
 
-def _safe_train_one(cfg_dict: dict, run_dir: str) -> dict:
+def _safe_train_one(cfg_dict: dict, run_dir: str, driver: tuple[str, int] | None = None) -> dict:
     """``train_one`` returning ``{"error": traceback}`` instead of raising (the pool backend)."""
     try:
-        return train_one(cfg_dict, run_dir)
+        return train_one(cfg_dict, run_dir, driver)
     except Exception:  # reported and retried by the driver
         return {"error": traceback.format_exc()}
 
@@ -102,6 +150,7 @@ class SweepResult:
     failed: dict[str, str]  # run name -> last error
     skipped: list[str]  # already finished before this call
     wall_time: float
+    locked: dict[str, str] = dataclasses.field(default_factory=dict)  # run name -> who holds it (not run)
 
 
 class _Manifest:
@@ -166,9 +215,22 @@ def run_sweep(
         raise ValueError(f"--retries must be >= 0, got {retries}")
     out = pathlib.Path(out)
     specs = plan(exp, out, seeds, epochs)
+    from grimgep.train import check_runnable
+
     for spec in specs:
         check_config(spec)
+        check_runnable(spec.cfg)
+    if out.exists() and not out.is_dir():
+        raise runs.RunExistsError(f"--out {out} is a file, not a folder; choose another --out")
+    if out.exists() and any(out.iterdir()) and not (out / MANIFEST).exists():
+        raise runs.RunExistsError(f"{out} exists and holds no {MANIFEST}: it is not a sweep folder; "
+                                  "choose another --out")
     out.mkdir(parents=True, exist_ok=True)
+    with runs.RunLock(out, name=SWEEP_LOCK):  # one driver per sweep folder
+        return _run_sweep(exp, out, specs, seeds, epochs, backend, address, jobs, retries, progress)
+
+
+def _run_sweep(exp, out, specs, seeds, epochs, backend, address, jobs, retries, progress) -> SweepResult:
     manifest = _Manifest(out, exp, seeds or exp.seeds, epochs)
     finished_before = {s.name for s in specs if run_state(s) == "done"}
     skipped = [s.name for s in specs if s.name in finished_before]
@@ -186,11 +248,17 @@ def run_sweep(
                disable=not progress)
     bar.set_postfix(runs=f"{len(skipped)}/{len(specs)} done")
     attempts = {s.name: 0 for s in todo}
-    done, failed = list(skipped), {}
+    done, failed, locked = list(skipped), {}, {}
+    driver = (socket.gethostname(), os.getpid())
 
     def finished(spec: RunSpec, res: dict) -> bool:
         """Book a result; True when the run needs another attempt."""
         attempts[spec.name] += 1
+        if "locked" in res:  # another process trains it: not ours to run, not a failure
+            manifest.set(spec.name, status="locked", error=res["locked"])
+            tqdm.write(f"run {spec.name} skipped: {res['locked']}")
+            locked[spec.name] = res["locked"]
+            return False
         if "error" in res:
             err = res["error"].strip().splitlines()[-1] if res["error"].strip() else "unknown error"
             again = attempts[spec.name] <= retries
@@ -221,7 +289,7 @@ def run_sweep(
     if todo and backend == "local":
         ctx = multiprocessing.get_context("spawn")
         with concurrent.futures.ProcessPoolExecutor(max_workers=min(jobs, len(todo)), mp_context=ctx) as pool:
-            pending = {pool.submit(_safe_train_one, config_mod.to_dict(s.cfg), str(s.path)): s for s in todo}
+            pending = {pool.submit(_safe_train_one, config_mod.to_dict(s.cfg), str(s.path), driver): s for s in todo}
             while pending:
                 ready, _ = concurrent.futures.wait(pending, timeout=2.0,
                                                    return_when=concurrent.futures.FIRST_COMPLETED)
@@ -232,7 +300,8 @@ def run_sweep(
                     except Exception:  # the worker process died
                         res = {"error": traceback.format_exc()}
                     if finished(spec, res):
-                        pending[pool.submit(_safe_train_one, config_mod.to_dict(spec.cfg), str(spec.path))] = spec
+                        pending[pool.submit(_safe_train_one, config_mod.to_dict(spec.cfg), str(spec.path),
+                                            driver)] = spec
                 refresh()
     elif todo:
         import ray
@@ -244,10 +313,18 @@ def run_sweep(
             else:
                 ray.init(num_cpus=jobs * max(_cpus_per_run(s) for s in todo), include_dashboard=False,
                          log_to_driver=False)
+                # should this driver be killed, Ray's daemons go with it (its tasks watch the driver too)
+                import subprocess
+                import sys
+
+                subprocess.Popen([sys.executable, str(pathlib.Path(__file__).with_name("reaper.py")), str(os.getpid())],
+                                 stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                 start_new_session=True)
         remote = ray.remote(max_retries=0)(train_one)
 
         def submit(spec: RunSpec):
-            return remote.options(num_cpus=_cpus_per_run(spec)).remote(config_mod.to_dict(spec.cfg), str(spec.path))
+            return remote.options(num_cpus=_cpus_per_run(spec)).remote(config_mod.to_dict(spec.cfg), str(spec.path),
+                                                                       driver)
 
         try:
             pending = {submit(s): s for s in todo}
@@ -267,4 +344,4 @@ def run_sweep(
                 ray.shutdown()
     refresh()
     bar.close()
-    return SweepResult(done, failed, skipped, time.perf_counter() - start)
+    return SweepResult(done, failed, skipped, time.perf_counter() - start, locked)

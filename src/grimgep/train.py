@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import pathlib
+import shutil
 import time
 from typing import Callable
 
@@ -47,6 +48,57 @@ def make_envs(cfg: config_mod.TrainConfig, n: int) -> gym.vector.VectorEnv:
     return make_vector_env(cfg.env_id, n, height=cfg.image_size, width=cfg.image_size)
 
 
+def check_runnable(cfg: config_mod.TrainConfig) -> None:
+    """Everything a run needs that can be checked before anything is written or started: the
+    config's values, the env id and its episode length, the test sets, the buffer against one
+    epoch's episodes, the device, and a backbone file. Raises ``ValueError`` saying what to change."""
+    from grimgep.envs import env_class
+
+    cfg.validate()
+    cls = env_class(cfg.env_id)
+    T = gym.spec(cfg.env_id).max_episode_steps
+    if T is None:
+        raise ValueError(f"{cfg.env_id} has no max_episode_steps; IMGEP episodes need a fixed length")
+    names = tuple(getattr(cls, "test_set_names", ()))
+    bad = [t for t in cfg.test_sets if t not in names]
+    if bad:
+        raise ValueError(f"unknown test set{'s' * (len(bad) > 1)} {', '.join(map(repr, bad))} of {cfg.env_id}; "
+                         f"choose from {', '.join(map(repr, names))} (--test-sets)")
+    episodes = cfg.buffer_capacity // (T + 1)
+    if episodes < cfg.goals_per_epoch:
+        raise ValueError(f"buffer_capacity {cfg.buffer_capacity} holds {episodes} episodes of {T + 1} states, fewer "
+                         f"than one epoch's {cfg.goals_per_epoch}; raise --buffer-capacity to at least "
+                         f"{cfg.goals_per_epoch * (T + 1)}")
+    device = pick_device(cfg.device)
+    clustering = cfg.grim.clustering
+    if cfg.sampler.grim and clustering.embedder == "pretrained":
+        from grimgep.clustering import check_backbone
+
+        check_backbone(clustering.backbone, device, clustering.backbone_runtime,
+                       clustering.backbone_input or cfg.image_size)
+
+
+#: Options a resumed run may be given with other values than it was started with: how long it
+#: runs, where and on how many threads (no effect on what an epoch computes on one device).
+RESUMABLE = ("epochs", "device", "torch_threads")
+
+
+def resume_config(stored: config_mod.TrainConfig, given: config_mod.TrainConfig,
+                  run_dir: pathlib.Path) -> tuple[config_mod.TrainConfig, dict]:
+    """The config a resumed run goes on with: ``stored``, with the :data:`RESUMABLE` options of
+    ``given`` applied. Returns it and the applied changes ``{field: (old, new)}``; any other
+    difference is refused with a ``ValueError`` listing every one of them."""
+    diff = config_mod.differences(stored, given)
+    refused = {k: v for k, v in diff.items() if k not in RESUMABLE}
+    if refused:
+        lines = "; ".join(f"{k}: run has {a!r}, given {b!r}" for k, (a, b) in refused.items())
+        raise ValueError(f"{run_dir} was started with other options than given: {lines}. A resumed run keeps its "
+                         f"config (only {', '.join('--' + k.replace('_', '-') for k in RESUMABLE)} may change): "
+                         "drop those options, or start a new run with another --run-dir")
+    applied = {k: v for k, v in diff.items() if k in RESUMABLE}
+    return dataclasses.replace(stored, **{k: b for k, (_, b) in applied.items()}), applied
+
+
 @dataclasses.dataclass
 class RunResult:
     run_dir: pathlib.Path
@@ -58,9 +110,9 @@ class RunResult:
 class Trainer:
     """Holds the modules of one run; :meth:`run` is the loop."""
 
-    def __init__(self, cfg: config_mod.TrainConfig, run_dir: pathlib.Path):
+    def __init__(self, cfg: config_mod.TrainConfig, run_dir: pathlib.Path, progress: bool = False):
         cfg.validate()
-        self.cfg, self.run_dir = cfg, run_dir
+        self.cfg, self.run_dir, self.progress = cfg, run_dir, progress
         if cfg.torch_threads:
             torch.set_num_threads(cfg.torch_threads)
         self.device = pick_device(cfg.device)
@@ -92,12 +144,18 @@ class Trainer:
                              candidates=self.candidates)
                      if cfg.sampler.grim else None)
         self.sampler_gen = torch.Generator(device=self.device).manual_seed(cfg.seed + 1)
+        self.say(f"starting {cfg.goals_per_epoch} + {cfg.eval_parallel} {cfg.env_id} envs (training, evaluation)")
         self.envs = make_envs(cfg, cfg.goals_per_epoch)
         self.eval_envs = make_envs(cfg, cfg.eval_parallel)
         self.epoch = 0  # epochs completed
         self.env_steps = 0
         self.wall_offset = 0.0  # wall time of earlier sessions of this run
         self.goal_probs: np.ndarray | None = None  # p(g) over stored states (N,); None until the first fill
+
+    def say(self, text: str) -> None:
+        """A line for the user watching (``progress``), printed at once."""
+        if self.progress:
+            tqdm.write(text)
 
     # -- goal distribution -------------------------------------------------------------------
     def update_goal_distribution(self) -> None:
@@ -250,10 +308,14 @@ class Trainer:
         return self.rng.integers(2**31 - 1, size=n)
 
     # -- training ----------------------------------------------------------------------------
-    def train_vae(self, n_batches: int) -> dict[str, float]:
+    def train_vae(self, n_batches: int, bar: str | None = None) -> dict[str, float]:
+        """``n_batches`` Adam steps of the reward VAE on goal-distribution batches (``bar``: a
+        visible progress bar of that name)."""
         bs = self.cfg.vae.batch_size
         flat_obs = self.buffer.flat_obs()
         batches = (flat_obs[np.sort(self.sample_goal_states(bs, self.rng))] for _ in range(n_batches))
+        if bar is not None:
+            batches = tqdm(batches, total=n_batches, desc=bar, unit="batch", disable=not self.progress)
         stats = self.vae.train_batches(batches)
         if n_batches:
             self.buffer.refresh_latents(self.encode)
@@ -314,6 +376,15 @@ class Trainer:
         }
 
     def load_state_dict(self, d: dict) -> None:
+        try:
+            self._load_state_dict(d)
+        except (KeyError, ValueError, RuntimeError, TypeError, IndexError) as e:  # shapes or keys of another config
+            raise runs.RunFileError(self.run_dir / runs.CHECKPOINT,
+                                    f"does not match the run's {runs.CONFIG} ({type(e).__name__}: {str(e)[:300]})",
+                                    "restore the config.json the run was started with, or pass --overwrite to "
+                                    "start again") from None
+
+    def _load_state_dict(self, d: dict) -> None:
         self.epoch, self.env_steps, self.wall_offset = int(d["epoch"]), int(d["env_steps"]), float(d["wall_time"])
         self.rng.bit_generator.state = d["rng"]
         self.vae.load_state_dict(d["vae"])
@@ -328,11 +399,14 @@ class Trainer:
     def warmup(self) -> None:
         n = self.envs.num_envs
         episodes = -(-self.cfg.warmup_steps // self.T)
-        for _ in tqdm(range(0, episodes, n), desc="warm-up", unit="batch", leave=False, disable=not self.progress):
+        batches = range(0, episodes, n)
+        self.say(f"warm-up: {len(batches) * n} random episodes ({len(batches)} x {n} envs)")
+        for _ in tqdm(batches, desc="warm-up", unit="batch", disable=not self.progress):
             ep = self.rollout(None, self.seeds(n))
             self.store(ep, goal_images=ep["obs"][:, -1])  # random episodes aim at their own last state
         self.update_goal_distribution()  # uniform over the goal candidates
-        self.train_vae(self.cfg.vae_schedule.warmup)
+        self.say(f"reward VAE pre-training: {self.cfg.vae_schedule.warmup} batches")
+        self.train_vae(self.cfg.vae_schedule.warmup, bar="VAE pre-training")
         self.refresh_sampler()
 
     def run_epoch(self) -> dict:
@@ -402,13 +476,13 @@ class Trainer:
                    time_eval=time.perf_counter() - t_log)
         return row
 
-    def run(self, resume: bool, progress: bool = True) -> RunResult:
-        self.progress = progress
+    def run(self, checkpoint: dict | None = None) -> RunResult:
+        """Train to ``cfg.epochs``, from ``checkpoint`` (a loaded ``checkpoint.pt``) or from the start."""
         metrics = runs.MetricsWriter(self.run_dir / runs.METRICS)
         start = time.perf_counter()
         clusters_log = runs.JsonLog(self.run_dir / runs.CLUSTERS)
-        if resume:
-            self.load_state_dict(runs.load_checkpoint(self.run_dir, "cpu"))
+        if checkpoint is not None:
+            self.load_state_dict(checkpoint)
             metrics.truncate_after(self.epoch)
             clusters_log.truncate_after(self.epoch)
         else:
@@ -416,7 +490,7 @@ class Trainer:
             clusters_log.truncate_after(0)
             self.warmup()
         last_test: dict[str, float] = {}
-        bar = tqdm(total=self.cfg.epochs, initial=self.epoch, desc="epochs", unit="ep", disable=not progress)
+        bar = tqdm(total=self.cfg.epochs, initial=self.epoch, desc="epochs", unit="ep", disable=not self.progress)
         while self.epoch < self.cfg.epochs:
             row = self.run_epoch()
             wall = self.wall_offset + time.perf_counter() - start
@@ -445,14 +519,68 @@ def train(
     resume: bool = False,
     overwrite: bool = False,
     progress: bool = True,
+    lock_wait: float = 0.0,
 ) -> RunResult:
-    """Train one run into ``run_dir`` (created; an existing one needs ``resume`` or ``overwrite``)."""
+    """Train one run into ``run_dir``.
+
+    A new run needs a missing or empty folder (or ``overwrite``); everything it needs is
+    checked (:func:`check_runnable`) before the folder is created, so a refused start leaves
+    the file system as it was. ``resume`` continues a run folder from its checkpoint with its
+    stored config; ``cfg`` must agree with it but for :data:`RESUMABLE` options, which are
+    applied (``epochs`` extends or finishes a run). The process holds the folder's lock while
+    it trains (:class:`grimgep.runs.RunLock`; ``lock_wait``: seconds to wait for it).
+    """
     tune_malloc()  # keep the per-step tensor buffers resident (process-wide; see grimgep.perf)
     run_dir = pathlib.Path(run_dir)
-    resuming = runs.prepare_run_dir(run_dir, resume=resume, overwrite=overwrite)
-    if resuming:
-        cfg = config_mod.load(run_dir / runs.CONFIG)  # a resumed run keeps its own config
-    else:
-        cfg.validate()
+    say = tqdm.write if progress else (lambda _: None)
+    if resume and overwrite:
+        raise ValueError("choose either --resume or --overwrite, not both")
+    if run_dir.exists() and not run_dir.is_dir():
+        raise runs.RunExistsError(f"--run-dir {run_dir} is a file, not a folder; choose another --run-dir")
+    if resume:
+        if runs.is_empty_run_dir(run_dir):
+            raise runs.RunNotFoundError(f"--resume: {run_dir} {'is empty' if run_dir.exists() else 'does not exist'}; "
+                                        "start the run without --resume, or give the --run-dir of an existing run")
+        if not (run_dir / runs.CONFIG).exists():
+            raise runs.RunExistsError(f"{run_dir} exists but holds no {runs.CONFIG}: it is not a grimgep run; "
+                                      "pick another --run-dir")
+        cfg, applied = resume_config(config_mod.load(run_dir / runs.CONFIG), cfg, run_dir)
+        check_runnable(cfg)
+        with runs.RunLock(run_dir, wait=lock_wait):
+            checkpoint = runs.load_checkpoint(run_dir) if (run_dir / runs.CHECKPOINT).exists() else None
+            epoch = 0 if checkpoint is None else int(checkpoint["epoch"])
+            runs.check_metrics(run_dir, epoch)
+            if checkpoint is None:
+                # a row past the first checkpoint's epoch is written only after that checkpoint
+                logged = runs.logged_epochs(run_dir)
+                if (run_dir / runs.PREV_CHECKPOINT).exists() or logged > cfg.checkpoint_every:
+                    raise runs.RunFileError(run_dir / runs.CHECKPOINT, f"is missing, but the run has logged {logged} "
+                                            "epochs", runs.damaged_checkpoint_remedy(run_dir))
+            if cfg.epochs < epoch:
+                raise ValueError(f"{run_dir} has already trained {epoch} epochs; --epochs must be >= {epoch}")
+            if applied:
+                config_mod.save(cfg, run_dir / runs.CONFIG)
+                say("resuming with " + ", ".join(f"{k} {a} -> {b}" for k, (a, b) in applied.items())
+                    + f" (saved in {run_dir / runs.CONFIG})")
+            if cfg.epochs > epoch:
+                (run_dir / runs.DONE).unlink(missing_ok=True)
+            say(f"run folder {run_dir}: resuming from epoch {epoch} of {cfg.epochs}" if checkpoint else
+                f"run folder {run_dir}: no checkpoint yet, starting from the beginning")
+            return Trainer(cfg, run_dir, progress).run(checkpoint)
+    check_runnable(cfg)
+    if not runs.is_empty_run_dir(run_dir):
+        if not overwrite:
+            raise runs.RunExistsError(f"run folder {run_dir} already exists; pass --resume to continue it, --overwrite "
+                                      "to replace it, or choose another --run-dir")
+        with runs.RunLock(run_dir):  # never delete a folder another process writes to
+            shutil.rmtree(run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    with runs.RunLock(run_dir, wait=lock_wait):
         config_mod.save(cfg, run_dir / runs.CONFIG)
-    return Trainer(cfg, run_dir).run(resume=resuming, progress=progress)
+        say(f"run folder {run_dir}: new run of {cfg.epochs} epochs, {cfg.sampler.name} on {cfg.env_id}")
+        try:
+            return Trainer(cfg, run_dir, progress).run()
+        except BaseException:
+            if not (run_dir / runs.CHECKPOINT).exists():  # nothing to resume: leave no folder that blocks a retry
+                shutil.rmtree(run_dir, ignore_errors=True)
+            raise

@@ -30,6 +30,7 @@ from miniworld.opengl import FrameBuffer, Texture  # noqa: E402
 from PIL import Image  # noqa: E402
 from pyglet import gl  # noqa: E402
 
+from grimgep.envs import check_action  # noqa: E402
 from grimgep.envs import explore3d_assets as assets  # noqa: E402
 
 CATEGORIES_OBJECTS: tuple[str, ...] = (
@@ -147,6 +148,7 @@ class Explore3DEnv(mw.MiniWorldEnv):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10, "one_per_process": True}
     categories = CATEGORIES
     label_names = LABELS
+    test_set_names = ("objects",)
 
     def __init__(
         self,
@@ -256,6 +258,7 @@ class Explore3DEnv(mw.MiniWorldEnv):
 
     def set_state(self, state: dict) -> np.ndarray:
         """Restore a pose and TV state; returns the observation it shows."""
+        check_state(state)
         self.agent.pos = np.array(state["pos"], dtype=np.float64)
         self.agent.dir = float(state["dir"])
         self.tv_on = bool(state["tv_on"])
@@ -408,6 +411,7 @@ class Explore3DEnv(mw.MiniWorldEnv):
         return f1_score(g, f)
 
     def render_state(self, state: dict) -> np.ndarray:
+        check_state(state)
         keep = self.get_state()
         img = self.set_state(state)
         self.set_state(keep)
@@ -429,9 +433,7 @@ class Explore3DEnv(mw.MiniWorldEnv):
         return cos >= math.cos(TV_CONE)
 
     def step(self, action):
-        a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
-        if a.shape != (7,):
-            raise ValueError(f"action must have shape (7,), got {a.shape}")
+        a = np.clip(check_action(action, (7,)), -1.0, 1.0)
         self.step_count += 1
         p = np.clip(a, 0.0, 1.0)
         fwd, drift, turn = MAX_FORWARD * (p[0] - p[1]), MAX_FORWARD * (p[3] - p[2]), MAX_TURN * (p[4] - p[5])
@@ -461,6 +463,23 @@ class Explore3DEnv(mw.MiniWorldEnv):
                 pass
             self._query = None
         super().close()
+
+
+def check_state(state) -> None:
+    """``ValueError`` unless ``state`` is an Explore3D state dict (``get_state()``, ``test_states()``)."""
+    if not isinstance(state, dict) or not {"pos", "dir", "tv_on"} <= set(state):
+        raise ValueError("state must be a dict with pos, dir and tv_on (from get_state() or test_states()), got "
+                         f"{type(state).__name__}" + (f" with keys {sorted(state)}" if isinstance(state, dict) else ""))
+    try:
+        pos, d = np.asarray(state["pos"], dtype=np.float64), float(state["dir"])
+    except (TypeError, ValueError):
+        raise ValueError(f"state pos must be 3 numbers and dir a number, got {state['pos']!r}, {state['dir']!r}") from None
+    if pos.shape != (3,) or not np.all(np.isfinite(pos)) or not math.isfinite(d):
+        raise ValueError(f"state pos must be 3 finite numbers and dir finite, got {state['pos']!r}, {state['dir']!r}")
+    img = state.get("tv_image")
+    if img is not None and (not isinstance(img, np.ndarray) or img.ndim != 3 or img.shape[2] != 3
+                            or img.dtype != np.uint8):
+        raise ValueError("state tv_image must be None or a uint8 (H, W, 3) image")
 
 
 def labels_of_counts(counts: dict[str, int], tv_on: bool, min_pixels: int) -> np.ndarray:

@@ -20,6 +20,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from grimgep.envs import check_action
+
 # Room indices and names.
 START, OBJECT, TV = 0, 1, 2
 ROOM_NAMES: tuple[str, ...] = ("start", "object", "tv")
@@ -87,6 +89,23 @@ class PlaygroundState:
     def category(self) -> str:
         """Category by room and TV switch alone (see :func:`category_of`)."""
         return category_of(self.room, self.tv_on)
+
+
+def check_state(state) -> None:
+    """``ValueError`` unless ``state`` is a whole, finite :class:`PlaygroundState`."""
+    if not isinstance(state, PlaygroundState):
+        raise ValueError(f"state must be a PlaygroundState (from get_state() or test_states()), got "
+                         f"{type(state).__name__}")
+    shapes = {"gripper": (2,), "objects": (2, 2), "tv_pos": (2,)}
+    for name, shape in shapes.items():
+        v = np.asarray(getattr(state, name))
+        if v.shape != shape or not np.issubdtype(v.dtype, np.number) or not np.all(np.isfinite(v)):
+            raise ValueError(f"state.{name} must be a finite array of shape {shape}, got {getattr(state, name)!r}")
+    if state.room not in (START, OBJECT, TV) or state.held not in (-1, 0, 1):
+        raise ValueError(f"state.room must be 0, 1 or 2 (start, object, tv) and state.held -1, 0 or 1, got "
+                         f"{state.room!r}, {state.held!r}")
+    if not -1 <= state.tv_background < len(TV_ON_BACKGROUNDS):
+        raise ValueError(f"state.tv_background must be in [-1, {len(TV_ON_BACKGROUNDS)}), got {state.tv_background!r}")
 
 
 def category_of(room: int, tv_on: bool, tv_visible: bool = True) -> str:
@@ -336,11 +355,13 @@ class PlaygroundRGBEnv(gym.Env):
 
     def set_state(self, state: PlaygroundState) -> np.ndarray:
         """Restore ``state``; returns the observation it shows."""
+        check_state(state)
         self._state = state.copy()
         self._obs = self._renderer.render(self._state)
         return self._obs.copy()
 
     def render_state(self, state: PlaygroundState) -> np.ndarray:
+        check_state(state)
         return self._renderer.render(state)
 
     @staticmethod
@@ -354,6 +375,7 @@ class PlaygroundRGBEnv(gym.Env):
         return reached_batch(goals, finals)
 
     categories = CATEGORIES
+    test_set_names = tuple(TEST_SETS)
     #: Rooms, and the room of each category (what cluster-quality logging asks of an env).
     room_names = ROOM_NAMES
     room_of_category = {"start": START, "object": OBJECT, "tv_off": TV, "tv_on": TV}
@@ -390,9 +412,7 @@ class PlaygroundRGBEnv(gym.Env):
         s.tv_background = int(self.np_random.integers(len(TV_ON_BACKGROUNDS)))
 
     def step(self, action):
-        a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
-        if a.shape != (3,):
-            raise ValueError(f"action must have shape (3,), got {a.shape}")
+        a = np.clip(check_action(action, (3,)), -1.0, 1.0)
         s = self._state
         lo = -INNER + GRIPPER_HALF * 0.5
         pos = s.gripper + self.max_step * a[:2]
