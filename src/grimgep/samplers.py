@@ -141,9 +141,9 @@ def normalise(weights: np.ndarray) -> np.ndarray:
 def categorical_sample(probs: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
     """n indices drawn i.i.d. from ``probs`` (N,) (batched: one cumsum, one searchsorted)."""
     probs = checks.weights("probs", probs)
-    if n < 0 or not len(probs) or probs.sum() <= 0:
+    cdf = np.cumsum(probs)  # its last entry is the total mass: no separate sum on this hot path
+    if n < 0 or not len(probs) or cdf[-1] <= 0:
         raise ValueError(f"need n >= 0 (got {n}) and probs with positive mass (got {len(probs)} entries)")
-    cdf = np.cumsum(probs)
     u = rng.random(n) * cdf[-1]
     return np.minimum(np.searchsorted(cdf, u, side="right"), len(probs) - 1)
 
