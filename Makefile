@@ -7,7 +7,7 @@ PIP := $(PY) -m pip
 TORCH ?= torch==2.13.0
 STAMP := $(VENV)/.grimgep-installed
 
-.PHONY: setup run test test-slow bench clean-venv
+.PHONY: setup run test test-unit lint test-slow bench clean-venv
 
 # Debian packages for headless OpenGL (EGL + Mesa llvmpipe) used by Explore3D's MiniWorld renderer.
 GL_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri libglu1-mesa libgl1 libfreetype6 libfontconfig1
@@ -21,7 +21,7 @@ $(STAMP): pyproject.toml Makefile
 	$(PYTHON) -m venv $(VENV)
 	$(PIP) install -q --upgrade pip
 	$(PIP) install -q "$(TORCH)"
-	$(PIP) install -q -e ".[test]"
+	$(PIP) install -q -e ".[all,test]"
 	touch $(STAMP)
 
 setup: $(STAMP)
@@ -30,16 +30,24 @@ setup: $(STAMP)
 run: setup
 	$(VENV)/bin/grimgep train quick
 
-## The fast test suite (what CI runs).
-test: setup
+## What CI runs: lint and format check, then both tiers of the fast suite (unit + integration).
+test: lint
 	$(PY) -m pytest -q
+
+## The unit tier alone (seconds per test: no trainings, subprocesses, MiniWorld or Ray).
+test-unit: setup
+	$(PY) -m pytest -q -m "not slow and not integration"
+
+lint: setup
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
 
 ## Slow learning checks, marked `slow`.
 test-slow: setup
 	$(PY) -m pytest -q -m slow
 
 bench: setup
-	$(PIP) install -q -e ".[test,bench]"
+	$(PIP) install -q -e ".[all,test,bench]"
 	$(PY) benchmarks/bench_playground.py
 	$(PY) benchmarks/bench_sac.py
 	$(PY) benchmarks/bench_epoch.py --preset paper

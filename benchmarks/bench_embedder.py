@@ -17,7 +17,7 @@ import time
 import numpy as np
 import torch
 
-from grimgep.clustering import backbone_features, load_backbone
+from grimgep.grim.clustering import backbone_features, load_backbone
 
 
 def main() -> None:
@@ -29,11 +29,15 @@ def main() -> None:
     args = p.parse_args()
     torch.set_num_threads(args.threads)
     cpu = torch.device("cpu")
-    paths = {"torch": load_backbone("efficientnet-lite0", cpu, "torch"),
-             "onnx": load_backbone("efficientnet-lite0", cpu, "onnx")}
+    paths = {
+        "torch": load_backbone("efficientnet-lite0", cpu, "torch"),
+        "onnx": load_backbone("efficientnet-lite0", cpu, "onnx"),
+    }
     imgs = np.random.default_rng(0).integers(0, 256, (args.images, 48, 48, 3), dtype=np.uint8)
-    print(f"EfficientNet-Lite0 features of {args.images} frames (48x48 stored), {args.threads} thread(s), "
-          f"best of {args.rounds} rounds")
+    print(
+        f"EfficientNet-Lite0 features of {args.images} frames (48x48 stored), {args.threads} thread(s), "
+        f"best of {args.rounds} rounds"
+    )
     print("| backbone input | PyTorch images/s | ONNX Runtime images/s | ONNX / PyTorch | max abs difference |")
     print("|---|---:|---:|---:|---:|")
     for size in args.sizes:
@@ -45,8 +49,10 @@ def main() -> None:
                 feats[name] = backbone_features(fn, imgs, cpu, 0 if size == 48 else size)
                 best[name] = max(best[name], args.images / (time.perf_counter() - t0))
         diff = float(np.abs(feats["onnx"] - feats["torch"]).max())
-        print(f"| {size}x{size} | {best['torch']:.0f} | {best['onnx']:.0f} | {best['onnx'] / best['torch']:.2f} "
-              f"| {diff:.1e} |")
+        print(
+            f"| {size}x{size} | {best['torch']:.0f} | {best['onnx']:.0f} | {best['onnx'] / best['torch']:.2f} "
+            f"| {diff:.1e} |"
+        )
 
 
 if __name__ == "__main__":

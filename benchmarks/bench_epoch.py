@@ -17,10 +17,10 @@ import pathlib
 import tempfile
 import time
 
-from grimgep import config as config_mod
-from grimgep import experiments
 from grimgep.perf import tune_malloc
-from grimgep.train import Trainer
+from grimgep.suite import experiments
+from grimgep.training import config as config_mod
+from grimgep.training.loop import Trainer
 
 
 def main() -> None:
@@ -32,7 +32,7 @@ def main() -> None:
     p.add_argument("--epochs", type=int, default=1)
     p.add_argument("--device", default=None, help="override the preset's device (`cpu`, `cuda`, `auto`)")
     args = p.parse_args()
-    tune_malloc()  # as training does
+    tune_malloc()  # as the CLI does
     if args.preset in config_mod.PRESETS:
         cfg = config_mod.PRESETS[args.preset]()
     else:
@@ -48,19 +48,25 @@ def main() -> None:
         tr.progress = False
         t0 = time.perf_counter()
         tr.warmup()
-        print(f"warm-up rollouts ({cfg.warmup_steps} steps, {tr.buffer.n_states} states): {time.perf_counter() - t0:.1f} s")
+        print(
+            f"warm-up rollouts ({cfg.warmup_steps} steps, {tr.buffer.n_states} states): "
+            f"{time.perf_counter() - t0:.1f} s"
+        )
         tr.epoch = args.at_epoch
         for _ in range(args.epochs):
             t0 = time.perf_counter()
-            row = tr.run_epoch()
+            log = tr.run_epoch()
+            row = log.row
             total = time.perf_counter() - t0
             work = total - row["time_log"]  # ground-truth logging is not part of the algorithm's epoch
-            print(f"preset {args.preset}, sampler {args.sampler}, {tr.device}, epoch {row['epoch']}: {total:.1f} s "
-                  f"(rollout {row['time_rollout']:.1f}, VAE+refresh {row['time_vae']:.1f}, SAC {row['time_sac']:.1f}, "
-                  f"GRIMGEP {row['time_grim']:.1f}, ground-truth logging {row['time_log']:.1f}); "
-                  f"GRIMGEP's share of the epoch without logging: {row['time_grim'] / work:.1%}")
-            if tr.grim is not None:
-                t = tr.last_grim_stats["timings"]
+            print(
+                f"preset {args.preset}, sampler {args.sampler}, {tr.device}, epoch {row['epoch']}: {total:.1f} s "
+                f"(rollout {row['time_rollout']:.1f}, VAE+refresh {row['time_vae']:.1f}, SAC {row['time_sac']:.1f}, "
+                f"goal sampler {row['time_sampler']:.1f}, ground-truth logging {row['time_log']:.1f}); "
+                f"the goal sampler's share of the epoch without logging: {row['time_sampler'] / work:.1%}"
+            )
+            if log.clusters is not None:  # GRIMGEP's clusters.jsonl line
+                t = log.clusters["timings"]
                 print("  GRIMGEP by phase (s): " + ", ".join(f"{k} {v:.2f}" for k, v in t.items()))
 
 

@@ -23,9 +23,9 @@ import time
 
 import numpy as np
 
-from grimgep import config as config_mod
-from grimgep.grim import Grimgep
-from grimgep.train import Trainer
+from grimgep.grim.wrapper import Grimgep
+from grimgep.training import config as config_mod
+from grimgep.training.loop import Trainer
 
 
 def fill(tr: Trainer, n_states: int) -> None:
@@ -54,33 +54,40 @@ def main() -> None:
             rng = np.random.default_rng(0)
             epochs_so_far = max(1, (size - cfg.warmup_steps) // (cfg.goals_per_epoch * 51))
             imgs = tr.buffer.flat_obs()
+            grim: Grimgep = tr.sampler
             for ep in range(epochs_so_far):  # the (goal, last state) history of a run at this size
                 g = rng.integers(len(imgs), size=cfg.goals_per_epoch)
-                tr.grim.record(g, imgs[g], imgs[rng.integers(len(imgs), size=cfg.goals_per_epoch)], ep)
-            grim: Grimgep = tr.grim
+                grim.history.add(
+                    imgs[g], imgs[rng.integers(len(imgs), size=cfg.goals_per_epoch)], ep, grim.embedder.goal_cache(g)
+                )
             grim.update(imgs, tr.encode, rng)  # warm-up call
             t0 = time.perf_counter()
             grim.update(imgs, tr.encode, rng)
             t_update = time.perf_counter() - t0
             tr.epoch = cfg.start_exploration + 1
-            tr.update_goal_distribution()
+            grim.begin_epoch(tr.epoch)
             t0 = time.perf_counter()
-            grim.sample(tr.goal_probs, cfg.goals_per_epoch, rng)
+            grim.sample_goals(cfg.goals_per_epoch, rng)
             for _ in range(200):
-                grim.sample(tr.goal_probs, cfg.vae.batch_size, rng)
+                grim.sample(cfg.vae.batch_size, rng)
             for _ in range(cfg.sac_updates_per_epoch):
-                grim.sample(tr.goal_probs, int(cfg.sac.batch_size * cfg.her.buffer), rng)
+                grim.sample(int(cfg.sac.batch_size * cfg.her.buffer), rng)
             t_sample = time.perf_counter() - t0
             rest = float("nan")
             if not args.skip_rest:
-                tr.grim = None  # the plain epoch of the underlying explorer
+                tr.sampler = grim.inner  # the plain epoch of the underlying explorer
                 tr.epoch = 10  # steady VAE schedule: 200 batches
                 t0 = time.perf_counter()
                 tr.run_epoch()
                 rest = time.perf_counter() - t0
             rows.append((size, epochs_so_far * cfg.goals_per_epoch, t_update, t_sample, rest))
-            print(f"N={size}: update {t_update:.2f} s, sampling {t_sample:.2f} s, rest of epoch {rest:.1f} s", flush=True)
-    print("\n| stored states | history pairs | GRIMGEP update (s) | GRIMGEP sampling (s) | rest of epoch (s) | GRIMGEP share |")
+            print(
+                f"N={size}: update {t_update:.2f} s, sampling {t_sample:.2f} s, rest of epoch {rest:.1f} s", flush=True
+            )
+    print(
+        "\n| stored states | history pairs | GRIMGEP update (s) | GRIMGEP sampling (s) | rest of epoch (s) "
+        "| GRIMGEP share |"
+    )
     print("|---:|---:|---:|---:|---:|---:|")
     for size, pairs, up, sa, rest in rows:
         print(f"| {size:,} | {pairs:,} | {up:.2f} | {sa:.2f} | {rest:.1f} | {(up + sa) / (up + sa + rest):.1%} |")

@@ -1,4 +1,4 @@
-"""Gradient steps per second of ``grimgep.sac.SAC`` next to Stable-Baselines3's ``SAC.train()``.
+"""Gradient steps per second of ``grimgep.imgep.sac.SAC`` next to Stable-Baselines3's ``SAC.train()``.
 
 Run: ``.venv/bin/python benchmarks/bench_sac.py`` (CPU, 2 torch threads by default).
 Needs the benchmark-only dependency ``.venv/bin/pip install "stable-baselines3>=2.3,<3"``.
@@ -32,8 +32,8 @@ from collections.abc import Iterator
 import numpy as np
 import torch
 
+from grimgep.imgep.sac import SAC, SACBatch, SACConfig
 from grimgep.perf import tune_malloc
-from grimgep.sac import SAC, SACBatch, SACConfig
 
 OBS_DIM, ACT_DIM = 32, 3
 
@@ -46,8 +46,7 @@ def make_sb3(buffer_size: int, batch_size: int, hidden: list[int], seed: int, de
         from stable_baselines3.common.logger import configure
     except ImportError:
         sys.exit(
-            "bench_sac.py needs Stable-Baselines3 (benchmark only): "
-            '.venv/bin/pip install "stable-baselines3>=2.3,<3"'
+            'bench_sac.py needs Stable-Baselines3 (benchmark only): .venv/bin/pip install "stable-baselines3>=2.3,<3"'
         )
 
     class DummyEnv(gym.Env):
@@ -86,10 +85,13 @@ def make_sb3(buffer_size: int, batch_size: int, hidden: list[int], seed: int, de
     return model
 
 
+CPU = torch.device("cpu")
+
+
 class TensorBuffer:
     """Preallocated random transitions, sampled with ``torch.randint`` + indexing."""
 
-    def __init__(self, size: int, batch_size: int, seed: int, device: torch.device = torch.device("cpu")):
+    def __init__(self, size: int, batch_size: int, seed: int, device: torch.device = CPU):
         self.gen = torch.Generator(device=device).manual_seed(seed)
         kw = {"generator": self.gen, "device": device}
         self.obs = torch.randn(size, OBS_DIM, **kw)
@@ -117,16 +119,20 @@ def main() -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--device", default="cpu", help="`cpu` or `cuda` (both sides)")
     p.add_argument("--no-sb3", action="store_true", help="time grimgep's SAC alone (Stable-Baselines3 not installed)")
-    p.add_argument("--default-malloc", action="store_true",
-                   help="keep glibc's default allocator settings (training calls grimgep.perf.tune_malloc)")
+    p.add_argument(
+        "--default-malloc",
+        action="store_true",
+        help="keep glibc's default allocator settings (training calls grimgep.perf.tune_malloc)",
+    )
     args = p.parse_args()
     torch.set_num_threads(args.threads)
     tuned = False if args.default_malloc else tune_malloc()  # process-wide: both sides get it
 
     device = torch.device(args.device)
     sb3 = None if args.no_sb3 else make_sb3(args.buffer, args.batch_size, args.hidden, args.seed, args.device)
-    ours = SAC(OBS_DIM, ACT_DIM, SACConfig(hidden_sizes=tuple(args.hidden), batch_size=args.batch_size), device,
-               seed=args.seed)
+    ours = SAC(
+        OBS_DIM, ACT_DIM, SACConfig(hidden_sizes=tuple(args.hidden), batch_size=args.batch_size), device, seed=args.seed
+    )
     buf = TensorBuffer(args.buffer, args.batch_size, args.seed, device)
 
     def time_sb3() -> float:
@@ -152,7 +158,9 @@ def main() -> None:
 
     best_sb3, best_ours = max(sb3_runs), max(our_runs)
     paired = sorted(o / s for o, s in zip(our_runs, sb3_runs, strict=True))  # ratio within each round
-    median_paired = paired[len(paired) // 2] if len(paired) % 2 else 0.5 * sum(paired[len(paired) // 2 - 1 : len(paired) // 2 + 1])
+    median_paired = (
+        paired[len(paired) // 2] if len(paired) % 2 else 0.5 * sum(paired[len(paired) // 2 - 1 : len(paired) // 2 + 1])
+    )
     print()
     print(
         f"batch {args.batch_size}, hidden {args.hidden}, obs {OBS_DIM}, act {ACT_DIM}, "

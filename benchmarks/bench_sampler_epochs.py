@@ -19,18 +19,19 @@ import time
 
 import numpy as np
 
-from grimgep import experiments
 from grimgep.perf import tune_malloc
-from grimgep.train import Trainer
+from grimgep.suite import experiments
+from grimgep.training.loop import Trainer
 
-PHASES = ("time_rollout", "time_vae", "time_sac", "time_grim")
+PHASES = ("time_rollout", "time_vae", "time_sac", "time_sampler")
 
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--preset", default="repro-2d", choices=sorted(experiments.EXPERIMENTS))
-    p.add_argument("--samplers", nargs="+",
-                   default=["onlinerig", "skewfit", "countbased", "grim-skewfit", "grim-countbased"])
+    p.add_argument(
+        "--samplers", nargs="+", default=["onlinerig", "skewfit", "countbased", "grim-skewfit", "grim-countbased"]
+    )
     p.add_argument("--rounds", type=int, default=3, help="epochs timed per sampler")
     p.add_argument("--at-epoch", type=int, default=None, help="epoch to time from (default: steady phase)")
     args = p.parse_args()
@@ -40,8 +41,9 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as d:
         trainers = {}
         for name in args.samplers:
-            cfg = dataclasses.replace(base, sampler=dataclasses.replace(base.sampler, name=name),
-                                      eval_every=10**9, epochs=10**9)
+            cfg = dataclasses.replace(
+                base, sampler=dataclasses.replace(base.sampler, name=name), eval_every=10**9, epochs=10**9
+            )
             tr = Trainer(cfg, pathlib.Path(d) / name)
             tr.progress = False
             tr.warmup()
@@ -53,20 +55,25 @@ def main() -> None:
         for _ in range(args.rounds):
             for name, tr in trainers.items():
                 t0 = time.perf_counter()
-                row = tr.run_epoch()
+                row = tr.run_epoch().row
                 times[name].append(time.perf_counter() - t0)
                 for k in PHASES:
                     phases[name][k].append(row[k])
     ref = np.mean(times.get("onlinerig", times[args.samplers[0]]))
     first = at + 2  # metrics.csv numbering: the untimed epoch is at + 1
-    print(f"preset {args.preset} (torch threads {base.torch_threads}), epochs {first} to {first + args.rounds - 1} "
-          "of each sampler (metrics.csv numbering)")
-    print(f"| sampler | epoch (s) | ratio to OnlineRIG | rollout | VAE + refresh | SAC | GRIMGEP |")
+    print(
+        f"preset {args.preset} (torch threads {base.torch_threads}), epochs {first} to {first + args.rounds - 1} "
+        "of each sampler (metrics.csv numbering)"
+    )
+    print("| sampler | epoch (s) | ratio to OnlineRIG | rollout | VAE + refresh | SAC | GRIMGEP |")
     print("|---|---:|---:|---:|---:|---:|---:|")
     for name in trainers:
         ph = [np.mean(phases[name][k]) for k in PHASES]
-        print(f"| {name} | {np.mean(times[name]):.2f} | {np.mean(times[name]) / ref:.2f} | "
-              + " | ".join(f"{x:.2f}" for x in ph) + " |")
+        print(
+            f"| {name} | {np.mean(times[name]):.2f} | {np.mean(times[name]) / ref:.2f} | "
+            + " | ".join(f"{x:.2f}" for x in ph)
+            + " |"
+        )
 
 
 if __name__ == "__main__":

@@ -9,7 +9,7 @@ visible, room). For each backbone input side the pretrained embedder's pipeline 
 in training: EfficientNet-Lite0 features (ONNX Runtime, one thread) at that side, PCA to 25
 dimensions, a full-covariance GMM with k = 25 (the paper's 3D setting), refit with
 ``--gmm-seeds`` seeds. Reported per side: images/s of the features, and the cluster quality
-of :mod:`grimgep.cluster_quality` (mean and range over GMM seeds): the share of TV-on states in
+of :mod:`grimgep.training.ground_truth` (mean and range over GMM seeds): the share of TV-on states in
 clusters at least 80% TV-on (and, looser, 50%), the largest TV-on share of any cluster, and the
 room purity.
 """
@@ -26,9 +26,9 @@ from sklearn.decomposition import PCA
 from sklearn.mixture import GaussianMixture
 
 import grimgep  # noqa: F401  (registers the envs)
-from grimgep.cluster_quality import cluster_quality
-from grimgep.clustering import backbone_features, load_backbone
 from grimgep.envs.explore3d import LABELS
+from grimgep.grim.clustering import backbone_features, load_backbone
+from grimgep.training.ground_truth import cluster_quality
 
 
 def states(n: int, tv_prob: float, seed: int):
@@ -67,12 +67,16 @@ def main() -> None:
     torch.set_num_threads(1)
     t0 = time.perf_counter()
     imgs, tv_on, rooms, n_rooms = states(args.states, args.tv_prob, args.seed)
-    print(f"{args.states} states rendered and labelled in {time.perf_counter() - t0:.0f} s: "
-          f"{tv_on.mean():.1%} show the active TV; rooms {np.bincount(rooms, minlength=n_rooms).tolist()}")
+    print(
+        f"{args.states} states rendered and labelled in {time.perf_counter() - t0:.0f} s: "
+        f"{tv_on.mean():.1%} show the active TV; rooms {np.bincount(rooms, minlength=n_rooms).tolist()}"
+    )
     cpu = torch.device("cpu")
     backbone = load_backbone("efficientnet-lite0", cpu, "onnx")
-    print("| backbone input | features images/s | TV-on states in clusters >= 80% TV-on | same, >= 50% "
-          "| largest TV-on share of a cluster | room purity |")
+    print(
+        "| backbone input | features images/s | TV-on states in clusters >= 80% TV-on | same, >= 50% "
+        "| largest TV-on share of a cluster | room purity |"
+    )
     print("|---|---:|---:|---:|---:|---:|")
     for size in args.sizes:
         t0 = time.perf_counter()

@@ -3,7 +3,8 @@
 Trains the reward VAE (or the clustering VAE) on random-action PlaygroundRGB-v1 frames from
 episodes started at the reset or in a random room (``--rooms``), and reports the KL per image, the R^2 of a linear probe
 from latent means to the gripper position and the accuracy of a linear classifier of the
-category (start, object, tv_off, tv_on), both on held-out frames. A collapsed posterior gives KL ~ 0 and R^2 ~ 0: its latent
+category (start, object, tv_off, tv_on), both on held-out frames. A collapsed posterior gives KL ~ 0 and
+R^2 ~ 0: its latent
 reward then carries no information about where the gripper is.
 
     python benchmarks/vae_beta_probe.py --rooms start --batches 400 1400 [--settings mean:20 sum:2 ...]
@@ -20,7 +21,7 @@ import torch
 
 import grimgep  # noqa: F401
 from grimgep.envs import playground as pg
-from grimgep.vae import VAEConfig, VAETrainer, clustering_vae_config
+from grimgep.imgep.vae import VAEConfig, VAETrainer, clustering_vae_config
 
 
 def frames(n_steps: int, seed: int, random_room: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -62,13 +63,24 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--batches", type=int, nargs="+", default=[400, 1400])
     ap.add_argument("--steps", type=int, default=4000)
-    ap.add_argument("--settings", nargs="+", default=["mean:20", "mean:1", "mean:0.1", "mean:0.01", "mean:0.00029",
-                                                      "sum:20", "sum:2"],
-                    help="recon_reduction:beta pairs")
-    ap.add_argument("--vae", choices=["reward", "clustering"], default="reward",
-                    help="the reward VAE (latent 16) or GRIMGEP's clustering VAE (latent 3)")
-    ap.add_argument("--rooms", choices=["start", "random"], default="random",
-                    help="episodes start at the reset (Start room) or in a random room")
+    ap.add_argument(
+        "--settings",
+        nargs="+",
+        default=["mean:20", "mean:1", "mean:0.1", "mean:0.01", "mean:0.00029", "sum:20", "sum:2"],
+        help="recon_reduction:beta pairs",
+    )
+    ap.add_argument(
+        "--vae",
+        choices=["reward", "clustering"],
+        default="reward",
+        help="the reward VAE (latent 16) or GRIMGEP's clustering VAE (latent 3)",
+    )
+    ap.add_argument(
+        "--rooms",
+        choices=["start", "random"],
+        default="random",
+        help="episodes start at the reset (Start room) or in a random room",
+    )
     args = ap.parse_args()
     torch.set_num_threads(2)
     x_tr, y_tr, c_tr = frames(args.steps, 0, args.rooms == "random")
@@ -89,8 +101,11 @@ def main() -> None:
             z_tr = tr.model.latent_means(x_tr, dev)
             z_te = tr.model.latent_means(x_te, dev)
             mse = st["recon"] / (6912 if red == "sum" else 1)
-            print(f"{red:>5} {beta:>8g} {done:>7} {st['kl']:>9.4f} {mse:>9.5f} {probe_r2(z_tr, y_tr, z_te, y_te):>8.3f} "
-                  f"{probe_accuracy(z_tr, c_tr, z_te, c_te):>8.3f}", flush=True)
+            print(
+                f"{red:>5} {beta:>8g} {done:>7} {st['kl']:>9.4f} {mse:>9.5f} {probe_r2(z_tr, y_tr, z_te, y_te):>8.3f} "
+                f"{probe_accuracy(z_tr, c_tr, z_te, c_te):>8.3f}",
+                flush=True,
+            )
 
 
 if __name__ == "__main__":

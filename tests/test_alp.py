@@ -1,8 +1,10 @@
 import numpy as np
 import pytest
 
-from grimgep import alp as A
-from grimgep.synthetic import simulate
+from grimgep.grim import alp as A
+from grimgep.grim import bandit as B
+from grimgep.grim.config import ClusterSampling
+from grimgep.suite.synthetic import simulate
 
 
 def test_alp_of_history_hand_computed():
@@ -57,30 +59,32 @@ def test_batched_alp_matches_naive_loop():
 
 def test_bandit_probabilities_hand_computed():
     # T = 1: 0.8 * [1/3, 2/3, 0] + 0.2 / 3
-    p = A.cluster_probabilities(np.array([0.1, 0.2, 0.0]), np.ones(3, bool), temperature=1.0)
+    p = B.cluster_probabilities(np.array([0.1, 0.2, 0.0]), np.ones(3, bool), temperature=1.0)
     np.testing.assert_allclose(p, [0.8 / 3 + 0.2 / 3, 1.6 / 3 + 0.2 / 3, 0.2 / 3])
     # T = 5: ALP^5 = [1, 32] -> 0.8 * [1/33, 32/33] + 0.1
-    p = A.cluster_probabilities(np.array([1.0, 2.0]), np.ones(2, bool), temperature=5.0)
+    p = B.cluster_probabilities(np.array([1.0, 2.0]), np.ones(2, bool), temperature=5.0)
     np.testing.assert_allclose(p, [0.8 / 33 + 0.1, 0.8 * 32 / 33 + 0.1])
     # tiny ALPs do not underflow: the same ratios
-    np.testing.assert_allclose(A.cluster_probabilities(np.array([1e-80, 2e-80]), np.ones(2, bool)), p)
+    np.testing.assert_allclose(B.cluster_probabilities(np.array([1e-80, 2e-80]), np.ones(2, bool)), p)
     # clusters without stored states are never chosen, C counts the others
-    p3 = A.cluster_probabilities(np.array([1.0, 2.0, 9.0]), np.array([True, True, False]))
+    p3 = B.cluster_probabilities(np.array([1.0, 2.0, 9.0]), np.array([True, True, False]))
     np.testing.assert_allclose(p3, [*p, 0.0])
     # all ALPs zero -> uniform; GRIM-UNI -> uniform
-    np.testing.assert_allclose(A.cluster_probabilities(np.zeros(4), np.ones(4, bool)), np.full(4, 0.25))
-    np.testing.assert_allclose(A.cluster_probabilities(np.array([1.0, 5.0]), np.ones(2, bool), mode="uni"), [0.5, 0.5])
-    with pytest.raises(ValueError, match="'lp' or 'uni'"):
-        A.cluster_probabilities(np.ones(2), np.ones(2, bool), mode="ucb")
+    np.testing.assert_allclose(B.cluster_probabilities(np.zeros(4), np.ones(4, bool)), np.full(4, 0.25))
+    np.testing.assert_allclose(
+        B.cluster_probabilities(np.array([1.0, 5.0]), np.ones(2, bool), mode=ClusterSampling.uni), [0.5, 0.5]
+    )
+    with pytest.raises(TypeError, match="ClusterSampling"):
+        B.cluster_probabilities(np.ones(2), np.ones(2, bool), mode="ucb")
 
 
 def test_masked_distribution_and_prior_hand_computed():
     labels = np.array([0, 0, 1, 1])
-    prior = A.cluster_prior(labels, 0)
+    prior = B.cluster_prior(labels, 0)
     np.testing.assert_allclose(prior, [0.5, 0.5, 0, 0])
-    np.testing.assert_allclose(A.masked_distribution(prior, np.array([0.1, 0.3, 0.2, 0.4])), [0.25, 0.75, 0, 0])
+    np.testing.assert_allclose(B.masked_distribution(prior, np.array([0.1, 0.3, 0.2, 0.4])), [0.25, 0.75, 0, 0])
     with pytest.raises(ValueError, match="holds no stored state"):
-        A.cluster_prior(labels, 2)
+        B.cluster_prior(labels, 2)
 
 
 def test_batched_sampler_matches_naive_per_goal_loop():
@@ -92,14 +96,14 @@ def test_batched_sampler_matches_naive_per_goal_loop():
     p_imgep /= p_imgep.sum()
     pc = np.array([0.1, 0.2, 0.3, 0.4])
     goal_clusters = rng.choice(K, size=n, p=pc)
-    batched = A.sample_in_clusters(p_imgep, labels, goal_clusters, np.random.default_rng(1))
+    batched = B.sample_in_clusters(p_imgep, labels, goal_clusters, np.random.default_rng(1))
     assert np.all(labels[batched] == goal_clusters)
     # naive: per goal, the masked distribution of its cluster
     rng2 = np.random.default_rng(2)
     naive = np.empty(20_000, np.int64)
     for j, c in enumerate(goal_clusters[:20_000]):
-        prior = A.cluster_prior(labels, c)
-        p = A.masked_distribution(prior, p_imgep) if p_imgep[labels == c].sum() > 0 else prior
+        prior = B.cluster_prior(labels, c)
+        p = B.masked_distribution(prior, p_imgep) if p_imgep[labels == c].sum() > 0 else prior
         naive[j] = rng2.choice(N, p=p)
     expected = np.zeros(N)
     for c in range(K):
@@ -121,5 +125,5 @@ def test_synthetic_rising_cluster_wins_noisy_cluster_at_floor():
     assert late[2] < 2 * floor  # the distractor stays near the 0.2/C floor
     assert np.all(res["probs"][50:, 2] < floor + 0.05)
     # GRIM-UNI ignores ALP
-    uni = simulate(epochs=60, seed=0, mode="uni")
+    uni = simulate(epochs=60, seed=0, mode=ClusterSampling.uni)
     np.testing.assert_allclose(uni["probs"], 1 / 3)

@@ -12,23 +12,35 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from grimgep import analysis, config, experiments, runs
-from grimgep.experiments import Method
+from grimgep.suite import analysis, experiments
+from grimgep.suite.experiments import Method
+from grimgep.training import config, runs
 
 CATS = ("start", "object", "tv_off", "tv_on")
 EPOCHS = 30
 
 
-def write_run(path: pathlib.Path, method: Method, seed: int, perf: np.ndarray, tv: np.ndarray,
-              eval_every: int = 5, labels: bool = False) -> None:
+def write_run(
+    path: pathlib.Path,
+    method: Method,
+    seed: int,
+    perf: np.ndarray,
+    tv: np.ndarray,
+    eval_every: int = 5,
+    labels: bool = False,
+) -> None:
     """A run folder: config.json of ``method``/``seed``, metrics.csv with the given columns."""
     path.mkdir(parents=True)
     cfg = dataclasses.replace(method.apply(config.tiny()), seed=seed, epochs=len(tv), eval_every=eval_every)
     config.save(cfg, path / runs.CONFIG)
     w = runs.MetricsWriter(path / runs.METRICS)
     for e in range(1, len(tv) + 1):
-        row = {"epoch": e, "env_steps": 100 * e, "wall_time": float(e),
-               "test_success": float(perf[e - 1]) if e % eval_every == 0 else math.nan}
+        row = {
+            "epoch": e,
+            "env_steps": 100 * e,
+            "wall_time": float(e),
+            "test_success": float(perf[e - 1]) if e % eval_every == 0 else math.nan,
+        }
         row["test_object"] = row["test_success"]
         rest = (1.0 - tv[e - 1]) / 3
         row.update({f"goal_frac_{c}": (tv[e - 1] if c == "tv_on" else rest) for c in CATS})
@@ -63,8 +75,9 @@ def test_smooth_matches_naive_loop() -> None:
         ref = np.full_like(v, np.nan)
         for s in range(3):
             for j in range(40):
-                inside = [v[s, i] for i in range(40) if epochs[j] - window < epochs[i] <= epochs[j]
-                          and not np.isnan(v[s, i])]
+                inside = [
+                    v[s, i] for i in range(40) if epochs[j] - window < epochs[i] <= epochs[j] and not np.isnan(v[s, i])
+                ]
                 if inside:
                     ref[s, j] = np.mean(inside)
         np.testing.assert_allclose(got, ref, equal_nan=True)
@@ -139,6 +152,7 @@ def test_table_numbers_match_scipy(sweep_dir) -> None:
         analysis.table_rows(groups, 7)
 
 
+@pytest.mark.integration
 def test_plot_and_table_through_the_cli(sweep_dir, tmp_path) -> None:
     root, _ = sweep_dir
     cli = [sys.executable, "-m", "grimgep.cli"]
@@ -150,8 +164,9 @@ def test_plot_and_table_through_the_cli(sweep_dir, tmp_path) -> None:
             assert (out / f"{stem}.{fmt}").stat().st_size > 1000
     again = subprocess.run([*cli, "plot", str(root), "--out", str(out)], capture_output=True, text=True)
     assert again.returncode != 0 and "--overwrite" in again.stderr  # figures are not replaced silently
-    r = subprocess.run([*cli, "table", str(root), "--epoch", "20", "--out", str(tmp_path / "tab")],
-                       capture_output=True, text=True)
+    r = subprocess.run(
+        [*cli, "table", str(root), "--epoch", "20", "--out", str(tmp_path / "tab")], capture_output=True, text=True
+    )
     assert r.returncode == 0, r.stderr
     assert "GRIM-Skew-Fit (α=-0.25)" in (tmp_path / "tab" / "table.md").read_text()
     assert r"\begin{tabular}" in (tmp_path / "tab" / "table.tex").read_text()
@@ -166,7 +181,7 @@ def test_significance_dots_mark_separated_epochs(sweep_dir) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from grimgep import plots
+    from grimgep.suite import plots
 
     root, _ = sweep_dir
     groups = analysis.group_by_method(analysis.find_runs([root]))
@@ -191,17 +206,34 @@ def test_tv_share_prefers_the_multi_label_column(tmp_path):
         assert row.tv[0] == pytest.approx(want)
 
 
+@pytest.mark.integration
 def test_bandit_figure_and_probability_by_majority(tmp_path) -> None:
-    from grimgep import plots
+    from grimgep.suite import plots
 
     run = tmp_path / "run"
     run.mkdir()
     log = runs.JsonLog(run / runs.CLUSTERS)
     # epoch 1: clusters mostly tv_on (0.6), start, tv_on (0.1 each); epoch 2: one cluster, object
-    log.write({"epoch": 1, "categories": list(CATS), "alp": [0.0, 0.5, 0.1], "probs": [0.6, 0.3, 0.1],
-               "sizes": [10, 5, 5], "composition": [[0, 0, 0.1, 0.9], [1, 0, 0, 0], [0, 0.2, 0.2, 0.6]]})
-    log.write({"epoch": 2, "categories": list(CATS), "alp": [0.2], "probs": [1.0], "sizes": [20],
-               "composition": [[0.2, 0.5, 0.1, 0.2]]})
+    log.write(
+        {
+            "epoch": 1,
+            "categories": list(CATS),
+            "alp": [0.0, 0.5, 0.1],
+            "probs": [0.6, 0.3, 0.1],
+            "sizes": [10, 5, 5],
+            "composition": [[0, 0, 0.1, 0.9], [1, 0, 0, 0], [0, 0.2, 0.2, 0.6]],
+        }
+    )
+    log.write(
+        {
+            "epoch": 2,
+            "categories": list(CATS),
+            "alp": [0.2],
+            "probs": [1.0],
+            "sizes": [20],
+            "composition": [[0.2, 0.5, 0.1, 0.2]],
+        }
+    )
     epochs, summed = plots.probability_by_majority(runs.read_jsonl(run / runs.CLUSTERS))
     np.testing.assert_array_equal(epochs, [1, 2])
     np.testing.assert_allclose(summed, [[0.3, 0, 0, 0.7, 0], [0, 1.0, 0, 0, 0]])
@@ -216,8 +248,9 @@ def test_bandit_figure_and_probability_by_majority(tmp_path) -> None:
     assert bad.returncode != 0 and "grim-* run folder" in bad.stderr
 
 
+@pytest.mark.integration
 def test_plot_writes_cluster_quality_for_grim_runs(tmp_path) -> None:
-    from grimgep import plots
+    from grimgep.suite import plots
 
     rng = np.random.default_rng(1)
     for m in (Method("skewfit", -1.0), Method("grim-skewfit", -1.0)):
@@ -229,8 +262,14 @@ def test_plot_writes_cluster_quality_for_grim_runs(tmp_path) -> None:
                 (path / runs.METRICS).unlink()
                 w = runs.MetricsWriter(path / runs.METRICS)
                 for r in rows:
-                    w.write({**{k: (float(v) if v != "" else math.nan) for k, v in r.items()},
-                             "grim_tv_isolation": 0.5, "grim_room_purity": 0.9, "grim_n_clusters": 5})
+                    w.write(
+                        {
+                            **{k: (float(v) if v != "" else math.nan) for k, v in r.items()},
+                            "grim_tv_isolation": 0.5,
+                            "grim_room_purity": 0.9,
+                            "grim_n_clusters": 5,
+                        }
+                    )
     groups = analysis.group_by_method(analysis.find_runs([tmp_path]))
     written = plots.plot_all(groups, tmp_path / "fig", window=1)
     assert tmp_path / "fig" / "cluster_quality.png" in written

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from grimgep.buffer import EpisodeBuffer, HERConfig, latent_reward
+from grimgep.imgep.buffer import EpisodeBuffer, HERConfig, latent_reward
 
 T, L = 5, 4
 
@@ -24,9 +24,14 @@ def filled_buffer(n_episodes=6, capacity=60):
 def test_ring_and_flat_indices():
     buf = EpisodeBuffer(20, T, (6, 6, 3), 3, L)  # 20 // 6 = 3 episode slots
     assert buf.max_episodes == 3 and buf.capacity == 18
-    ep = lambda v: (np.full((1, T + 1, 6, 6, 3), v, np.uint8), np.zeros((1, T, 3), np.float32),  # noqa: E731
-                    np.zeros((1, 6, 6, 3), np.uint8), np.full((1, T + 1, L), v, np.float32),
-                    np.zeros((1, L), np.float32), np.zeros((1, T + 1), np.int8))
+    ep = lambda v: (
+        np.full((1, T + 1, 6, 6, 3), v, np.uint8),
+        np.zeros((1, T, 3), np.float32),  # noqa: E731
+        np.zeros((1, 6, 6, 3), np.uint8),
+        np.full((1, T + 1, L), v, np.float32),
+        np.zeros((1, L), np.float32),
+        np.zeros((1, T + 1), np.int8),
+    )
     for v in range(3):
         flat = buf.add_episodes(*ep(v))
     np.testing.assert_array_equal(flat, np.arange(12, 18))  # slot 2 -> states 12..17
@@ -81,11 +86,28 @@ def test_refresh_latents_uses_encoder():
 
 
 def test_state_dict_roundtrip():
-    buf = filled_buffer()
+    """Every stored array and counter survives, through a wrapped ring (12 episodes in 10 slots):
+    the restored buffer samples the same HER batches and gets the next episode in the same slot."""
+    buf = filled_buffer(n_episodes=12)
+    rng = np.random.default_rng(5)
+    buf.gt[:] = rng.normal(size=buf.gt.shape)  # gt_dim 0 here: an empty array, compared all the same
     other = EpisodeBuffer(60, T, (6, 6, 3), 3, L)
     other.load_state_dict(buf.state_dict())
-    np.testing.assert_array_equal(other.flat_obs(), buf.flat_obs())
-    assert other.ptr == buf.ptr and other.n_states == buf.n_states
+    for k in EpisodeBuffer.ARRAYS:
+        np.testing.assert_array_equal(getattr(other, k), getattr(buf, k), err_msg=k)
+    assert (
+        (other.ptr, other.n_episodes, other.episodes_added, other.n_states)
+        == (buf.ptr, buf.n_episodes, buf.episodes_added, buf.n_states)
+        == (2, 10, 12, 60)
+    )
+    goals = lambda n, r: r.integers(1, buf.n_states, size=n)  # noqa: E731
+    a = buf.sample_her(64, np.random.default_rng(1), HERConfig(), goals)
+    b = other.sample_her(64, np.random.default_rng(1), HERConfig(), goals)
+    for f in ("obs", "actions", "rewards", "next_obs", "kind", "episode", "step", "goal_flat"):
+        np.testing.assert_array_equal(getattr(a, f), getattr(b, f), err_msg=f)
+    ep = filled_buffer(n_episodes=1)
+    args = (ep.obs[:1], ep.actions[:1], ep.goal_images[:1], ep.latents[:1], ep.goal_latents[:1], ep.categories[:1])
+    np.testing.assert_array_equal(buf.add_episodes(*args), other.add_episodes(*args))
 
 
 def test_errors():

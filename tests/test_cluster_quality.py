@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from grimgep.cluster_quality import cluster_quality, composition
+from grimgep.training.ground_truth import cluster_quality, composition
 
 
 def test_composition_matches_a_loop_and_skips_unclustered_states():

@@ -14,6 +14,8 @@ from gymnasium.utils.env_checker import check_env
 import grimgep  # noqa: F401
 from grimgep.envs.explore3d import CATEGORIES, LABELS, Explore3DEnv, f1_batch, f1_score, labels_of_counts
 
+pytestmark = pytest.mark.integration  # trainings, subprocesses, MiniWorld or sweeps
+
 TV_FRONT = {"pos": np.array([1.8, 0.0, 1.6]), "dir": math.pi, "tv_on": False}  # 1.8 m from the TV, facing it
 START = {"pos": np.array([3.0, 0.0, 4.2]), "dir": math.pi / 2, "tv_on": False}  # facing the clock, 4 m from the TV
 PRESS = np.zeros(7, np.float32)
@@ -39,8 +41,9 @@ def test_check_env_and_registration(env):
     assert env.label_names == LABELS and len(LABELS) == 15 and "tv" not in LABELS
 
 
-@pytest.mark.parametrize("kwargs", [{"tv_toggle": "near"}, {"tv_toggle": None}, {"min_pixels": 0},
-                                    {"min_pixels": 1.5}, {"min_pixels": True}])
+@pytest.mark.parametrize(
+    "kwargs", [{"tv_toggle": "near"}, {"tv_toggle": None}, {"min_pixels": 0}, {"min_pixels": 1.5}, {"min_pixels": True}]
+)
 def test_bad_options_are_rejected(kwargs):
     with pytest.raises(ValueError, match=next(iter(kwargs))):  # raised before any MiniWorld/GL state is made
         Explore3DEnv(**kwargs)
@@ -88,9 +91,11 @@ def test_tv_black_when_off_and_changing_when_on(env):
     assert not info["tv_on"] and np.array_equal(off_again, off)  # black again
 
 
-FAR_STATES = (START,  # start: facing the clock
-              {"pos": np.array([9.0, 0.0, 3.0]), "dir": math.pi, "tv_on": False},  # gallery, 9 m away
-              {**TV_FRONT, "dir": 0.0})  # next to the TV, back turned
+FAR_STATES = (
+    START,  # start: facing the clock
+    {"pos": np.array([9.0, 0.0, 3.0]), "dir": math.pi, "tv_on": False},  # gallery, 9 m away
+    {**TV_FRONT, "dir": 0.0},
+)  # next to the TV, back turned
 
 
 def test_toggle_anywhere_by_default(env):
@@ -166,8 +171,11 @@ def test_f1_counts_objects_seen_with_one_to_three_pixels(env):
     assert {n for n, c in ca.items() if c >= 4} == {"clock", "barrel", "impression"}
     assert {n for n, c in cb.items() if c} == {"couch"}
     ga, gb = counts_at(env, goal_a["pos"], goal_a["dir"]), counts_at(env, goal_b["pos"], goal_b["dir"])
-    assert {n for n, c in ga.items() if c} == {n for n, c in ga.items() if c >= 4} == {
-        "clock", "barrel", "impression", "bench"}
+    assert (
+        {n for n, c in ga.items() if c}
+        == {n for n, c in ga.items() if c >= 4}
+        == {"clock", "barrel", "impression", "bench"}
+    )
     assert {n for n, c in gb.items() if c >= 4} == {"couch"} and gb["couch"] > 100
     goals, finals = [goal_a, goal_b], [final_a, final_b]
     np.testing.assert_allclose(env.evaluate(goals, finals), [1.0, 1.0])  # min_pixels=1: bench and couch count
@@ -241,8 +249,7 @@ def test_lazy_categories(env):
     assert cats == ["clock", "tv_off", "tv_on"]
     labels = env.labels_of_vectors(v)
     assert labels.shape == (3, len(LABELS)) and labels.dtype == bool
-    assert [{LABELS[j] for j in np.flatnonzero(row)} for row in labels] == [
-        {"clock", "barrel"}, {"tv_off"}, {"tv_on"}]
+    assert [{LABELS[j] for j in np.flatnonzero(row)} for row in labels] == [{"clock", "barrel"}, {"tv_off"}, {"tv_on"}]
 
 
 def label_set(labels):
@@ -251,11 +258,18 @@ def label_set(labels):
 
 def test_rooms_of_vectors(env):
     e = env.unwrapped
-    vectors = np.array([[3.0, 4.2, 0.0, 0.0], [9.0, 3.0, 1.0, 1.0], [3.0, 9.0, 2.0, 0.0], [6.0, 3.0, 0.0, 0.0],
-                        [3.0, 6.0, 0.0, 0.0]], np.float32)
+    vectors = np.array(
+        [[3.0, 4.2, 0.0, 0.0], [9.0, 3.0, 1.0, 1.0], [3.0, 9.0, 2.0, 0.0], [6.0, 3.0, 0.0, 0.0], [3.0, 6.0, 0.0, 0.0]],
+        np.float32,
+    )
     # the start pose, the gallery, the office; x = 6 and z = 6 lie on shared walls: the first room listed
-    assert [e.room_names[i] for i in e.rooms_of_vectors(vectors)] == ["tv_room", "gallery", "office", "tv_room",
-                                                                     "tv_room"]
+    assert [e.room_names[i] for i in e.rooms_of_vectors(vectors)] == [
+        "tv_room",
+        "gallery",
+        "office",
+        "tv_room",
+        "tv_room",
+    ]
 
 
 def test_labels_of_counts_hand_made():
@@ -303,14 +317,33 @@ def test_small_active_tv_is_labelled_but_not_the_category(env):
 
 
 def test_tiny_grim_countbased_pretrained_run_on_explore3d(tmp_path):
-    cmd = [sys.executable, "-m", "grimgep.cli", "train", "tiny", "--env-id", "grimgep/Explore3D-v1",
-           "--test-sets", "objects", "--sampler.name", "grim-countbased", "--grim.clustering.embedder", "pretrained",
-           "--grim.clustering.n-clusters", "3", "--grim.clustering.pca-dim", "5", "--eval-parallel", "4",
-           "--run-dir", str(tmp_path / "run")]
+    cmd = [
+        sys.executable,
+        "-m",
+        "grimgep.cli",
+        "train",
+        "tiny",
+        "--env-id",
+        "grimgep/Explore3D-v1",
+        "--test-sets",
+        "objects",
+        "--sampler.name",
+        "grim-countbased",
+        "--grim.clustering.embedder",
+        "pretrained",
+        "--grim.clustering.n-clusters",
+        "3",
+        "--grim.clustering.pca-dim",
+        "5",
+        "--eval-parallel",
+        "4",
+        "--run-dir",
+        str(tmp_path / "run"),
+    ]
     out = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr[-3000:]
     assert "run folder" in out.stdout
-    from grimgep import runs
+    from grimgep.training import runs
 
     rows = runs.read_metrics(tmp_path / "run" / runs.METRICS)
     assert [r["epoch"] for r in rows] == ["1", "2"] and rows[-1]["test_objects"] != ""
@@ -357,10 +390,25 @@ def test_killed_trainer_leaves_no_env_worker(tmp_path, when):
 
     from procs import session_processes, wait_until_gone
 
-    from grimgep import runs
+    from grimgep.training import runs
 
-    cmd = [sys.executable, "-m", "grimgep.cli", "train", "tiny", "--env-id", "grimgep/Explore3D-v1", "--test-sets",
-           "objects", "--eval-parallel", "2", "--epochs", "50", "--run-dir", str(tmp_path / "run")]
+    cmd = [
+        sys.executable,
+        "-m",
+        "grimgep.cli",
+        "train",
+        "tiny",
+        "--env-id",
+        "grimgep/Explore3D-v1",
+        "--test-sets",
+        "objects",
+        "--eval-parallel",
+        "2",
+        "--epochs",
+        "50",
+        "--run-dir",
+        str(tmp_path / "run"),
+    ]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     try:
         deadline = time.time() + 300

@@ -5,14 +5,18 @@ import numpy as np
 import pytest
 import torch
 
-from grimgep import config as config_mod
-from grimgep import runs
-from grimgep.clustering import ClusteringConfig, fit_gmm
-from grimgep.grim import GrimConfig, Grimgep
-from grimgep.train import Trainer, train
-from grimgep.vae import clustering_vae_config
+from grimgep.grim.clustering import ClusteringConfig, fit_gmm
+from grimgep.grim.config import GrimConfig
+from grimgep.grim.wrapper import Grimgep
+from grimgep.imgep.config import SamplerConfig
+from grimgep.imgep.samplers import GoalSpace, OnlineRIG
+from grimgep.imgep.vae import clustering_vae_config
+from grimgep.training import config as config_mod
+from grimgep.training import runs
+from grimgep.training.loop import Trainer, train
 
 
+@pytest.mark.integration
 @pytest.mark.parametrize("name", ["grim-onlinerig", "grim-skewfit", "grim-countbased"])
 def test_tiny_end_to_end_each_grim_config(tmp_path, name):
     cfg = config_mod.tiny()
@@ -36,25 +40,47 @@ def test_tiny_end_to_end_each_grim_config(tmp_path, name):
             assert sum(comp) == pytest.approx(1.0, abs=1e-3)
 
 
+@pytest.mark.integration
 def test_grim_sampling_is_used_for_all_three_uses(tmp_path, monkeypatch):
+    """Once active, GRIMGEP's masked sampling draws the exploration goals, the reward VAE's
+    batches and the HER goals: each use is recorded by the loop phase it happens in."""
     cfg = config_mod.tiny()
     cfg.sampler.name = "grim-countbased"
     cfg.epochs = 2
-    calls = []
-    original = Grimgep.sample
+    phase = ["warm-up"]
+    masked: dict[tuple[int, str], int] = {}  # (epoch, phase) -> masked draws
+    original = Grimgep.sample_masked
 
     def spy(self, p, n, rng):
-        calls.append(n)
+        key = (tr_epoch[0], phase[0])
+        masked[key] = masked.get(key, 0) + 1
         return original(self, p, n, rng)
 
-    monkeypatch.setattr(Grimgep, "sample", spy)
+    tr_epoch = [0]
+
+    def in_phase(name, method):
+        def wrapped(self, *args, **kwargs):
+            tr_epoch[0], before, phase[0] = self.epoch, phase[0], name
+            try:
+                return method(self, *args, **kwargs)
+            finally:
+                phase[0] = before
+
+        return wrapped
+
+    monkeypatch.setattr(Grimgep, "sample_masked", spy)
+    monkeypatch.setattr(Trainer, "collect", in_phase("explore", Trainer.collect))
+    monkeypatch.setattr(Trainer, "train_reward_vae", in_phase("vae", Trainer.train_reward_vae))
+    monkeypatch.setattr(Trainer, "train_sac", in_phase("her", Trainer.train_sac))
     train(cfg, tmp_path / "run", progress=False)
-    # epoch 2 (grim active): exploration goals (2), VAE batches (16 each), HER buffer goals (~50% of 32)
-    assert cfg.goals_per_epoch in calls
-    assert cfg.vae.batch_size in calls
-    assert any(0 < c < cfg.sac.batch_size and c not in (cfg.goals_per_epoch, cfg.vae.batch_size) for c in calls)
+    # epoch 0: not fitted yet, nothing masked; epoch 1 (start_exploration = 1): every use masked
+    assert not any(e == 0 for e, _ in masked)
+    assert masked[(1, "explore")] == 1
+    assert masked[(1, "vae")] == cfg.vae_schedule.batches(1)
+    assert masked[(1, "her")] == cfg.sac_updates_per_epoch
 
 
+@pytest.mark.integration
 def test_resume_with_grim_reproduces(tmp_path, monkeypatch):
     cfg = config_mod.tiny()
     cfg.sampler.name = "grim-countbased"
@@ -72,7 +98,7 @@ def test_resume_with_grim_reproduces(tmp_path, monkeypatch):
         train(cfg, tmp_path / "b", progress=False)
     monkeypatch.setattr(Trainer, "run_epoch", original)
     train(cfg, tmp_path / "b", resume=True, progress=False)
-    drop = ("wall_time", "time_rollout", "time_vae", "time_sac", "time_grim", "time_log", "time_eval")
+    drop = ("wall_time", "time_rollout", "time_vae", "time_sac", "time_sampler", "time_log", "time_eval")
     a = [{k: v for k, v in r.items() if k not in drop} for r in runs.read_metrics(tmp_path / "a" / runs.METRICS)]
     b = [{k: v for k, v in r.items() if k not in drop} for r in runs.read_metrics(tmp_path / "b" / runs.METRICS)]
     assert a == b
@@ -82,9 +108,13 @@ def test_resume_with_grim_reproduces(tmp_path, monkeypatch):
 
 
 def test_new_states_get_labels_and_cluster_sizes_follow_the_ring():
-    cfg = GrimConfig(clustering=ClusteringConfig(vae=clustering_vae_config(), vae_batches_per_epoch=1,
-                                                 n_clusters=2, fit_max_states=100))
-    g = Grimgep(cfg, "lp", capacity=40, image_shape=(48, 48, 3), device=torch.device("cpu"), seed=0)
+    cfg = GrimConfig(
+        clustering=ClusteringConfig(
+            vae=clustering_vae_config(), vae_batches_per_epoch=1, n_clusters=2, fit_max_states=100
+        )
+    )
+    space = GoalSpace(40, np.ones(40, bool))
+    g = Grimgep(OnlineRIG(SamplerConfig(), space), cfg, space, image_shape=(48, 48, 3), seed=0)
     rng = np.random.default_rng(0)
     dark = np.zeros((20, 48, 48, 3), np.uint8)
     bright = np.full((20, 48, 48, 3), 250, np.uint8)
@@ -96,7 +126,7 @@ def test_new_states_get_labels_and_cluster_sizes_follow_the_ring():
     g.add_states(np.arange(10), bright[:10])  # overwrite 10 dark states with bright ones
     assert g.labels[0] == bright_label
     assert g.sizes[bright_label] == 30 and g.sizes.sum() == 40
-    idx, clusters = g.sample(None, 1000, rng)
+    idx, clusters = g.sample_masked(None, 1000, rng)
     assert np.all(g.labels[idx] == clusters)
 
 
@@ -129,8 +159,9 @@ def test_grim_names_and_validation():
     assert config_mod.from_dict(json.loads(json.dumps(config_mod.to_dict(p)))) == p
 
 
+@pytest.mark.integration
 def test_pretrained_embedder_efficientnet_caches_features_and_pca():
-    from grimgep.clustering import PretrainedEmbedder
+    from grimgep.grim.clustering import PretrainedEmbedder, efficientnet_lite0
 
     cfg = ClusteringConfig(embedder="pretrained", pca_dim=4, fit_max_states=50)
     emb = PretrainedEmbedder(cfg, capacity=30, image_shape=(48, 48, 3), device=torch.device("cpu"), seed=0)
@@ -138,7 +169,21 @@ def test_pretrained_embedder_efficientnet_caches_features_and_pca():
     imgs = rng.integers(0, 255, (30, 48, 48, 3), dtype=np.uint8)
     emb.add_states(np.arange(30), imgs)
     assert emb.features.shape == (30, 1280)  # EfficientNet-Lite0 + global average pooling
-    np.testing.assert_allclose(emb.features[:5], emb.features_of(imgs[:5]), rtol=1e-4, atol=1e-5)
+    # the cache holds each state's own features: the PyTorch backbone, computed independently
+    net = efficientnet_lite0()
+    x = torch.nn.functional.interpolate(
+        torch.from_numpy(imgs[:5]).permute(0, 3, 1, 2).float().sub(127.0).div(128.0),
+        size=(96, 96),
+        mode="bilinear",
+        align_corners=False,
+    )
+    with torch.no_grad():
+        expected = net(x).numpy()
+    np.testing.assert_allclose(emb.features[:5], expected, rtol=1e-3, atol=1e-4)
+    assert np.abs(emb.features[0] - emb.features[1]).max() > 1e-2  # not one vector for every image
+    emb.add_states(np.array([2]), imgs[[7]])  # a slot overwritten: its cached features follow
+    np.testing.assert_array_equal(emb.features[2], emb.features[7])
+    emb.add_states(np.array([2]), imgs[[2]])
     emb.train(None, np.arange(30))
     x = emb.embed_stored(imgs, 30)
     assert x.shape == (30, 4)
@@ -146,7 +191,7 @@ def test_pretrained_embedder_efficientnet_caches_features_and_pca():
 
 
 def test_pretrained_embedder_loads_a_torchscript_backbone(tmp_path):
-    from grimgep.clustering import PretrainedEmbedder
+    from grimgep.grim.clustering import PretrainedEmbedder
 
     net = torch.nn.Sequential(torch.nn.Conv2d(3, 6, 3, 2), torch.nn.ReLU())  # (B, 6, h, w) maps
     path = tmp_path / "backbone.pt"
@@ -158,10 +203,16 @@ def test_pretrained_embedder_loads_a_torchscript_backbone(tmp_path):
     x = torch.as_tensor(imgs).permute(0, 3, 1, 2).float().sub(127).div(128)
     np.testing.assert_allclose(emb.features, net(x).mean((2, 3)).detach().numpy(), rtol=1e-5, atol=1e-6)
     with pytest.raises(FileNotFoundError, match="neither"):
-        PretrainedEmbedder(ClusteringConfig(embedder="pretrained", backbone=str(tmp_path / "nope.pt")), 8,
-                           (48, 48, 3), torch.device("cpu"), 0)
+        PretrainedEmbedder(
+            ClusteringConfig(embedder="pretrained", backbone=str(tmp_path / "nope.pt")),
+            8,
+            (48, 48, 3),
+            torch.device("cpu"),
+            0,
+        )
 
 
+@pytest.mark.integration
 def test_tiny_grim_run_with_pretrained_embedder(tmp_path):
     cfg = config_mod.tiny()
     cfg.sampler.name = "grim-countbased"
@@ -173,6 +224,7 @@ def test_tiny_grim_run_with_pretrained_embedder(tmp_path):
     assert log[-1]["n_clusters"] == 3 and "embedder_pca_explained" in log[-1]
 
 
+@pytest.mark.integration
 @pytest.mark.parametrize("name", ["onlinerig", "grim-countbased"])
 def test_reset_frames_are_never_goals_nor_vae_data(tmp_path, name):
     """rlkit draws goals and VAE batches from next observations: step 0 of an episode never."""
@@ -185,20 +237,23 @@ def test_reset_frames_are_never_goals_nor_vae_data(tmp_path, name):
     for _ in range(cfg.epochs):
         tr.run_epoch()
     rng = np.random.default_rng(0)
-    drawn = tr.sample_goal_states(5000, rng)
+    drawn = tr.sampler.sample(5000, rng)
     assert np.all(drawn % (tr.T + 1) != 0)
     assert len(np.unique(drawn % (tr.T + 1))) > 40  # every other step does occur
-    assert tr.goal_probs[:: tr.T + 1].sum() == 0 and tr.goal_probs.sum() == pytest.approx(1.0)
-    if tr.grim is not None:
+    p_imgep = (tr.sampler.inner if isinstance(tr.sampler, Grimgep) else tr.sampler).goal_probs()
+    assert p_imgep[:: tr.T + 1].sum() == 0 and p_imgep.sum() == pytest.approx(1.0)
+    if isinstance(tr.sampler, Grimgep):
+        assert tr.sampler.active
         n = tr.buffer.n_states
-        assert np.all(tr.grim.labels[:n:tr.T + 1] == -1) and np.all(np.delete(tr.grim.labels[:n],
-                                                                          np.arange(0, n, tr.T + 1)) >= 0)
+        labels, _ = tr.sampler.cluster_labels(np.arange(n))
+        assert np.all(labels[:: tr.T + 1] == -1) and np.all(np.delete(labels, np.arange(0, n, tr.T + 1)) >= 0)
 
 
+@pytest.mark.integration
 @pytest.mark.parametrize("size", [48, 64, 96])
 def test_onnx_backbone_equals_the_pytorch_backbone(size):
     """EfficientNet-Lite0 exported to ONNX Runtime gives PyTorch's pooled features within 1e-4."""
-    from grimgep.clustering import backbone_features, load_backbone
+    from grimgep.grim.clustering import backbone_features, load_backbone
 
     cpu = torch.device("cpu")
     imgs = np.random.default_rng(size).integers(0, 255, (6, 48, 48, 3), dtype=np.uint8)
@@ -210,8 +265,9 @@ def test_onnx_backbone_equals_the_pytorch_backbone(size):
     assert load_backbone("efficientnet-lite0", cpu, "auto").runtime == "onnx"  # a CPU device: ONNX Runtime
 
 
+@pytest.mark.integration
 def test_backbone_input_resizes_before_the_backbone():
-    from grimgep.clustering import backbone_features
+    from grimgep.grim.clustering import backbone_features
 
     seen = []
 
@@ -232,13 +288,14 @@ def test_backbone_input_resizes_before_the_backbone():
         ClusteringConfig(backbone_runtime="tensorrt").validate()
 
 
+@pytest.mark.integration
 def test_grim_run_logs_cluster_quality(tmp_path):
     cfg = config_mod.tiny()
     cfg.sampler.name = "grim-countbased"
     train(cfg, tmp_path / "run", progress=False)
     rows = runs.read_metrics(tmp_path / "run" / runs.METRICS)
     assert 0 < float(rows[-1]["grim_room_purity"]) <= 1 and rows[-1]["grim_tv_clusters"] != ""
-    assert float(rows[-1]["time_grim"]) > 0 and float(rows[-1]["time_log"]) >= 0
+    assert float(rows[-1]["time_sampler"]) > 0 and float(rows[-1]["time_log"]) >= 0
     rec = runs.read_jsonl(tmp_path / "run" / runs.CLUSTERS)[-1]
     K = rec["n_clusters"]
     assert rec["rooms"] == ["start", "object", "tv"]

@@ -4,9 +4,9 @@ import time
 
 import pytest
 
-from grimgep import config as config_mod
-from grimgep import runs
-from grimgep.train import train
+from grimgep.training import config as config_mod
+from grimgep.training import runs
+from grimgep.training.loop import train
 
 
 @pytest.mark.slow

@@ -64,6 +64,7 @@ def test_tv_on_frames_change_tv_off_frames_do_not():
     frames = [on] + [env.step(still)[0] for _ in range(10)]
     changed = [not np.array_equal(x, y) for x, y in zip(frames, frames[1:])]
     assert all(changed)
+
     # background colours cycle through the fixed set of 5
     def dominant(f):
         colours, counts = np.unique(f.reshape(-1, 3), axis=0, return_counts=True)
@@ -106,7 +107,7 @@ def test_registered_versions_differ_only_in_tv_rules():
 
 
 def test_tv_goal_counts_when_the_active_tv_is_visible_even_partly():
-    """"Goals depicting the active TV": the TV on and at least one of its pixels in the image."""
+    """ "Goals depicting the active TV": the TV on and at least one of its pixels in the image."""
     env = PlaygroundRGBEnv()
     env.reset(seed=0)
     tv = np.array([0.0, 0.0])

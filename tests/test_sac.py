@@ -1,4 +1,4 @@
-"""Fast deterministic checks of grimgep.sac (tiny nets, CPU)."""
+"""Fast deterministic checks of grimgep.imgep.sac (tiny nets, CPU)."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import pytest
 import torch
 from torch import nn
 
-from grimgep.sac import SAC, SACBatch, SACConfig, TwinQ, _TwinQTrainFn, polyak_, squashed_gaussian, td_target
+from grimgep.imgep.sac import SAC, SACBatch, SACConfig, TwinQ, _TwinQTrainFn, polyak_, squashed_gaussian, td_target
 
 OBS, ACT, B = 6, 2, 64
 TINY = SACConfig(hidden_sizes=(32, 32), batch_size=B)

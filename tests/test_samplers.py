@@ -2,11 +2,21 @@ import numpy as np
 import pytest
 import torch
 
-from grimgep import samplers
-from grimgep.samplers import (
-    CountBased, SamplerConfig, SkewFit, RefreshContext, categorical_sample, count_codes, count_priorities,
-    make_sampler, normalise, skew_weights,
+from grimgep.imgep import samplers
+from grimgep.imgep.samplers import (
+    CountBased,
+    GoalSpace,
+    RefreshContext,
+    SamplerConfig,
+    SkewFit,
+    categorical_sample,
+    count_codes,
+    count_priorities,
+    make_sampler,
+    normalise,
+    skew_weights,
 )
+from grimgep.training import config as config_mod
 
 
 def test_count_codes_hand_computed_one_pixel_cells():
@@ -32,7 +42,7 @@ def test_count_codes_area_downsizing():
 def test_count_priorities_and_sampler_counts_everything_ever_seen():
     a = np.zeros((3, 3, 3), np.uint8)
     b = np.full((3, 3, 3), 255, np.uint8)
-    s = CountBased(SamplerConfig(name="countbased", alpha=-1.0), capacity=4)
+    s = CountBased(SamplerConfig(name="countbased", alpha=-1.0), space(4))
     s.add_states(np.array([0, 1, 2]), np.stack([a, a, b]))
     np.testing.assert_allclose(s.priorities(3), [0.5, 0.5, 1.0])
     # slot 2 (b) is overwritten by a: b's count stays in the history but no stored state has it
@@ -68,13 +78,18 @@ def test_normalise_rejects_zero_negative_and_nan():
         normalise(np.array([1.0, np.nan]))
 
 
+def space(capacity: int) -> GoalSpace:
+    """Every slot a goal candidate, no uniform phase."""
+    return GoalSpace(capacity, np.ones(capacity, bool))
+
+
 class FakeVAE:
     def log_px(self, images, device, generator, k, estimator):
         return images.reshape(len(images), -1)[:, 0].astype(np.float64) * np.log(2.0)
 
 
 def test_skewfit_uniform_before_start_then_skewed():
-    s = SkewFit(SamplerConfig(name="skewfit", alpha=-1.0, start_skew_epoch=2), capacity=3)
+    s = SkewFit(SamplerConfig(name="skewfit", alpha=-1.0, start_skew_epoch=2), space(3))
     imgs = np.zeros((3, 3, 3, 3), np.uint8)
     imgs[:, 0, 0, 0] = [0, 1, 2]  # log p = 0, log 2, log 4
     s.add_states(np.arange(3), imgs)
@@ -89,29 +104,58 @@ def test_config_validation():
     with pytest.raises(ValueError, match=r"alpha must be in \[-1, 0\]"):
         SamplerConfig(name="skewfit", alpha=0.5).validate()
     with pytest.raises(ValueError, match="unknown goal sampler"):
-        SamplerConfig(name="novelty").validate()
+        make_sampler("novelty", SamplerConfig(), space(3))
+    cfg = config_mod.tiny()
+    cfg.sampler.name = "grim-novelty"
+    with pytest.raises(ValueError, match="unknown goal sampler 'grim-novelty'"):
+        cfg.validate()
+
+
+def test_priority_sampler_uniform_before_exploration_never_on_reset_frames():
+    """p_imgep: uniform over the candidates before start_exploration, the priorities after."""
+    cand = np.array([False, True, True, False, True, True])
+    s = CountBased(SamplerConfig(alpha=-1.0), GoalSpace(6, cand, start_exploration=1))
+    a, b = np.zeros((3, 3, 3), np.uint8), np.full((3, 3, 3), 255, np.uint8)
+    s.add_states(np.arange(6), np.stack([a, a, a, a, a, b]))
+    s.begin_epoch(0)
+    np.testing.assert_allclose(s.goal_probs(), [0, 0.25, 0.25, 0, 0.25, 0.25])
+    s.begin_epoch(1)  # counts: a x5 -> 1/5, b x1 -> 1; over candidates 1, 2, 4, 5
+    np.testing.assert_allclose(s.goal_probs(), np.array([0, 0.2, 0.2, 0, 0.2, 1.0]) / 1.6)
+    assert s.goal_probs() is s.goal_probs()  # cached until the distribution changes
+    drawn = s.sample(10_000, np.random.default_rng(0))
+    assert not np.isin(drawn, [0, 3]).any()
+    assert abs(np.mean(drawn == 5) - 1.0 / 1.6) < 0.02
 
 
 def test_user_sampler_plugs_in_by_name():
-    class Newest:
-        def __init__(self, cfg, capacity):
-            self.age = np.zeros(capacity)
-        def add_states(self, flat_idx, images):
+    class Newest(samplers.PrioritySampler):
+        def __init__(self, cfg, space):
+            super().__init__(cfg, space)
+            self.age = np.zeros(space.capacity)
+
+        def stored(self, flat_idx, images):
             self.age[flat_idx] = self.age.max() + 1
-        def refresh(self, ctx):
-            pass
+
         def priorities(self, n):
             return self.age[:n]
-        def state_dict(self):
+
+        def state(self):
             return {"age": self.age}
-        def load_state_dict(self, d):
+
+        def load_state(self, d):
             self.age = d["age"]
 
     samplers.SAMPLERS["newest"] = Newest
     try:
-        s = make_sampler(SamplerConfig(name="newest"), 4)
+        s = make_sampler("newest", SamplerConfig(name="newest"), space(4))
         s.add_states(np.array([0, 1]), np.zeros((2, 3, 3, 3), np.uint8))
         s.add_states(np.array([2]), np.zeros((1, 3, 3, 3), np.uint8))
         np.testing.assert_array_equal(s.priorities(3), [1, 1, 2])
+        s.begin_epoch(0)
+        np.testing.assert_allclose(s.goal_probs(), [0.25, 0.25, 0.5])
+        restored = Newest(SamplerConfig(), space(4))
+        restored.load_state_dict(s.state_dict())
+        restored.begin_epoch(0)
+        np.testing.assert_allclose(restored.goal_probs(), s.goal_probs())
     finally:
         del samplers.SAMPLERS["newest"]

@@ -12,9 +12,12 @@ import sys
 import time
 
 import pytest
-
-from grimgep import experiments, runs, sweep
 from procs import wait_until_gone
+
+from grimgep.suite import experiments, sweep
+from grimgep.training import runs
+
+pytestmark = pytest.mark.integration  # trainings, subprocesses, MiniWorld or sweeps
 
 CLI = [sys.executable, "-m", "grimgep.cli", "sweep", "smoke-2d"]
 RUN_DIRS = {f"{m}/seed{s}" for m in ("skewfit-a1", "grim-skewfit-a1") for s in (0, 1)}
@@ -46,8 +49,11 @@ def test_sweep_driver_killed_then_rerun_at_once_has_each_epoch_once(tmp_path: pa
     try:  # kill the driver once one run is done and the next has logged an epoch
         while time.time() < deadline and proc.poll() is None:
             done = [d for d in RUN_DIRS if (out / d / runs.DONE).exists()]
-            started = [d for d in RUN_DIRS if d not in done and (out / d / runs.METRICS).exists()
-                       and runs.read_metrics(out / d / runs.METRICS)]
+            started = [
+                d
+                for d in RUN_DIRS
+                if d not in done and (out / d / runs.METRICS).exists() and runs.read_metrics(out / d / runs.METRICS)
+            ]
             if done and started:
                 break
             time.sleep(0.1)
@@ -96,8 +102,7 @@ def test_second_driver_on_a_sweep_folder_is_refused(tmp_path: pathlib.Path) -> N
     out.mkdir()
     (out / sweep.MANIFEST).write_text(json.dumps({"experiment": "smoke-2d", "runs": {}}))
     with runs.RunLock(out, name=sweep.SWEEP_LOCK):  # a driver at work
-        r = subprocess.run([*CLI, "--out", str(out), "--backend", "local"], capture_output=True, text=True,
-                           timeout=120)
+        r = subprocess.run([*CLI, "--out", str(out), "--backend", "local"], capture_output=True, text=True, timeout=120)
     assert r.returncode != 0 and f"is in use by process {os.getpid()}" in r.stderr
     assert "Traceback" not in r.stderr
 
@@ -120,8 +125,9 @@ def test_local_backend_skips_done_runs_and_refuses_other_configs(tmp_path: pathl
     assert r.returncode == 0, r.stderr
     assert_complete(out, 2)
     before = {d: (out / d / runs.METRICS).read_text() for d in RUN_DIRS}
-    r = subprocess.run([*CLI, "--out", str(out), "--epochs", "3", "--backend", "local"],
-                       capture_output=True, text=True, timeout=300)
+    r = subprocess.run(
+        [*CLI, "--out", str(out), "--epochs", "3", "--backend", "local"], capture_output=True, text=True, timeout=300
+    )
     assert r.returncode != 0 and "holds a different config" in r.stderr
     assert {d: (out / d / runs.METRICS).read_text() for d in RUN_DIRS} == before  # nothing touched
 
@@ -165,7 +171,7 @@ def test_config_check_ignores_only_the_other_embedders_fields(tmp_path: pathlib.
     clustering VAE never reads them, so the sweep accepts it; a real difference is refused."""
     import json
 
-    from grimgep import config as config_mod
+    from grimgep.training import config as config_mod
 
     exp = experiments.get("smoke-2d")
     spec = sweep.plan(exp, tmp_path, None, None)[1]  # grim-skewfit, clustering VAE
@@ -179,9 +185,16 @@ def test_config_check_ignores_only_the_other_embedders_fields(tmp_path: pathlib.
     (spec.path / "config.json").write_text(json.dumps(d))
     with pytest.raises(ValueError, match="different config"):
         sweep.check_config(spec)
-    pre = dataclasses.replace(spec, cfg=dataclasses.replace(
-        spec.cfg, grim=dataclasses.replace(spec.cfg.grim, clustering=dataclasses.replace(
-            spec.cfg.grim.clustering, embedder="pretrained", backbone_input=96))))
+    pre = dataclasses.replace(
+        spec,
+        cfg=dataclasses.replace(
+            spec.cfg,
+            grim=dataclasses.replace(
+                spec.cfg.grim,
+                clustering=dataclasses.replace(spec.cfg.grim.clustering, embedder="pretrained", backbone_input=96),
+            ),
+        ),
+    )
     d = config_mod.to_dict(pre.cfg)
     d["grim"]["clustering"]["backbone_input"] = 0
     (spec.path / "config.json").write_text(json.dumps(d))

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import pathlib
+import shutil
 import subprocess
 import sys
 
@@ -11,10 +12,17 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from grimgep import config, gallery, runs
-from grimgep.train import train
+from grimgep.suite import evaluation, gallery
+from grimgep.training import config, runs
+from grimgep.training.loop import Trainer, train
+
+pytestmark = pytest.mark.integration  # trainings, subprocesses, MiniWorld or sweeps
 
 CLI = [sys.executable, "-m", "grimgep.cli"]
+
+
+#: What training's own evaluation gave per test set at the last epoch: (scores, final frames).
+TRAINING_EVAL: dict[str, tuple[np.ndarray, np.ndarray]] = {}
 
 
 @pytest.fixture(scope="module")
@@ -22,7 +30,17 @@ def grim_run(tmp_path_factory) -> pathlib.Path:
     cfg = config.tiny()
     cfg = dataclasses.replace(cfg, epochs=3, sampler=dataclasses.replace(cfg.sampler, name="grim-countbased"))
     path = tmp_path_factory.mktemp("runs") / "grim"
-    train(cfg, path, progress=False)
+    original = Trainer.evaluate_set
+
+    def recording(self, name, goals):
+        out = original(self, name, goals)
+        if self.epoch == cfg.epochs:
+            TRAINING_EVAL[name] = (out[0], out[2])
+        return out
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(Trainer, "evaluate_set", recording)
+        train(cfg, path, progress=False)
     return path
 
 
@@ -31,13 +49,13 @@ def test_gallery_rows_describe_the_checkpoint(grim_run: pathlib.Path) -> None:
     ckpt = runs.load_checkpoint(grim_run)
     assert epoch == ckpt["epoch"] == 3
     images = ckpt["buffer"]["obs"].reshape(-1, *ckpt["buffer"]["obs"].shape[2:])
-    labels = ckpt["grim"]["labels"][: len(images)]
+    labels = ckpt["sampler"]["labels"][: len(images)]
     T1 = ckpt["buffer"]["obs"].shape[1]  # states per episode: the reset frame (step 0) is in no cluster
     assert np.all(labels[::T1] == -1)
-    assert sum(r.size for r in rows) == len(images) - len(images) // T1 and len(rows) == len(ckpt["grim"]["sizes"])
+    assert sum(r.size for r in rows) == len(images) - len(images) // T1 and len(rows) == len(ckpt["sampler"]["sizes"])
     for r in rows:
         assert r.size == int(np.sum(labels == r.cluster))
-        assert r.alp == pytest.approx(float(ckpt["grim"]["alp"][r.cluster]))
+        assert r.alp == pytest.approx(float(ckpt["sampler"]["alp"][r.cluster]))
         # every shown member is a stored state of that cluster
         members = images[labels == r.cluster]
         for img in r.members:
@@ -63,11 +81,31 @@ def test_gallery_refuses_runs_without_clusters(tmp_path: pathlib.Path) -> None:
 
 
 def test_eval_matches_the_logged_test_metric(grim_run: pathlib.Path, tmp_path: pathlib.Path) -> None:
+    """``grimgep eval`` on the last checkpoint repeats training's evaluation exactly (the same
+    final frame for every test goal, so the same successes and logged means), and it evaluates
+    the checkpoint's policy: another policy in the checkpoint gives other final frames."""
+    last = runs.read_metrics(grim_run / runs.METRICS)[-1]
+    logged = {name: float(last["test_" + name]) for name in ("object", "start")}
+    assert sum(logged.values()) > 0, f"the fixture run reaches no test goal ({logged}): the comparison would be 0 = 0"
+    epoch, results = evaluation.evaluate_checkpoint(grim_run, progress=False)
+    assert epoch == 3
+    for res in results:
+        assert res.success.mean() == logged[res.name]  # the logged value is repr(mean): exact
+        scores, finals = TRAINING_EVAL[res.name]
+        np.testing.assert_array_equal(res.success, scores)
+        np.testing.assert_array_equal(res.final_images, finals)  # pixel for pixel: the same policy and seeds
+    # the same run with a different policy (weights scaled: saturated actions) moves elsewhere
+    other = tmp_path / "other"
+    shutil.copytree(grim_run, other, ignore=shutil.ignore_patterns(runs.LOCK))
+    ckpt = runs.load_checkpoint(other)
+    ckpt["sac"]["policy"] = {k: v * 25 for k, v in ckpt["sac"]["policy"].items()}
+    runs.save_checkpoint(other, ckpt)
+    _, moved = evaluation.evaluate_checkpoint(other, progress=False)
+    assert any((a.final_images != b.final_images).any() for a, b in zip(results, moved))
     r = subprocess.run([*CLI, "eval", str(grim_run), "--out", str(tmp_path)], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
-    last = runs.read_metrics(grim_run / runs.METRICS)[-1]
     for name in ("object", "start"):
-        assert f"{name}: success {float(last['test_' + name]):.3f} over 25 goals (epoch 3)" in r.stdout
+        assert f"{name}: success {logged[name]:.3f} over 25 goals (epoch 3)" in r.stdout
         img = Image.open(tmp_path / f"eval-epoch3-{name}.png")
         assert img.size[0] > 5 * 2 * 48  # 5 (goal | final) pairs per row
     bad = subprocess.run([*CLI, "eval", str(tmp_path / "nope")], capture_output=True, text=True)

@@ -1,12 +1,12 @@
 import dataclasses
 
-import numpy as np
 import pytest
 
-from grimgep import config as config_mod
-from grimgep import runs
 from grimgep.cli import main as cli_main
-from grimgep.train import Trainer, train
+from grimgep.training import config as config_mod
+from grimgep.training import runs
+from grimgep.training.loop import Trainer, train
+
 
 def tiny(**kw):
     cfg = config_mod.tiny()
@@ -15,6 +15,7 @@ def tiny(**kw):
     return cfg
 
 
+@pytest.mark.integration
 @pytest.mark.parametrize("sampler", ["onlinerig", "skewfit", "countbased"])
 def test_tiny_end_to_end_each_sampler(tmp_path, sampler):
     cfg = tiny()
@@ -23,8 +24,17 @@ def test_tiny_end_to_end_each_sampler(tmp_path, sampler):
     rows = runs.read_metrics(tmp_path / "run" / runs.METRICS)
     assert [int(r["epoch"]) for r in rows] == [1, 2]
     assert int(rows[-1]["env_steps"]) == cfg.warmup_steps + 2 * cfg.goals_per_epoch * 50  # warm-up included
-    for col in ("test_success", "test_object", "test_start", "goal_frac_start", "goal_frac_tv_on", "vae_loss",
-                "q_loss", "policy_loss", "entropy_coef"):
+    for col in (
+        "test_success",
+        "test_object",
+        "test_start",
+        "goal_frac_start",
+        "goal_frac_tv_on",
+        "vae_loss",
+        "q_loss",
+        "policy_loss",
+        "entropy_coef",
+    ):
         assert rows[-1][col] != "", col
     fracs = sum(float(rows[-1][f"goal_frac_{c}"]) for c in ("start", "object", "tv_off", "tv_on"))
     assert fracs == pytest.approx(1.0)
@@ -36,6 +46,7 @@ def test_tiny_end_to_end_each_sampler(tmp_path, sampler):
     assert set(res.last_test) == {"object", "start"}
 
 
+@pytest.mark.integration
 def test_existing_run_folder_is_never_overwritten_silently(tmp_path):
     d = tmp_path / "run"
     d.mkdir()
@@ -53,6 +64,7 @@ def strip(rows):
     return [{k: v for k, v in r.items() if k != "wall_time" and not k.startswith("time_")} for r in rows]
 
 
+@pytest.mark.integration
 def test_resume_after_crash_reproduces_uninterrupted_run(tmp_path, monkeypatch):
     cfg = tiny(epochs=4, checkpoint_every=2)
     train(cfg, tmp_path / "a", progress=False)
@@ -100,16 +112,40 @@ def test_presets_validate_and_paper_values():
         fn().validate()
     p = config_mod.paper()
     assert (p.epochs, p.warmup_steps, p.goals_per_epoch, p.sac_updates_per_epoch, p.buffer_capacity) == (
-        1000, 10_000, 10, 1000, 100_000)
-    assert (p.sac.batch_size, p.sac.hidden_sizes, p.sac.lr, p.sac.gamma, p.sac.tau) == (1024, (400, 300), 1e-3, 0.99, 1e-3)
+        1000,
+        10_000,
+        10,
+        1000,
+        100_000,
+    )
+    assert (p.sac.batch_size, p.sac.hidden_sizes, p.sac.lr, p.sac.gamma, p.sac.tau) == (
+        1024,
+        (400, 300),
+        1e-3,
+        0.99,
+        1e-3,
+    )
     assert (p.vae.latent_dim, p.vae.beta, p.vae.batch_size) == (16, 20.0, 128)
     assert [p.vae_schedule.batches(e) for e in (0, 9, 10, 299, 300, 301, 303)] == [1000, 1000, 200, 200, 200, 0, 200]
     assert (p.her.rollout, p.her.buffer, p.her.future) == (0.2, 0.5, 0.3)
 
 
+@pytest.mark.integration
 def test_cli_train_tiny(tmp_path, capsys):
-    cli_main(["train", "tiny", "--run-dir", str(tmp_path / "cli"), "--sampler.name", "countbased",
-              "--sampler.alpha", "-0.25", "--epochs", "1"])
+    cli_main(
+        [
+            "train",
+            "tiny",
+            "--run-dir",
+            str(tmp_path / "cli"),
+            "--sampler.name",
+            "countbased",
+            "--sampler.alpha",
+            "-0.25",
+            "--epochs",
+            "1",
+        ]
+    )
     out = capsys.readouterr().out
     assert "run folder" in out
     cfg = config_mod.load(tmp_path / "cli" / runs.CONFIG)
@@ -135,6 +171,7 @@ def test_old_run_configs_keep_the_vae_objective_they_were_written_with(tmp_path)
         assert (v.recon_reduction, v.min_variance, v.clamp_output) == ("sum", 0.0, False)
 
 
+@pytest.mark.integration
 def test_metrics_of_an_older_run_gain_new_columns_on_resume(tmp_path):
     """A run logged by an earlier version (fewer columns) resumed by this one: the header widens,
     earlier rows keep their values and read blank in the new columns."""

@@ -4,10 +4,18 @@ import numpy as np
 import torch
 from torch.distributions import Normal
 
-from grimgep.vae import ConvVAE, VAEConfig, VAETrainer, clustering_vae_config, reward_vae_config
+from grimgep.imgep.vae import ConvVAE, VAEConfig, VAETrainer, clustering_vae_config, reward_vae_config
 
-TINY = VAEConfig(latent_dim=2, enc_kernels=(3,), enc_channels=(2,), enc_strides=(3,), dec_kernels=(),
-                 dec_channels=(), dec_strides=(), dec_input_channels=2)
+TINY = VAEConfig(
+    latent_dim=2,
+    enc_kernels=(3,),
+    enc_channels=(2,),
+    enc_strides=(3,),
+    dec_kernels=(),
+    dec_channels=(),
+    dec_strides=(),
+    dec_input_channels=2,
+)
 
 
 def test_paper_architectures_shapes():
@@ -34,8 +42,11 @@ def test_importance_sampled_log_px_matches_direct_computation():
         for b in range(3):
             z = mu[b] + eps[k, b] * std[b]
             recon = vae.decode(z[None])[0]
-            direct = (Normal(0.0, 1.0).log_prob(z).sum() + Normal(recon, 1.0).log_prob(x[b]).sum()
-                      - Normal(mu[b], std[b]).log_prob(z).sum())
+            direct = (
+                Normal(0.0, 1.0).log_prob(z).sum()
+                + Normal(recon, 1.0).log_prob(x[b]).sum()
+                - Normal(mu[b], std[b]).log_prob(z).sum()
+            )
             torch.testing.assert_close(w[k, b], direct, rtol=1e-5, atol=1e-3)
 
 
@@ -71,8 +82,12 @@ def test_latent_means_chunks_match_one_pass():
     torch.manual_seed(0)
     vae = ConvVAE(TINY, (12, 12, 3))
     imgs = np.random.default_rng(1).integers(0, 255, (10, 12, 12, 3), dtype=np.uint8)
-    np.testing.assert_allclose(vae.latent_means(imgs, torch.device("cpu"), batch=3),
-                               vae.latent_means(imgs, torch.device("cpu"), batch=100), rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(
+        vae.latent_means(imgs, torch.device("cpu"), batch=3),
+        vae.latent_means(imgs, torch.device("cpu"), batch=100),
+        rtol=1e-5,
+        atol=1e-6,
+    )
 
 
 @torch.no_grad()
@@ -86,8 +101,12 @@ def _hand_loss(vae, x, eps, beta, reduction):
         recon = vae.decode(z[None])[0]
         err = [(float(recon.flatten()[j]) - float(x[i].flatten()[j])) ** 2 for j in range(x[i].numel())]
         rec_terms.append(err)
-        kls.append(sum(-0.5 * (1 + float(logvar[i, d]) - float(mu[i, d]) ** 2 - math.exp(float(logvar[i, d])))
-                       for d in range(L)))
+        kls.append(
+            sum(
+                -0.5 * (1 + float(logvar[i, d]) - float(mu[i, d]) ** 2 - math.exp(float(logvar[i, d])))
+                for d in range(L)
+            )
+        )
     if reduction == "mean":  # -log_prob = F.mse_loss(..., mean) over batch and pixels
         rec = sum(sum(t) for t in rec_terms) / sum(len(t) for t in rec_terms)
     else:

@@ -13,8 +13,8 @@ from typing import Annotated, Literal
 
 import tyro
 
-from grimgep import config as config_mod
-from grimgep import experiments, rollout
+from grimgep.suite import experiments, rollout
+from grimgep.training import config as config_mod
 
 ExperimentName = Literal[tuple(experiments.EXPERIMENTS)]  # type: ignore[valid-type]
 
@@ -43,17 +43,17 @@ def fresh_dir(base: pathlib.Path) -> pathlib.Path:
 def user_errors(*extra: type[BaseException]) -> tuple[type[BaseException], ...]:
     """Exceptions that are the user's to fix: printed as one message, no traceback
     (``GRIMGEP_TRACEBACK=1`` shows it anyway)."""
-    from grimgep.runs import RunLockedError
+    from grimgep.extras import MissingExtraError
+    from grimgep.training.runs import RunLockedError
 
     if os.environ.get("GRIMGEP_TRACEBACK") == "1":
         return ()
-    return (ValueError, FileExistsError, FileNotFoundError, RunLockedError, *extra)
+    return (ValueError, FileExistsError, FileNotFoundError, RunLockedError, MissingExtraError, *extra)
 
 
 def train_main(argv: list[str]) -> None:
     presets = {
-        name: (fn.__doc__.strip().splitlines()[0], TrainCommand(config=fn()))
-        for name, fn in config_mod.PRESETS.items()
+        name: (fn.__doc__.strip().splitlines()[0], TrainCommand(config=fn())) for name, fn in config_mod.PRESETS.items()
     }
     if not argv or argv[0].startswith("-") and argv[0] not in ("-h", "--help"):
         argv = ["quick", *argv]  # the default preset
@@ -63,11 +63,15 @@ def train_main(argv: list[str]) -> None:
     if cmd.resume and cmd.run_dir is None:
         raise SystemExit("grimgep train: error: --resume needs the --run-dir of the run to continue")
     run_dir = cmd.run_dir or fresh_dir(pathlib.Path("runs") / f"{preset}-{cfg.sampler.name}-seed{cfg.seed}")
-    print(f"grimgep train: {'resuming' if cmd.resume else 'preset ' + repr(preset) + ','} run folder {run_dir}",
-          flush=True)
-    from grimgep import runs
-    from grimgep.train import train
+    print(
+        f"grimgep train: {'resuming' if cmd.resume else 'preset ' + repr(preset) + ','} run folder {run_dir}",
+        flush=True,
+    )
+    from grimgep.perf import tune_malloc
+    from grimgep.training import runs
+    from grimgep.training.loop import train
 
+    tune_malloc()  # process-wide allocator settings of the training process (grimgep.perf)
     try:
         if cmd.resume and (run_dir / runs.CONFIG).exists():
             # the options typed on this command line, over the stored config (train() refuses most changes)
@@ -78,7 +82,9 @@ def train_main(argv: list[str]) -> None:
     except user_errors() as e:
         raise SystemExit(f"grimgep train: error: {e}") from None
     tests = ", ".join(f"{k} {v:.3f}" for k, v in result.last_test.items())
-    print(f"done: {result.epochs_done} epochs in {result.wall_time:.0f} s; test success: {tests}; run folder: {run_dir}")
+    print(
+        f"done: {result.epochs_done} epochs in {result.wall_time:.0f} s; test success: {tests}; run folder: {run_dir}"
+    )
 
 
 @dataclasses.dataclass
@@ -103,25 +109,40 @@ class SweepCommand:
     """Further attempts for a failing run, each resuming from its checkpoint."""
 
 
-SweepCommand.__doc__ = (SweepCommand.__doc__ or "") + " Experiments: " + "; ".join(
-    f"{e.name}: {e.description} ({e.seeds} seeds)" for e in experiments.EXPERIMENTS.values()) + "."
+SweepCommand.__doc__ = (
+    (SweepCommand.__doc__ or "")
+    + " Experiments: "
+    + "; ".join(f"{e.name}: {e.description} ({e.seeds} seeds)" for e in experiments.EXPERIMENTS.values())
+    + "."
+)
 
 
 def sweep_main(argv: list[str]) -> None:
-    from grimgep import sweep
+    from grimgep.suite import sweep
 
     cmd = tyro.cli(SweepCommand, args=argv, prog="grimgep sweep")
     exp = experiments.get(cmd.experiment)
     out = cmd.out or pathlib.Path("sweeps") / exp.name
     try:
-        result = sweep.run_sweep(exp, out, seeds=cmd.seeds, epochs=cmd.epochs, backend=cmd.backend,
-                                 address=cmd.address, jobs=cmd.jobs, retries=cmd.retries)
+        result = sweep.run_sweep(
+            exp,
+            out,
+            seeds=cmd.seeds,
+            epochs=cmd.epochs,
+            backend=cmd.backend,
+            address=cmd.address,
+            jobs=cmd.jobs,
+            retries=cmd.retries,
+        )
     except user_errors(FileExistsError) as e:
         raise SystemExit(f"grimgep sweep: error: {e}") from None
     n = len(result.done) + len(result.failed) + len(result.locked)
-    print(f"sweep {exp.name}: {len(result.done)}/{n} runs complete ({len(result.skipped)} were already), "
-          f"{len(result.failed)} failed" + (f", {len(result.locked)} skipped (in use)" if result.locked else "")
-          + f", {result.wall_time:.0f} s; folder: {out}")
+    print(
+        f"sweep {exp.name}: {len(result.done)}/{n} runs complete ({len(result.skipped)} were already), "
+        f"{len(result.failed)} failed"
+        + (f", {len(result.locked)} skipped (in use)" if result.locked else "")
+        + f", {result.wall_time:.0f} s; folder: {out}"
+    )
     if result.failed or result.locked:
         for name, err in result.failed.items():
             print(f"  failed: {name}: {err}", file=sys.stderr)
@@ -132,7 +153,7 @@ def sweep_main(argv: list[str]) -> None:
 
 
 def _check_out(paths: list[pathlib.Path], overwrite: bool) -> None:
-    from grimgep.runs import refuse_existing
+    from grimgep.training.runs import refuse_existing
 
     try:
         refuse_existing(paths, overwrite)
@@ -158,7 +179,7 @@ class PlotCommand:
 
 
 def plot_main(argv: list[str]) -> None:
-    from grimgep import analysis, plots
+    from grimgep.suite import analysis, plots
 
     cmd = tyro.cli(PlotCommand, args=argv, prog="grimgep plot")
     if not 0 < cmd.p < 1:
@@ -195,7 +216,7 @@ class TableCommand:
 
 
 def table_main(argv: list[str]) -> None:
-    from grimgep import analysis
+    from grimgep.suite import analysis
 
     cmd = tyro.cli(TableCommand, args=argv, prog="grimgep table")
     if not 0 < cmd.p < 1:
@@ -238,7 +259,7 @@ class GalleryCommand:
 
 
 def gallery_main(argv: list[str]) -> None:
-    from grimgep import gallery
+    from grimgep.suite import gallery
 
     cmd = tyro.cli(GalleryCommand, args=argv, prog="grimgep gallery")
     if cmd.per_cluster <= 0:
@@ -268,7 +289,7 @@ class BanditCommand:
 
 
 def bandit_main(argv: list[str]) -> None:
-    from grimgep import plots
+    from grimgep.suite import plots
 
     cmd = tyro.cli(BanditCommand, args=argv, prog="grimgep bandit")
     try:
@@ -295,7 +316,7 @@ class EvalCommand:
 
 
 def eval_main(argv: list[str]) -> None:
-    from grimgep import evaluation
+    from grimgep.suite import evaluation
 
     cmd = tyro.cli(EvalCommand, args=argv, prog="grimgep eval")
     try:
@@ -312,21 +333,27 @@ def eval_main(argv: list[str]) -> None:
 
 
 SUBCOMMANDS = {
-    "sweep": sweep_main, "plot": plot_main, "table": table_main, "gallery": gallery_main, "eval": eval_main,
+    "sweep": sweep_main,
+    "plot": plot_main,
+    "table": table_main,
+    "gallery": gallery_main,
+    "eval": eval_main,
     "bandit": bandit_main,
 }
 
 
 def main(argv: list[str] | None = None) -> None:
     argv = sys.argv[1:] if argv is None else argv
-    commands = {"train": "train one agent (presets: " + ", ".join(config_mod.PRESETS) + ")",
-                "sweep": "an experiment's methods x seeds, on Ray or a local pool (" + ", ".join(experiments.EXPERIMENTS) + ")",
-                "plot": "figures (PNG, PDF) from run folders, Welch-test dots against references",
-                "table": "the paper's Table 1 (Markdown, LaTeX) from run folders",
-                "gallery": "PNG grid of a GRIMGEP checkpoint's clusters",
-                "bandit": "figure of a GRIMGEP run's cluster ALPs and bandit probabilities over epochs",
-                "eval": "evaluate a checkpoint on the test goals; final frames next to goals (PNG)",
-                "rollout": "random-policy rollout: PNG strip and goal-category counts"}
+    commands = {
+        "train": "train one agent (presets: " + ", ".join(config_mod.PRESETS) + ")",
+        "sweep": "an experiment's methods x seeds, on Ray or a local pool (" + ", ".join(experiments.EXPERIMENTS) + ")",
+        "plot": "figures (PNG, PDF) from run folders, Welch-test dots against references",
+        "table": "the paper's Table 1 (Markdown, LaTeX) from run folders",
+        "gallery": "PNG grid of a GRIMGEP checkpoint's clusters",
+        "bandit": "figure of a GRIMGEP run's cluster ALPs and bandit probabilities over epochs",
+        "eval": "evaluate a checkpoint on the test goals; final frames next to goals (PNG)",
+        "rollout": "random-policy rollout: PNG strip and goal-category counts",
+    }
     if argv and argv[0] == "train":
         return train_main(argv[1:])
     if argv and argv[0] in SUBCOMMANDS:

@@ -5,6 +5,8 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 
+from grimgep.envs.protocol import GroundTruthEnv  # noqa: F401  (what the loop and analysis ask of an env)
+
 #: Registered ids -> (entry point, kwargs). ``-v1`` are the paper's readings (the defaults of
 #: the env classes); ``-v0`` keep the first release's rules, for old runs:
 #: PlaygroundRGB-v0 turns the TV on only by closing over it and counts an active TV as a TV goal
@@ -13,8 +15,10 @@ import numpy as np
 REGISTRY: dict[str, tuple[str, dict]] = {
     "grimgep/PlaygroundRGB-v1": ("grimgep.envs.playground:PlaygroundRGBEnv", {}),
     "grimgep/Explore3D-v1": ("grimgep.envs.explore3d:Explore3DEnv", {}),
-    "grimgep/PlaygroundRGB-v0": ("grimgep.envs.playground:PlaygroundRGBEnv",
-                                 {"tv_trigger": "over", "tv_on_needs_visible": False}),
+    "grimgep/PlaygroundRGB-v0": (
+        "grimgep.envs.playground:PlaygroundRGBEnv",
+        {"tv_trigger": "over", "tv_on_needs_visible": False},
+    ),
     "grimgep/Explore3D-v0": ("grimgep.envs.explore3d:Explore3DEnv", {"tv_toggle": "reach", "min_pixels": 4}),
 }
 ENV_IDS: tuple[str, ...] = tuple(REGISTRY)
@@ -37,8 +41,11 @@ def env_class(env_id: str) -> type:
         spec = gym.spec(env_id)
     except gym.error.Error:
         raise ValueError(f"unknown env id {env_id!r}; grimgep's are {', '.join(ENV_IDS)} (--env-id)") from None
-    creator = gym.envs.registration.load_env_creator(spec.entry_point) if isinstance(spec.entry_point, str) \
+    creator = (
+        gym.envs.registration.load_env_creator(spec.entry_point)
+        if isinstance(spec.entry_point, str)
         else spec.entry_point
+    )
     return creator
 
 
@@ -59,8 +66,8 @@ def check_action(action, shape: tuple[int, ...]) -> np.ndarray:
 
 
 def one_per_process(env_id: str) -> bool:
-    """Envs that must live alone in their process (MiniWorld's shared display list)."""
-    return "Explore3D" in env_id
+    """Envs whose class says ``metadata["one_per_process"]`` (MiniWorld's shared display list)."""
+    return bool(env_class(env_id).metadata.get("one_per_process", False))
 
 
 def _exit_with_parent(period: float = 1.0) -> None:

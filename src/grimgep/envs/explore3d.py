@@ -16,13 +16,16 @@ import os
 from ctypes import POINTER, byref, c_ubyte
 
 import numpy as np
-import pyglet
+
+from grimgep.extras import require
+
+pyglet = require("pyglet", "explore3d")
 
 if os.environ.get("GRIMGEP_PYGLET_WINDOW") != "1":
     pyglet.options["headless"] = True
 pyglet.options["debug_gl"] = False  # no glGetError after every call: +15-25% steps/s
 
-import gymnasium as gym  # noqa: E402
+require("miniworld", "explore3d")  # after the headless option: MiniWorld creates its GL context on import
 from gymnasium import spaces  # noqa: E402
 from miniworld import miniworld as mw  # noqa: E402
 from miniworld.entity import ImageFrame, MeshEnt  # noqa: E402
@@ -34,9 +37,20 @@ from grimgep.envs import check_action  # noqa: E402
 from grimgep.envs import explore3d_assets as assets  # noqa: E402
 
 CATEGORIES_OBJECTS: tuple[str, ...] = (
-    "tv", "clock", "couch", "barrel",
-    "impression", "starry_night", "wooden_chair", "bench", "duckie",
-    "office_desk", "office_chair", "box", "airduct_grate", "potted_plant",
+    "tv",
+    "clock",
+    "couch",
+    "barrel",
+    "impression",
+    "starry_night",
+    "wooden_chair",
+    "bench",
+    "duckie",
+    "office_desk",
+    "office_chair",
+    "box",
+    "airduct_grate",
+    "potted_plant",
 )
 ROOMS: tuple[str, ...] = ("tv_room", "gallery", "office")
 #: Goal categories: each object but the TV, the TV on/off, or nothing visible.
@@ -70,8 +84,9 @@ def upload_texture(img: np.ndarray, tex_id: int | None = None) -> _GLTexture:
         tex_id = tid.value
     gl.glBindTexture(gl.GL_TEXTURE_2D, tex_id)
     gl.glPixelStorei(gl.GL_UNPACK_ALIGNMENT, 1)
-    gl.glTexImage2D(gl.GL_TEXTURE_2D, 0, gl.GL_RGB, w, h, 0, gl.GL_RGB, gl.GL_UNSIGNED_BYTE,
-                    img.ctypes.data_as(POINTER(c_ubyte)))
+    gl.glTexImage2D(
+        gl.GL_TEXTURE_2D, 0, gl.GL_RGB, w, h, 0, gl.GL_RGB, gl.GL_UNSIGNED_BYTE, img.ctypes.data_as(POINTER(c_ubyte))
+    )
     gl.glGenerateMipmap(gl.GL_TEXTURE_2D)
     gl.glTexParameteri(gl.GL_TEXTURE_2D, gl.GL_TEXTURE_MAG_FILTER, gl.GL_LINEAR)
     gl.glTexParameteri(gl.GL_TEXTURE_2D, gl.GL_TEXTURE_MIN_FILTER, gl.GL_LINEAR_MIPMAP_LINEAR)
@@ -167,11 +182,14 @@ class Explore3DEnv(mw.MiniWorldEnv):
         if not 0 <= tv_change_prob <= 1:
             raise ValueError(f"tv_change_prob must be in [0, 1], got {tv_change_prob}")
         if isinstance(min_pixels, bool) or not isinstance(min_pixels, (int, np.integer)) or min_pixels < 1:
-            raise ValueError(f"min_pixels must be an int >= 1 (1: the paper's reading, 4: Explore3D-v0), "
-                             f"got {min_pixels!r}")
+            raise ValueError(
+                f"min_pixels must be an int >= 1 (1: the paper's reading, 4: Explore3D-v0), got {min_pixels!r}"
+            )
         if tv_toggle not in TV_TOGGLES:
-            raise ValueError(f"tv_toggle must be one of {TV_TOGGLES} ('anywhere': the paper's reading, "
-                             f"'reach': within {TV_REACH} m and facing the TV), got {tv_toggle!r}")
+            raise ValueError(
+                f"tv_toggle must be one of {TV_TOGGLES} ('anywhere': the paper's reading, "
+                f"'reach': within {TV_REACH} m and facing the TV), got {tv_toggle!r}"
+            )
         self.tv_toggle = tv_toggle
         self.tv_source = assets.TVImages(folder=tv_images)
         self.tv_change_prob = tv_change_prob
@@ -186,8 +204,14 @@ class Explore3DEnv(mw.MiniWorldEnv):
         self._tv_image = None
         self._vis_fb = None  # single-sample frame buffer and query object, made on first use
         self._query = None
-        super().__init__(max_episode_steps=max_episode_steps, obs_width=width, obs_height=height,
-                         window_width=64, window_height=64, render_mode=render_mode)
+        super().__init__(
+            max_episode_steps=max_episode_steps,
+            obs_width=width,
+            obs_height=height,
+            window_width=64,
+            window_height=64,
+            render_mode=render_mode,
+        )
         self.action_space = spaces.Box(-1.0, 1.0, (7,), np.float32)
 
     # -- world ----------------------------------------------------------------------------
@@ -205,10 +229,12 @@ class Explore3DEnv(mw.MiniWorldEnv):
         E["couch"] = MeshEnt(str(self._meshes["g3d_couch"]), height=0.9)
         E["barrel"] = MeshEnt("barrel", height=0.9)
         # Gallery: two paintings, a wooden chair, a bench, a duckie
-        E["impression"] = ImageFrame(pos=np.array([9.0, 1.5, 0.0]), dir=-math.pi / 2, tex_name="g3d_impression",
-                                     width=1.6)
-        E["starry_night"] = ImageFrame(pos=np.array([12.0, 1.5, 3.0]), dir=math.pi, tex_name="g3d_starry_night",
-                                       width=1.6)
+        E["impression"] = ImageFrame(
+            pos=np.array([9.0, 1.5, 0.0]), dir=-math.pi / 2, tex_name="g3d_impression", width=1.6
+        )
+        E["starry_night"] = ImageFrame(
+            pos=np.array([12.0, 1.5, 3.0]), dir=math.pi, tex_name="g3d_starry_night", width=1.6
+        )
         E["wooden_chair"] = MeshEnt(str(self._meshes["g3d_wooden_chair"]), height=1.0)
         E["bench"] = MeshEnt(str(self._meshes["g3d_bench"]), height=0.7)
         E["duckie"] = MeshEnt("duckie", height=0.5)
@@ -216,15 +242,18 @@ class Explore3DEnv(mw.MiniWorldEnv):
         E["office_desk"] = MeshEnt("office_desk", height=0.9)
         E["office_chair"] = MeshEnt("office_chair", height=1.1)
         E["box"] = MeshEnt(str(self._meshes["g3d_box"]), height=0.6)
-        E["airduct_grate"] = ImageFrame(pos=np.array([6.0, 0.6, 9.0]), dir=math.pi, tex_name="airduct_grate",
-                                        width=1.0)
+        E["airduct_grate"] = ImageFrame(pos=np.array([6.0, 0.6, 9.0]), dir=math.pi, tex_name="airduct_grate", width=1.0)
         E["potted_plant"] = MeshEnt(str(self._meshes["g3d_potted_plant"]), height=1.2)
         place = {
-            "couch": ((1.0, 0.0, 4.6), 0.0), "barrel": ((5.3, 0.0, 0.7), 0.0),
-            "wooden_chair": ((8.0, 0.0, 4.5), math.pi / 3), "bench": ((9.5, 0.0, 1.5), 0.0),
+            "couch": ((1.0, 0.0, 4.6), 0.0),
+            "barrel": ((5.3, 0.0, 0.7), 0.0),
+            "wooden_chair": ((8.0, 0.0, 4.5), math.pi / 3),
+            "bench": ((9.5, 0.0, 1.5), 0.0),
             "duckie": ((11.2, 0.0, 5.2), -2.3),
-            "office_desk": ((1.5, 0.0, 10.8), 0.0), "office_chair": ((2.2, 0.0, 9.6), 1.0),
-            "box": ((5.0, 0.0, 11.0), 0.4), "potted_plant": ((5.2, 0.0, 6.9), 0.0),
+            "office_desk": ((1.5, 0.0, 10.8), 0.0),
+            "office_chair": ((2.2, 0.0, 9.6), 1.0),
+            "box": ((5.0, 0.0, 11.0), 0.4),
+            "potted_plant": ((5.2, 0.0, 6.9), 0.0),
         }
         for name, ent in E.items():
             if name in place:
@@ -253,8 +282,12 @@ class Explore3DEnv(mw.MiniWorldEnv):
         return "doorway"
 
     def get_state(self) -> dict:
-        return {"pos": self.agent.pos.copy(), "dir": float(self.agent.dir), "tv_on": self.tv_on,
-                "tv_image": None if self._tv_image is None else self._tv_image.copy()}
+        return {
+            "pos": self.agent.pos.copy(),
+            "dir": float(self.agent.dir),
+            "tv_on": self.tv_on,
+            "tv_image": None if self._tv_image is None else self._tv_image.copy(),
+        }
 
     def set_state(self, state: dict) -> np.ndarray:
         """Restore a pose and TV state; returns the observation it shows."""
@@ -329,8 +362,12 @@ class Explore3DEnv(mw.MiniWorldEnv):
         return out
 
     def _info(self) -> dict:
-        info = {"room": self.room_of(self.agent.pos), "tv_on": self.tv_on, "pos": self.agent.pos.copy(),
-                "dir": float(self.agent.dir)}
+        info = {
+            "room": self.room_of(self.agent.pos),
+            "tv_on": self.tv_on,
+            "pos": self.agent.pos.copy(),
+            "dir": float(self.agent.dir),
+        }
         if self.info_visibility:
             counts = self.pixel_counts()
             info["visible"] = frozenset(n for n, c in counts.items() if c >= self.min_pixels)
@@ -348,8 +385,9 @@ class Explore3DEnv(mw.MiniWorldEnv):
     def state_vectors(info: dict) -> np.ndarray:
         """Batched vector-env info -> (n, 4) float32: x, z, dir, tv_on."""
         pos = np.stack([np.asarray(p, np.float64) for p in info["pos"]])  # (n, 3)
-        return np.column_stack([pos[:, 0], pos[:, 2], np.asarray(info["dir"]).reshape(-1),
-                                np.asarray(info["tv_on"]).reshape(-1)]).astype(np.float32)
+        return np.column_stack(
+            [pos[:, 0], pos[:, 2], np.asarray(info["dir"]).reshape(-1), np.asarray(info["tv_on"]).reshape(-1)]
+        ).astype(np.float32)
 
     def _ground_truth_of_vectors(self, vectors: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Category indices (n,) int8 and labels (n, len(LABELS)) bool of state vectors (n, 4),
@@ -379,6 +417,12 @@ class Explore3DEnv(mw.MiniWorldEnv):
     def ground_truth_of_vectors(self, vectors: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Category indices (n,) and goal labels (n, len(LABELS)) of state vectors (n, 4), one render each."""
         return self._ground_truth_of_vectors(vectors)
+
+    def ground_truth(self, categories: np.ndarray, vectors: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Categories (n,) int8 and labels (n, len(LABELS)) of state vectors (n, 4), one render each,
+        and their rooms (``categories`` are not stored: this env computes them lazily)."""
+        cats, labels = self._ground_truth_of_vectors(vectors)
+        return cats, labels, self.rooms_of_vectors(vectors)
 
     def categories_of_vectors(self, vectors: np.ndarray) -> np.ndarray:
         """Category index (into ``CATEGORIES``) of each state vector (n, 4), by rendering it."""
@@ -468,17 +512,22 @@ class Explore3DEnv(mw.MiniWorldEnv):
 def check_state(state) -> None:
     """``ValueError`` unless ``state`` is an Explore3D state dict (``get_state()``, ``test_states()``)."""
     if not isinstance(state, dict) or not {"pos", "dir", "tv_on"} <= set(state):
-        raise ValueError("state must be a dict with pos, dir and tv_on (from get_state() or test_states()), got "
-                         f"{type(state).__name__}" + (f" with keys {sorted(state)}" if isinstance(state, dict) else ""))
+        raise ValueError(
+            "state must be a dict with pos, dir and tv_on (from get_state() or test_states()), got "
+            f"{type(state).__name__}" + (f" with keys {sorted(state)}" if isinstance(state, dict) else "")
+        )
     try:
         pos, d = np.asarray(state["pos"], dtype=np.float64), float(state["dir"])
     except (TypeError, ValueError):
-        raise ValueError(f"state pos must be 3 numbers and dir a number, got {state['pos']!r}, {state['dir']!r}") from None
+        raise ValueError(
+            f"state pos must be 3 numbers and dir a number, got {state['pos']!r}, {state['dir']!r}"
+        ) from None
     if pos.shape != (3,) or not np.all(np.isfinite(pos)) or not math.isfinite(d):
         raise ValueError(f"state pos must be 3 finite numbers and dir finite, got {state['pos']!r}, {state['dir']!r}")
     img = state.get("tv_image")
-    if img is not None and (not isinstance(img, np.ndarray) or img.ndim != 3 or img.shape[2] != 3
-                            or img.dtype != np.uint8):
+    if img is not None and (
+        not isinstance(img, np.ndarray) or img.ndim != 3 or img.shape[2] != 3 or img.dtype != np.uint8
+    ):
         raise ValueError("state tv_image must be None or a uint8 (H, W, 3) image")
 
 

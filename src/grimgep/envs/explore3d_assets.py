@@ -36,27 +36,46 @@ def asset_dir() -> pathlib.Path:
 MESHES: dict[str, tuple[dict[str, tuple[float, float, float]], list]] = {
     "g3d_couch": (
         {"fabric": (0.55, 0.12, 0.12), "cushion": (0.75, 0.25, 0.2), "leg": (0.15, 0.1, 0.05)},
-        [("leg", (-1.0, 0.0, -0.4), (1.0, 0.1, 0.4)), ("fabric", (-1.0, 0.1, -0.4), (1.0, 0.45, 0.4)),
-         ("cushion", (-0.9, 0.45, -0.3), (0.9, 0.55, 0.35)), ("fabric", (-1.0, 0.45, -0.4), (1.0, 0.95, -0.2)),
-         ("fabric", (-1.1, 0.1, -0.4), (-0.9, 0.7, 0.4)), ("fabric", (0.9, 0.1, -0.4), (1.1, 0.7, 0.4))],
+        [
+            ("leg", (-1.0, 0.0, -0.4), (1.0, 0.1, 0.4)),
+            ("fabric", (-1.0, 0.1, -0.4), (1.0, 0.45, 0.4)),
+            ("cushion", (-0.9, 0.45, -0.3), (0.9, 0.55, 0.35)),
+            ("fabric", (-1.0, 0.45, -0.4), (1.0, 0.95, -0.2)),
+            ("fabric", (-1.1, 0.1, -0.4), (-0.9, 0.7, 0.4)),
+            ("fabric", (0.9, 0.1, -0.4), (1.1, 0.7, 0.4)),
+        ],
     ),
     "g3d_wooden_chair": (
         {"wood": (0.62, 0.4, 0.2), "dark": (0.4, 0.25, 0.1)},
-        [("dark", (-0.25, 0.0, -0.25), (-0.2, 0.45, -0.2)), ("dark", (0.2, 0.0, -0.25), (0.25, 0.45, -0.2)),
-         ("dark", (-0.25, 0.0, 0.2), (-0.2, 0.45, 0.25)), ("dark", (0.2, 0.0, 0.2), (0.25, 0.45, 0.25)),
-         ("wood", (-0.27, 0.45, -0.27), (0.27, 0.5, 0.27)), ("wood", (-0.27, 0.5, -0.27), (0.27, 1.0, -0.22))],
+        [
+            ("dark", (-0.25, 0.0, -0.25), (-0.2, 0.45, -0.2)),
+            ("dark", (0.2, 0.0, -0.25), (0.25, 0.45, -0.2)),
+            ("dark", (-0.25, 0.0, 0.2), (-0.2, 0.45, 0.25)),
+            ("dark", (0.2, 0.0, 0.2), (0.25, 0.45, 0.25)),
+            ("wood", (-0.27, 0.45, -0.27), (0.27, 0.5, 0.27)),
+            ("wood", (-0.27, 0.5, -0.27), (0.27, 1.0, -0.22)),
+        ],
     ),
     "g3d_bench": (
         {"slat": (0.35, 0.55, 0.3), "iron": (0.1, 0.1, 0.1)},
-        [("iron", (-0.9, 0.0, -0.2), (-0.8, 0.4, 0.2)), ("iron", (0.8, 0.0, -0.2), (0.9, 0.4, 0.2)),
-         ("slat", (-1.0, 0.4, -0.22), (1.0, 0.46, -0.08)), ("slat", (-1.0, 0.4, 0.02), (1.0, 0.46, 0.16)),
-         ("slat", (-1.0, 0.55, -0.25), (1.0, 0.7, -0.2))],
+        [
+            ("iron", (-0.9, 0.0, -0.2), (-0.8, 0.4, 0.2)),
+            ("iron", (0.8, 0.0, -0.2), (0.9, 0.4, 0.2)),
+            ("slat", (-1.0, 0.4, -0.22), (1.0, 0.46, -0.08)),
+            ("slat", (-1.0, 0.4, 0.02), (1.0, 0.46, 0.16)),
+            ("slat", (-1.0, 0.55, -0.25), (1.0, 0.7, -0.2)),
+        ],
     ),
     "g3d_potted_plant": (
         {"pot": (0.7, 0.35, 0.2), "soil": (0.25, 0.15, 0.05), "leaf": (0.1, 0.6, 0.15), "leaf2": (0.2, 0.75, 0.2)},
-        [("pot", (-0.2, 0.0, -0.2), (0.2, 0.4, 0.2)), ("soil", (-0.18, 0.4, -0.18), (0.18, 0.42, 0.18)),
-         ("leaf", (-0.05, 0.42, -0.05), (0.05, 1.1, 0.05)), ("leaf2", (-0.35, 0.7, -0.1), (0.35, 0.8, 0.1)),
-         ("leaf", (-0.1, 0.85, -0.35), (0.1, 0.95, 0.35)), ("leaf2", (-0.25, 1.0, -0.25), (0.25, 1.25, 0.25))],
+        [
+            ("pot", (-0.2, 0.0, -0.2), (0.2, 0.4, 0.2)),
+            ("soil", (-0.18, 0.4, -0.18), (0.18, 0.42, 0.18)),
+            ("leaf", (-0.05, 0.42, -0.05), (0.05, 1.1, 0.05)),
+            ("leaf2", (-0.35, 0.7, -0.1), (0.35, 0.8, 0.1)),
+            ("leaf", (-0.1, 0.85, -0.35), (0.1, 0.95, 0.35)),
+            ("leaf2", (-0.25, 1.0, -0.25), (0.25, 1.25, 0.25)),
+        ],
     ),
     "g3d_box": (
         {"card": (0.72, 0.55, 0.33), "tape": (0.85, 0.8, 0.6)},
@@ -197,16 +216,40 @@ class TVImages:
     (one in three) with procedurally drawn scenes of random shapes.
     """
 
-    PHOTOS = ("astronaut", "chelsea", "coffee", "rocket", "hubble_deep_field", "immunohistochemistry",
-              "retina", "motorcycle_left", "colorwheel", "logo", "camera", "moon", "page", "text",
-              "clock", "horse", "coins", "grass", "gravel", "brick", "cell", "checkerboard")
+    PHOTOS = (
+        "astronaut",
+        "chelsea",
+        "coffee",
+        "rocket",
+        "hubble_deep_field",
+        "immunohistochemistry",
+        "retina",
+        "motorcycle_left",
+        "colorwheel",
+        "logo",
+        "camera",
+        "moon",
+        "page",
+        "text",
+        "clock",
+        "horse",
+        "coins",
+        "grass",
+        "gravel",
+        "brick",
+        "cell",
+        "checkerboard",
+    )
 
     def __init__(self, size: tuple[int, int] = (48, 64), folder: str | None = None):
         self.h, self.w = size
         self.sources: list[np.ndarray] = []
         if folder is not None:
-            files = sorted(p for p in pathlib.Path(folder).rglob("*")
-                           if p.suffix.lower() in (".png", ".jpg", ".jpeg", ".bmp", ".jpeg"))
+            files = sorted(
+                p
+                for p in pathlib.Path(folder).rglob("*")
+                if p.suffix.lower() in (".png", ".jpg", ".jpeg", ".bmp", ".jpeg")
+            )
             if not files:
                 raise FileNotFoundError(f"no .png/.jpg images under {folder!r}; point tv_images at a folder of images")
             self.files = files
@@ -225,10 +268,9 @@ class TVImages:
 
 
 def _skimage_photos(names) -> list[np.ndarray]:
-    try:
-        from skimage import data
-    except ImportError:  # pragma: no cover - declared dependency
-        return []
+    from grimgep.extras import require
+
+    data = require("skimage.data", "explore3d")  # the TV's photos
     out = []
     for name in names:
         fn = getattr(data, name, None)

@@ -14,7 +14,8 @@ The agent always starts in the Start room. Only the current room is observed.
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -80,7 +81,7 @@ class PlaygroundState:
     tv_pos: np.ndarray = dataclasses.field(default_factory=lambda: INITIAL_TV.copy())  # (2,)
     tv_background: int = -1  # index into TV_ON_BACKGROUNDS while on, -1 while off
 
-    def copy(self) -> "PlaygroundState":
+    def copy(self) -> PlaygroundState:
         return dataclasses.replace(
             self, gripper=self.gripper.copy(), objects=self.objects.copy(), tv_pos=self.tv_pos.copy()
         )
@@ -94,16 +95,19 @@ class PlaygroundState:
 def check_state(state) -> None:
     """``ValueError`` unless ``state`` is a whole, finite :class:`PlaygroundState`."""
     if not isinstance(state, PlaygroundState):
-        raise ValueError(f"state must be a PlaygroundState (from get_state() or test_states()), got "
-                         f"{type(state).__name__}")
+        raise ValueError(
+            f"state must be a PlaygroundState (from get_state() or test_states()), got {type(state).__name__}"
+        )
     shapes = {"gripper": (2,), "objects": (2, 2), "tv_pos": (2,)}
     for name, shape in shapes.items():
         v = np.asarray(getattr(state, name))
         if v.shape != shape or not np.issubdtype(v.dtype, np.number) or not np.all(np.isfinite(v)):
             raise ValueError(f"state.{name} must be a finite array of shape {shape}, got {getattr(state, name)!r}")
     if state.room not in (START, OBJECT, TV) or state.held not in (-1, 0, 1):
-        raise ValueError(f"state.room must be 0, 1 or 2 (start, object, tv) and state.held -1, 0 or 1, got "
-                         f"{state.room!r}, {state.held!r}")
+        raise ValueError(
+            f"state.room must be 0, 1 or 2 (start, object, tv) and state.held -1, 0 or 1, got "
+            f"{state.room!r}, {state.held!r}"
+        )
     if not -1 <= state.tv_background < len(TV_ON_BACKGROUNDS):
         raise ValueError(f"state.tv_background must be in [-1, {len(TV_ON_BACKGROUNDS)}), got {state.tv_background!r}")
 
@@ -169,11 +173,7 @@ def object_test_states() -> list[PlaygroundState]:
     :data:`GOAL_LOCATIONS` in its order.
     """
     locs = list(GOAL_LOCATIONS.values())
-    return [
-        PlaygroundState(room=OBJECT, objects=np.array([a, b], dtype=np.float64))
-        for a in locs
-        for b in locs
-    ]
+    return [PlaygroundState(room=OBJECT, objects=np.array([a, b], dtype=np.float64)) for a in locs for b in locs]
 
 
 def start_test_states() -> list[PlaygroundState]:
@@ -338,8 +338,10 @@ class PlaygroundRGBEnv(gym.Env):
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         if tv_trigger not in TV_TRIGGERS:
-            raise ValueError(f"tv_trigger must be one of {TV_TRIGGERS} ('room': closing anywhere in the TV room, "
-                             f"the paper; 'over': closing over the TV), got {tv_trigger!r}")
+            raise ValueError(
+                f"tv_trigger must be one of {TV_TRIGGERS} ('room': closing anywhere in the TV room, "
+                f"the paper; 'over': closing over the TV), got {tv_trigger!r}"
+            )
         self.tv_trigger, self.tv_on_needs_visible = tv_trigger, bool(tv_on_needs_visible)
         self.height, self.width, self.max_step = height, width, max_step
         self.render_mode = render_mode
@@ -379,6 +381,20 @@ class PlaygroundRGBEnv(gym.Env):
     #: Rooms, and the room of each category (what cluster-quality logging asks of an env).
     room_names = ROOM_NAMES
     room_of_category = {"start": START, "object": OBJECT, "tv_off": TV, "tv_on": TV}
+    #: One label per state, its category (:class:`grimgep.envs.protocol.GroundTruthEnv`).
+    label_names = CATEGORIES
+    #: The category arrives in every step's info: no ground-truth vectors are stored.
+    gt_dim = 0
+
+    @staticmethod
+    def state_vectors(info: dict) -> np.ndarray:
+        return np.zeros((len(info["category"]), 0), np.float32)
+
+    def ground_truth(self, categories: np.ndarray, vectors: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Categories as stored, their one-hot labels, and each category's room."""
+        cats = np.asarray(categories, np.int64)
+        room_of = np.array([self.room_of_category[c] for c in self.categories], np.int64)
+        return cats, np.eye(len(self.categories), dtype=bool)[cats], room_of[cats]
 
     def category_of_state(self, s: PlaygroundState, tv_pixels: int | None = None) -> str:
         """Goal category of ``s`` as its image shows it (see the Ground truth section)."""

@@ -1,0 +1,243 @@
+"""Same numbers: fixed-seed `tiny` runs of every goal sampler, with and without GRIMGEP, on both
+envs, compared column by column with a recorded reference (all columns but wall times).
+
+A change that must not alter any result (a refactor) passes when every value is identical:
+
+    python benchmarks/same_numbers.py record /tmp/same-new          # the runs, from this checkout
+    python benchmarks/same_numbers.py compare benchmarks/same_numbers_ref /tmp/same-new
+    python benchmarks/same_numbers.py check                         # both, into a temporary folder
+
+``--src DIR`` records with the package sources in ``DIR`` (e.g. a ``git worktree`` of an older
+commit: ``--src /tmp/old/src``) instead of this checkout's. The reference in
+``benchmarks/same_numbers_ref`` was recorded on the 2-core CPU machine described in the README
+(torch 2.13 CPU build); floating-point results are only comparable on the same platform, torch
+build and thread count.
+"""
+
+from __future__ import annotations
+
+import argparse
+import concurrent.futures
+import csv
+import json
+import math
+import os
+import pathlib
+import subprocess
+import sys
+import tempfile
+import time
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+REFERENCE = ROOT / "benchmarks" / "same_numbers_ref"
+EPOCHS = 3
+E2D = "grimgep/PlaygroundRGB-v1"
+E3D = "grimgep/Explore3D-v1"
+SAMPLERS = ("onlinerig", "skewfit", "countbased")
+
+#: name -> extra `grimgep train tiny` options. Every sampler alone and in GRIMGEP, on both envs,
+#: plus GRIM-UNI and the pretrained (ONNX) embedder that `repro-3d` uses.
+RUNS: dict[str, list[str]] = {}
+for _s in SAMPLERS:
+    for _grim in ("", "grim-"):
+        RUNS[f"2d-{_grim}{_s}"] = ["--sampler.name", _grim + _s]
+        RUNS[f"3d-{_grim}{_s}"] = [
+            "--env-id",
+            E3D,
+            "--test-sets",
+            "objects",
+            "--eval-parallel",
+            "2",
+            "--sampler.name",
+            _grim + _s,
+        ]
+RUNS["2d-grim-uni-countbased"] = ["--sampler.name", "grim-countbased", "--cluster-sampling", "uni"]
+RUNS["3d-grim-countbased-pretrained"] = RUNS["3d-grim-countbased"] + [
+    "--grim.clustering.embedder",
+    "pretrained",
+    "--grim.clustering.n-clusters",
+    "3",
+    "--grim.clustering.pca-dim",
+    "5",
+]
+
+#: Columns that measure time, not results.
+TIME_COLUMNS = ("wall_time",)
+TIME_PREFIX = "time_"
+
+
+def record_one(name: str, out: pathlib.Path, src: pathlib.Path | None) -> tuple[str, float]:
+    run_dir = out / name
+    cmd = [
+        sys.executable,
+        "-m",
+        "grimgep.cli",
+        "train",
+        "tiny",
+        "--epochs",
+        str(EPOCHS),
+        "--seed",
+        "0",
+        *RUNS[name],
+        "--run-dir",
+        str(run_dir),
+    ]
+    env = dict(os.environ, PYGLET_HEADLESS="True")
+    if src is not None:
+        env["PYTHONPATH"] = str(src) + os.pathsep + env.get("PYTHONPATH", "")
+    t0 = time.perf_counter()
+    res = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=1200)
+    if res.returncode != 0:
+        raise RuntimeError(f"{name} failed ({' '.join(cmd)}):\n{res.stderr[-3000:]}")
+    return name, time.perf_counter() - t0
+
+
+def record(out: pathlib.Path, src: pathlib.Path | None, jobs: int, only: list[str] | None) -> None:
+    names = only or list(RUNS)
+    existing = [n for n in names if (out / n).exists()]
+    if existing:
+        raise SystemExit(f"{out} already holds {', '.join(existing)}; record into a new folder")
+    out.mkdir(parents=True, exist_ok=True)
+    if src is not None:
+        probe = subprocess.run(
+            [sys.executable, "-c", "import grimgep; print(grimgep.__file__)"],
+            text=True,
+            capture_output=True,
+            env=dict(os.environ, PYTHONPATH=str(src)),
+            check=True,
+        )
+        print(f"recording with {probe.stdout.strip()}")
+    with concurrent.futures.ThreadPoolExecutor(jobs) as pool:
+        for name, secs in pool.map(lambda n: record_one(n, out, src), names):
+            print(f"  {name}: {secs:.0f} s", flush=True)
+    (out / "runs.json").write_text(json.dumps({n: RUNS[n] for n in names}, indent=1) + "\n")
+
+
+def result_columns(header: list[str]) -> list[str]:
+    return [c for c in header if c not in TIME_COLUMNS and not c.startswith(TIME_PREFIX)]
+
+
+def read(path: pathlib.Path) -> tuple[list[str], list[dict[str, str]]]:
+    with open(path, newline="") as f:
+        reader = csv.DictReader(f)
+        return list(reader.fieldnames or []), list(reader)
+
+
+def same(a: str, b: str) -> bool:
+    if a == b:
+        return True
+    try:
+        return math.isnan(float(a)) and math.isnan(float(b))
+    except ValueError:
+        return False
+
+
+def compare(ref: pathlib.Path, new: pathlib.Path) -> list[str]:
+    """Every difference between the two folders' metrics.csv files, as lines (empty: identical)."""
+    problems = []
+    names = sorted(p.parent.name for p in ref.glob("*/metrics.csv"))
+    if not names:
+        return [f"{ref} holds no */metrics.csv"]
+    for name in names:
+        path = new / name / "metrics.csv"
+        if not path.exists():
+            problems.append(f"{name}: missing in {new}")
+            continue
+        (h_ref, rows_ref), (h_new, rows_new) = read(ref / name / "metrics.csv"), read(path)
+        cols_ref, cols_new = result_columns(h_ref), result_columns(h_new)
+        if cols_ref != cols_new:
+            problems.append(
+                f"{name}: columns differ: only in reference {sorted(set(cols_ref) - set(cols_new))}, "
+                f"only in new {sorted(set(cols_new) - set(cols_ref))}"
+            )
+            continue
+        if len(rows_ref) != len(rows_new):
+            problems.append(f"{name}: {len(rows_ref)} rows in the reference, {len(rows_new)} in new")
+            continue
+        for r_ref, r_new in zip(rows_ref, rows_new):
+            for c in cols_ref:
+                if not same(r_ref[c], r_new[c]):
+                    problems.append(f"{name} epoch {r_ref['epoch']} {c}: reference {r_ref[c]}, new {r_new[c]}")
+        problems += compare_clusters(name, ref / name / "clusters.jsonl", new / name / "clusters.jsonl")
+    n_values = sum(
+        len(result_columns(read(ref / n / "metrics.csv")[0])) * len(read(ref / n / "metrics.csv")[1]) for n in names
+    )
+    n_lines = sum(
+        len((ref / n / "clusters.jsonl").read_text().splitlines())
+        for n in names
+        if (ref / n / "clusters.jsonl").exists()
+    )
+    print(
+        f"compared {len(names)} runs: {n_values} metrics.csv values (all columns but wall times) and "
+        f"{n_lines} clusters.jsonl lines (every value but timings)"
+    )
+    return problems
+
+
+#: ``clusters.jsonl`` keys that measure time, not results.
+TIME_KEYS = ("timings",)
+
+
+def compare_clusters(name: str, ref: pathlib.Path, new: pathlib.Path) -> list[str]:
+    """Differences between two runs' ``clusters.jsonl`` (GRIMGEP runs), every value but timings."""
+    if not ref.exists():
+        return [f"{name}: {new.name} exists only in new"] if new.exists() else []
+    if not new.exists():
+        return [f"{name}: {ref.name} missing in new"]
+    a = [json.loads(x) for x in ref.read_text().splitlines()]
+    b = [json.loads(x) for x in new.read_text().splitlines()]
+    if len(a) != len(b):
+        return [f"{name}: {len(a)} clusters.jsonl lines in the reference, {len(b)} in new"]
+    out = []
+    for la, lb in zip(a, b):
+        ka, kb = set(la) - set(TIME_KEYS), set(lb) - set(TIME_KEYS)
+        if ka != kb:
+            out.append(f"{name} clusters.jsonl epoch {la.get('epoch')}: keys differ {sorted(ka ^ kb)}")
+        out += [
+            f"{name} clusters.jsonl epoch {la.get('epoch')} {k}: reference {la[k]}, new {lb[k]}"
+            for k in sorted(ka & kb)
+            if la[k] != lb[k]
+        ]
+    return out
+
+
+def report(problems: list[str]) -> None:
+    if problems:
+        print(f"DIFFERENT: {len(problems)} values")
+        for p in problems[:50]:
+            print("  " + p)
+        raise SystemExit(1)
+    print("SAME: every value identical")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    r = sub.add_parser("record", help="run the fixed-seed runs into a new folder")
+    r.add_argument("out", type=pathlib.Path)
+    c = sub.add_parser("compare", help="compare two recorded folders")
+    c.add_argument("ref", type=pathlib.Path)
+    c.add_argument("new", type=pathlib.Path)
+    k = sub.add_parser("check", help="record into a temporary folder and compare with the reference")
+    k.add_argument("--ref", type=pathlib.Path, default=REFERENCE)
+    for p in (r, k):
+        p.add_argument("--src", type=pathlib.Path, default=None, help="package sources to record with")
+        p.add_argument("--jobs", type=int, default=2, help="runs at once")
+        p.add_argument("--only", nargs="*", choices=sorted(RUNS), help="a subset of the runs")
+    a = ap.parse_args()
+    if a.cmd == "record":
+        record(a.out, a.src, a.jobs, a.only)
+    elif a.cmd == "compare":
+        report(compare(a.ref, a.new))
+    else:
+        with tempfile.TemporaryDirectory() as tmp:
+            record(pathlib.Path(tmp), a.src, a.jobs, a.only)
+            report(
+                compare(a.ref, pathlib.Path(tmp))
+                if not a.only
+                else [p for p in compare(a.ref, pathlib.Path(tmp)) if not p.endswith(f"missing in {tmp}")]
+            )
+
+
+if __name__ == "__main__":
+    main()

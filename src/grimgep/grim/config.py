@@ -1,0 +1,96 @@
+"""GRIMGEP's configs (clustering, ALP, bandit) and its typed choices.
+
+Plain dataclasses with no heavy imports: reading or validating a config never loads torch.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+
+from grimgep.imgep.config import VAEConfig, clustering_vae_config
+
+
+class ClusterSampling(enum.StrEnum):
+    """How GRIMGEP's bandit draws a cluster per goal (the CLI's `--cluster-sampling` values)."""
+
+    lp = "lp"
+    """By absolute learning progress: ``(1 - u) ALP^T / sum ALP^T + u / C`` (GRIMGEP)."""
+    uni = "uni"
+    """Uniformly over the non-empty clusters (the GRIM-UNI ablation)."""
+
+
+#: Embedders of the clustering component, by name (built by ``grimgep.grim.clustering.EMBEDDERS``).
+EMBEDDER_NAMES = ("vae", "pretrained")
+
+
+@dataclasses.dataclass
+class ClusteringConfig:
+    """Embedding + GMM of GRIMGEP's clustering component."""
+
+    embedder: str = "vae"
+    """`vae` (clustering VAE, the paper's 2D setting) or `pretrained` (backbone + PCA, 3D)."""
+    n_clusters: int = 0
+    """GMM components; 0 selects k by AIC among `aic_candidates` every epoch (paper 2D)."""
+    aic_candidates: tuple[int, ...] = (1, 3, 5, 7, 9, 11, 13, 15, 17, 19)
+    """Candidate component counts for AIC selection."""
+    fit_max_states: int = 5000
+    """GMM (and PCA) fit on at most this many random stored states; prediction covers all."""
+    gmm_covariance: str = "full"
+    """sklearn GaussianMixture covariance_type."""
+    gmm_max_iter: int = 100
+    """EM iterations per GMM fit."""
+    vae: VAEConfig = dataclasses.field(default_factory=clustering_vae_config)
+    """The clustering VAE (embedder `vae`)."""
+    vae_batches_per_epoch: int = 100
+    """Clustering-VAE batches (of `vae.batch_size`) trained each epoch; the paper does not give a number."""
+    backbone: str = "efficientnet-lite0"
+    """Embedder `pretrained`: `efficientnet-lite0`, or a path to a TorchScript (.pt) or ONNX (.onnx) file
+    mapping float images (B, 3, H, W) scaled as (x - 127) / 128 to features (B, F) or maps (B, F, h, w)."""
+    backbone_runtime: str = "auto"
+    """Embedder `pretrained` with `efficientnet-lite0`: `auto` (ONNX Runtime on a CPU device, PyTorch on CUDA),
+    `torch`, or `onnx` (the backbone exported to ONNX once per process, in memory, and run by ONNX Runtime)."""
+    backbone_input: int = 96
+    """Embedder `pretrained`: side (pixels) the frames are resized to, bilinearly, before the backbone; 0 keeps
+    them as they are (48x48 gives EfficientNet-Lite0 a 2x2 last feature map). 96: rooms separate better than
+    at 48 (purity 0.72 vs 0.53) at a quarter of 224's cost (``benchmarks/embedder_input_probe.py``)."""
+    pca_dim: int = 25
+    """Embedder `pretrained`: PCA dimension (paper: 25)."""
+
+    def validate(self) -> None:
+        if self.embedder not in EMBEDDER_NAMES:
+            raise ValueError(f"unknown embedder {self.embedder!r}; choose one of {list(EMBEDDER_NAMES)}")
+        if self.n_clusters < 0 or (self.n_clusters == 0 and not self.aic_candidates):
+            raise ValueError("n_clusters must be >= 0 (0 = AIC selection, which needs aic_candidates)")
+        if any(k <= 0 for k in self.aic_candidates) or self.fit_max_states <= 1 or self.pca_dim <= 0:
+            raise ValueError("aic_candidates must be > 0, fit_max_states > 1 and pca_dim > 0")
+        if self.vae_batches_per_epoch < 0:
+            raise ValueError("vae_batches_per_epoch must be >= 0")
+        if self.backbone_runtime not in BACKBONE_RUNTIMES:
+            raise ValueError(f"unknown backbone_runtime {self.backbone_runtime!r}; choose one of {BACKBONE_RUNTIMES}")
+        if self.backbone_input < 0 or 0 < self.backbone_input < 32:
+            raise ValueError(f"backbone_input must be 0 (frames as they are) or >= 32, got {self.backbone_input}")
+        self.vae.validate()
+
+
+#: Where the pretrained backbone runs (`auto`: ONNX Runtime on CPU, PyTorch on CUDA).
+BACKBONE_RUNTIMES = ("auto", "torch", "onnx")
+
+
+@dataclasses.dataclass
+class GrimConfig:
+    """GRIMGEP's hyperparameters (paper values by default)."""
+
+    temperature: float = 5.0
+    """T: the bandit's exponent on ALP."""
+    uniform_share: float = 0.2
+    """Share of the bandit's probability spread uniformly over clusters."""
+    window: int = 50
+    """l: epochs kept in each cluster's performance history."""
+    clustering: ClusteringConfig = dataclasses.field(default_factory=ClusteringConfig)
+    """Embedder and GMM."""
+
+    def validate(self) -> None:
+        if self.temperature < 0 or not 0 <= self.uniform_share <= 1 or self.window < 2:
+            raise ValueError("grim temperature must be >= 0, uniform_share in [0, 1], window >= 2")
+        self.clustering.validate()

@@ -1,0 +1,321 @@
+"""GRIMGEP: learning-progress-guided masking of any underlying goal sampler.
+
+Each epoch (paper, Algorithm 2 in blue, appendix B):
+1. the clustering component trains its embedder and refits a GMM on the stored states, and
+   labels every stored state;
+2. the ALP estimation component recomputes the performance ``-||z(last) - z(goal)||`` of every
+   attempted (goal, last state) pair with the underlying explorer's *current* reward VAE,
+   assigns the goals to clusters, averages per cluster and epoch, keeps the last ``window``
+   epochs, and takes ``ALP = |mean(first half) - mean(second half)|``;
+3. for every goal to sample, the bandit draws a cluster (``0.8 ALP^T / sum ALP^T + 0.2 / C``,
+   or uniformly for GRIM-UNI) and the goal is drawn from the underlying sampler's distribution
+   masked to that cluster (:func:`grimgep.grim.bandit.sample_in_clusters`, batched).
+
+The same sampling replaces ``p_imgep`` everywhere: exploration goals, HER replacement goals
+and the reward VAE's training batches.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+
+import numpy as np
+import torch
+from sklearn.mixture import GaussianMixture
+
+from grimgep import checks
+from grimgep.grim import alp as alp_math
+from grimgep.grim import bandit
+from grimgep.grim.clustering import EMBEDDERS, estimator_arrays, estimator_from_arrays, fit_gmm
+from grimgep.grim.config import ClusterSampling, GrimConfig
+from grimgep.imgep.samplers import EpochReport, categorical_sample
+
+
+class PerformanceHistory:
+    """Every attempted goal: its image, the episode's last state, the epoch (growing arrays)."""
+
+    def __init__(self, image_shape):
+        self.goals = np.zeros((0, *image_shape), np.uint8)  # (P, H, W, 3)
+        self.lasts = np.zeros((0, *image_shape), np.uint8)  # (P, H, W, 3)
+        self.epochs = np.zeros(0, np.int64)  # (P,)
+        self.goal_cache: np.ndarray | None = None  # (P, F) embedder features, if it caches
+        self.n = 0
+
+    def add(self, goals: np.ndarray, lasts: np.ndarray, epoch: int, cache: np.ndarray | None) -> None:
+        k = len(goals)
+        if self.n + k > len(self.goals):  # amortised growth
+            cap = max(2 * len(self.goals), self.n + k, 64)
+            self.goals = _grow(self.goals, cap)
+            self.lasts = _grow(self.lasts, cap)
+            self.epochs = _grow(self.epochs, cap)
+            if cache is not None:
+                self.goal_cache = _grow(
+                    np.zeros((0, cache.shape[1]), np.float32) if self.goal_cache is None else self.goal_cache, cap
+                )
+        sl = slice(self.n, self.n + k)
+        self.goals[sl], self.lasts[sl], self.epochs[sl] = goals, lasts, epoch
+        if cache is not None:
+            self.goal_cache[sl] = cache
+        self.n += k
+
+    def state_dict(self) -> dict:
+        n = self.n
+        return {
+            "goals": self.goals[:n],
+            "lasts": self.lasts[:n],
+            "epochs": self.epochs[:n],
+            "goal_cache": None if self.goal_cache is None else self.goal_cache[:n],
+        }
+
+    def load_state_dict(self, d: dict) -> None:
+        self.goals, self.lasts, self.epochs = d["goals"].copy(), d["lasts"].copy(), d["epochs"].copy()
+        self.goal_cache = None if d["goal_cache"] is None else d["goal_cache"].copy()
+        self.n = len(self.epochs)
+
+
+def _grow(a: np.ndarray, cap: int) -> np.ndarray:
+    out = np.zeros((cap, *a.shape[1:]), a.dtype)
+    out[: len(a)] = a
+    return out
+
+
+class Grimgep:
+    """GRIMGEP around any goal sampler: itself a :class:`~grimgep.imgep.samplers.GoalSampler`.
+
+    ``inner`` gives ``p_imgep`` (its ``goal_probs()``, e.g. any
+    :class:`~grimgep.imgep.samplers.PrioritySampler`). Once the clustering is fitted and the
+    exploration phase has begun, every goal (all three uses) is a cluster from the ALP bandit,
+    then a state from ``p_imgep`` masked to it; before that, ``inner`` samples alone. The
+    epoch's update (clustering, ALP, bandit) is :meth:`end_epoch`. Wrapping a sampler::
+
+        inner = samplers.make_sampler("countbased", SamplerConfig(), space)
+        sampler = Grimgep(inner, GrimConfig(), space, image_shape=(48, 48, 3))
+        idx = sampler.sample(16, np.random.default_rng(0))
+    """
+
+    def __init__(
+        self,
+        inner,
+        cfg: GrimConfig,
+        space,
+        image_shape=(48, 48, 3),
+        mode: ClusterSampling = ClusterSampling.lp,
+        device: torch.device | str = "cpu",
+        seed: int = 0,
+    ):
+        """``space``: the buffer's :class:`~grimgep.imgep.samplers.GoalSpace` (capacity, goal
+        candidates, exploration start); states outside the candidates (reset frames) belong to
+        no cluster and are never sampled. ``mode``: the bandit's :class:`ClusterSampling`."""
+        cfg.validate()
+        if not isinstance(mode, ClusterSampling):
+            raise TypeError(f"mode must be a ClusterSampling (lp or uni), got {mode!r}")
+        capacity = space.capacity
+        self.inner, self.cfg, self.mode, self.space = inner, cfg, mode, space
+        self.embedder = EMBEDDERS[cfg.clustering.embedder](
+            cfg.clustering, capacity, image_shape, torch.device(device), seed + 2
+        )
+        self.history = PerformanceHistory(image_shape)
+        self.candidates = np.asarray(space.candidates, bool)
+        if self.candidates.shape != (capacity,):
+            raise ValueError(f"candidates must be a bool mask of shape ({capacity},), got {self.candidates.shape}")
+        self.labels = np.full(capacity, -1, np.int64)  # (capacity,) cluster of every stored state, -1 = none
+        self.n_stored = 0  # stored states are the flat indices 0 .. n_stored - 1
+        self.sizes = np.zeros(0, np.int64)  # (K,) stored states per cluster
+        self.fitted = False
+        self.exploring = False  # epoch >= space.start_exploration
+        self.probs: np.ndarray | None = None  # (K,) bandit probabilities
+        self.alp: np.ndarray | None = None  # (K,)
+        self.gmm = None
+        self.sampled = np.zeros(0, np.int64)  # clusters drawn since the last update (all uses)
+        self._cdf: tuple | None = None  # (p_imgep object, labels version, ClusterCDF) cache
+        self._version = 0  # bumped whenever labels change
+        self._goals: tuple[np.ndarray, np.ndarray | None, np.ndarray | None] | None = None  # this epoch's
+        # exploration goals: (flat indices, their clusters or None, their embedder cache or None)
+        self.time_add_states = 0.0  # seconds in add_states since the last update (embedding new states)
+
+    @property
+    def ready(self) -> bool:
+        return self.fitted
+
+    @property
+    def active(self) -> bool:
+        """Goals come from the bandit and the masked ``p_imgep`` (fitted, exploration begun)."""
+        return self.fitted and self.exploring
+
+    # -- GoalSampler ---------------------------------------------------------------------
+    def begin_epoch(self, epoch: int) -> None:
+        self.inner.begin_epoch(epoch)
+        self.exploring = epoch >= self.space.start_exploration
+
+    def refresh(self, ctx) -> None:
+        self.inner.refresh(ctx)
+
+    def sample(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        if self.active:
+            return self.sample_masked(self.inner.goal_probs(), n, rng)[0]
+        return self.inner.sample(n, rng)
+
+    def sample_goals(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        clusters = None
+        if self.active:
+            idx, clusters = self.sample_masked(self.inner.goal_probs(), n, rng)
+        else:
+            idx = self.inner.sample(n, rng)
+        # kept with the goals: the buffer may overwrite their slots before end_epoch
+        self._goals = (idx, clusters, self.embedder.goal_cache(idx))
+        return idx
+
+    def end_epoch(self, outcome) -> EpochReport:
+        """Record the epoch's (goal, last state) pairs, then :meth:`update`. Reports the
+        ``grim_*`` columns and the epoch's ``clusters.jsonl`` line."""
+        if self._goals is None or not np.array_equal(self._goals[0], outcome.goal_idx):
+            raise ValueError("end_epoch: outcome.goal_idx must be the goals sample_goals drew this epoch")
+        _, clusters, cache = self._goals
+        self._goals = None
+        t_states = self.time_add_states
+        t0 = time.perf_counter()
+        self.history.add(outcome.goal_images, outcome.last_images, outcome.epoch, cache)
+        stats = self.update(outcome.images, outcome.reward_encode, outcome.rng)
+        stats["exploration_clusters"] = [] if clusters is None else clusters.tolist()
+        metrics = {
+            "grim_n_clusters": stats["n_clusters"],
+            "grim_alp_max": max(stats["alp"]),
+            "grim_active": int(clusters is not None),
+        }
+        return EpochReport(metrics, stats, time.perf_counter() - t0 + t_states)
+
+    def cluster_labels(self, flat_idx: np.ndarray) -> tuple[np.ndarray, int]:
+        return self.labels[flat_idx], len(self.sizes)
+
+    def add_states(self, flat_idx: np.ndarray, images: np.ndarray) -> None:
+        """New stored states: cache their embedding inputs and label them with the current GMM."""
+        self.inner.add_states(flat_idx, images)
+        t0 = time.perf_counter()
+        self._add_states(flat_idx, images)
+        self.time_add_states += time.perf_counter() - t0
+
+    def _add_states(self, flat_idx: np.ndarray, images: np.ndarray) -> None:
+        flat_idx, images = checks.new_states(flat_idx, images, len(self.labels))
+        self.embedder.add_states(flat_idx, images)
+        self.n_stored = max(self.n_stored, int(np.max(flat_idx)) + 1) if len(flat_idx) else self.n_stored
+        if not self.fitted:
+            return
+        old = self.labels[flat_idx]
+        np.subtract.at(self.sizes, old[old >= 0], 1)
+        new = np.where(self.candidates[flat_idx], self.gmm.predict(self.embedder.embed_new(flat_idx, images)), -1)
+        self.labels[flat_idx] = new
+        self._version += 1
+        np.add.at(self.sizes, new[new >= 0], 1)
+        if np.any((self.sizes == 0) & (self.probs > 0)):  # a cluster emptied by the ring buffer
+            self.probs = bandit.cluster_probabilities(
+                self.alp, self.sizes > 0, self.cfg.temperature, self.cfg.uniform_share, self.mode
+            )
+
+    def update(
+        self,
+        images: np.ndarray,  # (N, H, W, 3) stored states
+        reward_encode: Callable[[np.ndarray], np.ndarray],
+        rng: np.random.Generator,
+    ) -> dict:
+        """Refit the clustering, relabel states, recompute ALPs and the bandit. Returns log stats,
+        with the seconds each phase took (``timings``; ``add_states``: embedding the states
+        stored since the last update, the warm-up's too at the first). Ground truth plays no part: the
+        training loop logs each
+        cluster's composition from :attr:`labels`."""
+        clock = [time.perf_counter()]
+        timings: dict[str, float] = {"add_states": self.time_add_states}
+
+        def lap(name: str) -> None:
+            clock.append(time.perf_counter())
+            timings[name] = clock[-1] - clock[-2]
+
+        n = len(images)
+        self.n_stored = n
+        cand = np.flatnonzero(self.candidates[:n])  # (Nc,) the goal candidates among the stored states
+        emb_stats = self.embedder.train(lambda bs: images[cand[np.sort(rng.integers(len(cand), size=bs))]], cand)
+        lap("embedder_train")
+        x = self.embedder.embed_stored(images, n)  # (N, d)
+        lap("embed_stored")
+        fit = x[cand[np.sort(rng.choice(len(cand), min(len(cand), self.cfg.clustering.fit_max_states), replace=False))]]
+        self.gmm, aics = fit_gmm(fit, self.cfg.clustering, rng)
+        lap("gmm_fit")
+        self.labels[:] = -1
+        self.labels[cand] = self.gmm.predict(x[cand])
+        lap("predict")
+        K = self.gmm.n_components
+        self.sizes = sizes = np.bincount(self.labels[cand], minlength=K)
+        self.fitted = True
+        self._version += 1
+        h = self.history
+        if h.n:
+            goal_x = self.embedder.embed_goals(h.goals[: h.n], None if h.goal_cache is None else h.goal_cache[: h.n])
+            goal_clusters = self.gmm.predict(goal_x)
+            z_goal = reward_encode(h.goals[: h.n])
+            z_last = reward_encode(h.lasts[: h.n])
+            perf = -np.linalg.norm(z_last - z_goal, axis=1)
+            values, lengths = alp_math.cluster_histories(perf, goal_clusters, h.epochs[: h.n], K, self.cfg.window)
+            self.alp = alp_math.alp_from_histories(values, lengths)
+        else:
+            self.alp, lengths = np.zeros(K), np.zeros(K, np.int64)
+        self.probs = bandit.cluster_probabilities(
+            self.alp, sizes > 0, self.cfg.temperature, self.cfg.uniform_share, self.mode
+        )
+        lap("alp")
+        self.time_add_states = 0.0
+        stats = {
+            "n_clusters": K,
+            "alp": self.alp.tolist(),
+            "probs": self.probs.tolist(),
+            "sizes": sizes.tolist(),
+            "history_lengths": lengths.tolist(),
+            "sampled_all": np.bincount(self.sampled, minlength=K).tolist() if len(self.sampled) else [0] * K,
+            "aic": {str(k): v for k, v in aics.items()},
+            **{f"embedder_{k}": v for k, v in emb_stats.items()},
+            "timings": {k: round(v, 4) for k, v in timings.items()},
+        }
+        self.sampled = np.zeros(0, np.int64)
+        return stats
+
+    def sample_masked(
+        self, p_imgep: np.ndarray | None, n: int, rng: np.random.Generator
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """n goals: a cluster each from the bandit, then a state from p_imgep masked to it.
+
+        ``p_imgep=None`` means uniform. Returns (flat state indices (n,), clusters (n,)).
+        """
+        clusters = categorical_sample(self.probs, n, rng)
+        cached = self._cdf
+        if cached is None or cached[0] is not p_imgep or cached[1] != self._version:
+            K = len(self.sizes)
+            labels = self.labels[: self.n_stored]
+            labels = np.where(labels < 0, K, labels)  # states of no cluster: an extra bin, never drawn
+            p = np.ones(len(labels)) if p_imgep is None else p_imgep
+            self._cdf = cached = (p_imgep, self._version, bandit.prepare_cluster_cdf(p, labels, K + 1))
+        idx = bandit.sample_from_cluster_cdf(cached[2], clusters, rng)
+        self.sampled = np.concatenate([self.sampled, clusters])
+        return idx, clusters
+
+    def state_dict(self) -> dict:
+        return {
+            "inner": self.inner.state_dict(),
+            "embedder": self.embedder.state_dict(),
+            "history": self.history.state_dict(),
+            "labels": self.labels,
+            "sizes": self.sizes,
+            "fitted": self.fitted,
+            "probs": self.probs,
+            "alp": self.alp,
+            "gmm": estimator_arrays(self.gmm),
+            "sampled": self.sampled,
+            "n_stored": self.n_stored,
+        }
+
+    def load_state_dict(self, d: dict) -> None:
+        self.inner.load_state_dict(d["inner"])
+        self.embedder.load_state_dict(d["embedder"])
+        self.history.load_state_dict(d["history"])
+        self.labels, self.sizes, self.fitted = d["labels"], d["sizes"], bool(d["fitted"])
+        self.probs, self.alp, self.sampled = d["probs"], d["alp"], d["sampled"]
+        self.gmm = estimator_from_arrays(GaussianMixture, d["gmm"])
+        self.n_stored = int(d.get("n_stored", int(self.sizes.sum())))

@@ -1,0 +1,1 @@
+"""The experiment suite: named experiments, sweeps, analysis, figures, galleries, evaluation."""

@@ -1,0 +1,294 @@
+"""Results from run folders only: loading, smoothing, Welch tests, the paper's table.
+
+Every function below reads what a run wrote (``config.json``, ``metrics.csv``) and
+nothing else; methods and their references come from :func:`grimgep.suite.experiments.method_of`.
+The math is pure numpy / scipy on arrays shaped ``(seeds, epochs)``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import pathlib
+import warnings
+
+import numpy as np
+from scipy import stats
+
+from grimgep.grim.config import ClusterSampling
+from grimgep.suite import experiments
+from grimgep.training import config as config_mod
+from grimgep.training import runs
+
+
+@dataclasses.dataclass
+class RunData:
+    """One run folder's config and metrics columns."""
+
+    path: pathlib.Path
+    cfg: config_mod.TrainConfig
+    method: experiments.Method
+    epochs: np.ndarray  # (E,) int, 1-based
+    columns: dict[str, np.ndarray]  # name -> (E,) float, NaN where not logged
+
+    def column(self, name: str) -> np.ndarray:
+        if name not in self.columns:
+            raise KeyError(f"{self.path}/{runs.METRICS} has no column {name!r}; it has {sorted(self.columns)}")
+        return self.columns[name]
+
+
+def load_run(path: pathlib.Path) -> RunData:
+    path = pathlib.Path(path)
+    for f in (runs.CONFIG, runs.METRICS):
+        if not (path / f).exists():
+            raise FileNotFoundError(f"{path} is not a run folder: it has no {f}")
+    cfg = config_mod.load(path / runs.CONFIG)
+    rows = runs.read_metrics(path / runs.METRICS)
+    names = list(rows[0]) if rows else []
+    cols = {n: np.array([float(r[n]) if r[n] not in ("", None) else np.nan for r in rows]) for n in names}
+    epochs = cols.pop("epoch", np.zeros(0)).astype(np.int64)
+    return RunData(path, cfg, experiments.method_of(cfg), epochs, cols)
+
+
+def find_runs(paths: list[pathlib.Path] | tuple[pathlib.Path, ...]) -> list[RunData]:
+    """Every run folder at or below ``paths`` (sweep folders, method folders or run folders)."""
+    found: list[pathlib.Path] = []
+    for p in map(pathlib.Path, paths):
+        if not p.exists():
+            raise FileNotFoundError(f"{p} does not exist; give sweep folders or run folders")
+        if (p / runs.CONFIG).exists():
+            found.append(p)
+        else:
+            found += sorted(c.parent for c in p.rglob(runs.CONFIG))
+    out = [load_run(p) for p in dict.fromkeys(found)]
+    out = [r for r in out if len(r.epochs)]
+    if not out:
+        raise FileNotFoundError(f"no run folder with metrics under {[str(p) for p in paths]}")
+    return out
+
+
+def method_order(m: experiments.Method) -> tuple:
+    """Sort key: each underlying method, then its GRIM-LP and GRIM-UNI versions next to it."""
+    names = list(experiments.SAMPLER_NAMES)
+    rank = names.index(m.underlying) if m.underlying in names else len(names)
+    return (rank, m.underlying, -m.alpha, m.grim, m.cluster_sampling is ClusterSampling.uni)
+
+
+def group_by_method(data: list[RunData]) -> dict[experiments.Method, list[RunData]]:
+    """Runs of each method (seeds sorted), methods ordered by :func:`method_order`."""
+    groups: dict[experiments.Method, list[RunData]] = {}
+    for r in data:
+        groups.setdefault(r.method, []).append(r)
+    for rs in groups.values():
+        rs.sort(key=lambda r: r.cfg.seed)
+    return {m: groups[m] for m in sorted(groups, key=method_order)}
+
+
+def stack(group: list[RunData], column: str) -> tuple[np.ndarray, np.ndarray]:
+    """``(epochs (E,), values (S, E))`` over the epochs every run of the group has logged."""
+    n = min(len(r.epochs) for r in group)
+    epochs = group[0].epochs[:n]
+    for r in group:
+        if not np.array_equal(r.epochs[:n], epochs):
+            raise ValueError(f"{r.path}: its epochs do not line up with {group[0].path}'s")
+    return epochs, np.stack([r.column(column)[:n] for r in group])
+
+
+# --------------------------------------------------------------------------- pure math
+
+
+def smooth(values: np.ndarray, epochs: np.ndarray, window: int) -> np.ndarray:
+    """Trailing mean over the last ``window`` epochs, NaN-aware: ``out[s, j]`` is the mean of
+    ``values[s, i]`` over ``epochs[j] - window < epochs[i] <= epochs[j]`` that are not NaN
+    (NaN when there are none). ``values (S, E)``, ``epochs (E,)`` increasing. ``window=1``
+    returns ``values`` (up to rounding: the sums are cumulative)."""
+    if window < 1:
+        raise ValueError(f"smoothing window must be >= 1 epoch, got {window}")
+    v = np.asarray(values, float)
+    ok = ~np.isnan(v)
+    csum = np.concatenate([np.zeros((v.shape[0], 1)), np.cumsum(np.where(ok, v, 0.0), axis=1)], axis=1)
+    ccnt = np.concatenate([np.zeros((v.shape[0], 1)), np.cumsum(ok, axis=1)], axis=1)
+    lo = np.searchsorted(epochs, epochs - window, side="right")  # (E,) first index inside each window
+    hi = np.arange(len(epochs)) + 1
+    total, count = csum[:, hi] - csum[:, lo], ccnt[:, hi] - ccnt[:, lo]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(count > 0, total / np.maximum(count, 1), np.nan)
+
+
+def mean_sem(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Mean and standard error over seeds (axis 0) of ``(S, E)``, NaN-aware (ddof=1)."""
+    n = np.sum(~np.isnan(values), axis=0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean = np.nanmean(np.where(n > 0, values, 0.0), axis=0)
+        mean = np.where(n > 0, mean, np.nan)
+        sq = np.nansum((values - mean) ** 2, axis=0)
+        sem = np.where(n > 1, np.sqrt(sq / np.maximum(n - 1, 1)) / np.sqrt(np.maximum(n, 1)), np.nan)
+    return mean, sem
+
+
+def welch_p(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Two-sided Welch t-test p-values between seeds ``a (S1, E)`` and ``b (S2, E)`` per column.
+
+    NaN where a side has fewer than 2 values or both sides are constant and equal."""
+    a, b = np.atleast_2d(np.asarray(a, float).T).T, np.atleast_2d(np.asarray(b, float).T).T
+    out = np.full(a.shape[1], np.nan)
+    for j in range(a.shape[1]):
+        x, y = a[:, j][~np.isnan(a[:, j])], b[:, j][~np.isnan(b[:, j])]
+        if len(x) < 2 or len(y) < 2:
+            continue
+        if np.var(x) == 0 and np.var(y) == 0:
+            out[j] = 1.0 if x[0] == y[0] else 0.0
+            continue
+        with warnings.catch_warnings():  # nearly equal samples: scipy warns, the p-value stands
+            warnings.simplefilter("ignore", RuntimeWarning)
+            out[j] = stats.ttest_ind(x, y, equal_var=False).pvalue
+    return out
+
+
+# --------------------------------------------------------------------------- table
+
+
+@dataclasses.dataclass
+class TableRow:
+    method: experiments.Method
+    seeds: int
+    perf: np.ndarray  # (S,) test performance at the epoch
+    tv: np.ndarray  # (S,) fraction of all goals up to the epoch that show the active TV
+    reference: experiments.Method | None
+    p_perf: float
+    p_tv: float
+
+
+#: Share of goals showing the active TV: every goal in which the TV is on and visible
+#: (``goal_share_*``, multi-label); logs of older runs only have the exclusive category.
+TV_COLUMN = "goal_share_tv_on"
+TV_COLUMN_EXCLUSIVE = "goal_frac_tv_on"
+
+
+def tv_column(columns) -> str:
+    """The TV-on column a run logged: :data:`TV_COLUMN`, else the exclusive one of older runs."""
+    return TV_COLUMN if TV_COLUMN in columns else TV_COLUMN_EXCLUSIVE
+
+
+def perf_column(test_set: str | None) -> str:
+    """Metrics column of a test set's performance (None: the run's first test set)."""
+    return "test_success" if test_set is None else f"test_{test_set}"
+
+
+def check_test_set(groups: dict[experiments.Method, list[RunData]], test_set: str | None) -> None:
+    """``ValueError`` unless every run evaluated ``test_set`` (None: each run's first)."""
+    if test_set is None:
+        return
+    for rs in groups.values():
+        for r in rs:
+            if test_set not in r.cfg.test_sets:
+                raise ValueError(
+                    f"unknown test set {test_set!r}: {r.path} evaluated "
+                    f"{', '.join(map(repr, r.cfg.test_sets))} (--test-set)"
+                )
+
+
+def table_epoch(groups: dict[experiments.Method, list[RunData]], test_set: str | None = None) -> int:
+    """The last epoch at which every run has a test performance."""
+    check_test_set(groups, test_set)
+    common = None
+    col = perf_column(test_set)
+    for rs in groups.values():
+        for r in rs:
+            have = set(r.epochs[~np.isnan(r.column(col))].tolist())
+            common = have if common is None else common & have
+    if not common:
+        raise ValueError("the runs share no evaluated epoch; pass --epoch, or let the runs evaluate (eval_every)")
+    return max(common)
+
+
+def table_rows(
+    groups: dict[experiments.Method, list[RunData]], epoch: int, test_set: str | None = None
+) -> list[TableRow]:
+    """Per method: performance at ``epoch`` (on ``test_set``, default each run's first) and the
+    TV-on share of the goals of epochs 1..epoch."""
+    check_test_set(groups, test_set)
+    values: dict[experiments.Method, tuple[np.ndarray, np.ndarray]] = {}
+    col = perf_column(test_set)
+    for m, rs in groups.items():
+        perf, tv = [], []
+        for r in rs:
+            at = np.nonzero(r.epochs == epoch)[0]
+            if not len(at) or np.isnan(r.column(col)[at[0]]):
+                raise ValueError(
+                    f"{r.path} has no test performance at epoch {epoch}; pick an epoch every run "
+                    "evaluated (a multiple of eval_every, or the last)"
+                )
+            perf.append(r.column(col)[at[0]])
+            # equal goals per epoch, so the mean of per-epoch fractions is the fraction of all goals
+            tv.append(float(np.mean(r.column(tv_column(r.columns))[r.epochs <= epoch])))
+        values[m] = (np.array(perf), np.array(tv))
+    rows = []
+    for m, (perf, tv) in values.items():
+        ref = m.reference if m.reference in values else None
+        p_perf = p_tv = math.nan
+        if ref is not None:
+            p_perf = float(welch_p(perf[:, None], values[ref][0][:, None])[0])
+            p_tv = float(welch_p(tv[:, None], values[ref][1][:, None])[0])
+        rows.append(TableRow(m, len(perf), perf, tv, ref, p_perf, p_tv))
+    return rows
+
+
+def _pm(x: np.ndarray, digits: int = 3) -> tuple[str, str]:
+    mean = float(np.mean(x))
+    std = float(np.std(x, ddof=1)) if len(x) > 1 else math.nan
+    return f"{mean:.{digits}f}", "n/a" if math.isnan(std) else f"{std:.{digits}f}"
+
+
+def _p(p: float) -> str:
+    return "" if math.isnan(p) else (f"{p:.3f}" if p >= 1e-3 else f"{p:.1e}")
+
+
+def to_markdown(rows: list[TableRow], epoch: int, alpha: float = 0.05, test_set: str | None = None) -> str:
+    where = f" ({test_set})" if test_set else ""
+    lines = [
+        f"| Approach | seeds | Performance{where} at epoch {epoch} | Goals with the active TV | vs "
+        "| p (perf) | p (TV) |",
+        "|---|---:|---:|---:|---|---:|---:|",
+    ]
+    for r in rows:
+        (pm, ps), (tm, ts) = _pm(r.perf), _pm(r.tv)
+        star = lambda p: " *" if not math.isnan(p) and p < alpha else ""  # noqa: E731
+        lines.append(
+            f"| {r.method.label} | {r.seeds} | {pm} ± {ps} | {tm} ± {ts} | "
+            f"{r.reference.label if r.reference else ''} | {_p(r.p_perf)}{star(r.p_perf)} | "
+            f"{_p(r.p_tv)}{star(r.p_tv)} |"
+        )
+    lines += [
+        "",
+        f"mean ± std over seeds (ddof=1); p: two-sided Welch t-test against the method in `vs`; "
+        f"* p < {alpha}. TV column: fraction of all goals sampled in epochs 1..{epoch} that show the active TV.",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def to_latex(rows: list[TableRow], epoch: int, alpha: float = 0.05) -> str:
+    def tex(s: str) -> str:
+        return s.replace("α", r"$\alpha$")
+
+    lines = [
+        r"\begin{table}",
+        r"\centering",
+        rf"\caption{{Performance and the fraction of all sampled goals depicting the activated TV at epoch {epoch}"
+        rf" (mean $\pm$ std over seeds). Bold: significantly different from its counterpart (Welch's t-test, "
+        rf"p={alpha}).}}",
+        r"\begin{tabular}{lcc}",
+        r"\toprule",
+        r"Approach & Performance & Goals with the active TV \\ \midrule",
+    ]
+    for r in rows:
+        (pm, ps), (tm, ts) = _pm(r.perf), _pm(r.tv)
+        perf = f"{pm} \\pm {ps}"
+        tv = f"{tm} \\pm {ts}"
+        if not math.isnan(r.p_perf) and r.p_perf < alpha:
+            perf = rf"\mathbf{{{perf}}}"
+        if not math.isnan(r.p_tv) and r.p_tv < alpha:
+            tv = rf"\mathbf{{{tv}}}"
+        lines.append(f"{tex(r.method.label)} & ${perf}$ & ${tv}$ \\\\")
+    lines += [r"\bottomrule", r"\end{tabular}", r"\end{table}"]
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,296 @@
+"""The paper's experiments as named presets: which methods, on which env, how many seeds.
+
+An :class:`Experiment` is a grid of :class:`Method` x seeds over one base
+:class:`~grimgep.training.config.TrainConfig`. ``grimgep sweep <name>`` runs the grid; ``grimgep
+plot`` / ``grimgep table`` compare each method with its *reference* (a GRIM method with
+its unwrapped counterpart, GRIM-UNI with GRIM-LP), which is derived from the run configs
+alone by :func:`method_of`, so analysis never needs more than the run folders.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+
+from grimgep.grim.config import ClusteringConfig, ClusterSampling, GrimConfig
+from grimgep.training import config as config_mod
+from grimgep.training.config import GRIM_PREFIX, SamplerName, TrainConfig
+
+#: Display names of the underlying samplers.
+SAMPLER_NAMES = {"onlinerig": "OnlineRIG", "skewfit": "Skew-Fit", "countbased": "CountBased"}
+
+
+@dataclasses.dataclass(frozen=True)
+class Method:
+    """One goal-sampling method of an experiment (everything but the seed)."""
+
+    sampler: str
+    """Sampler name, e.g. `skewfit` or `grim-countbased`."""
+    alpha: float = -1.0
+    """Exponent of Skew-Fit / CountBased (ignored by OnlineRIG)."""
+    cluster_sampling: ClusterSampling = ClusterSampling.lp
+    """GRIMGEP's cluster bandit: `lp` (ALP) or `uni` (GRIM-UNI ablation)."""
+    name: SamplerName = dataclasses.field(init=False, compare=False, repr=False)
+    """``sampler`` parsed once, at construction."""
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "name", SamplerName.parse(self.sampler))
+        object.__setattr__(self, "cluster_sampling", ClusterSampling(self.cluster_sampling))
+
+    @property
+    def grim(self) -> bool:
+        return self.name.grim
+
+    @property
+    def underlying(self) -> str:
+        return self.name.underlying
+
+    @property
+    def label(self) -> str:
+        """Display name: ``GRIM-Skew-Fit (α=-0.25)``, ``GRIM-UNI-CountBased (α=-1)``, ``OnlineRIG``."""
+        name = SAMPLER_NAMES.get(self.underlying, self.underlying)
+        if self.grim:
+            name = ("GRIM-UNI-" if self.cluster_sampling is ClusterSampling.uni else "GRIM-") + name
+        if self.underlying != "onlinerig":
+            name += f" (α={self.alpha:g})"
+        return name
+
+    @property
+    def key(self) -> str:
+        """Folder-safe name: ``grim-skewfit-a0.25``, ``grim-uni-countbased-a1``, ``onlinerig``."""
+        key = (
+            self.sampler
+            if self.cluster_sampling is ClusterSampling.lp or not self.grim
+            else f"grim-uni-{self.underlying}"
+        )
+        if self.underlying != "onlinerig":
+            key += f"-a{abs(self.alpha):g}"
+        return key
+
+    @property
+    def reference(self) -> Method | None:
+        """The method this one is tested against: GRIM -> unwrapped, GRIM-UNI -> GRIM-LP, else none."""
+        if not self.grim:
+            return None
+        if self.cluster_sampling is ClusterSampling.uni:
+            return Method(self.sampler, self.alpha, ClusterSampling.lp)
+        return Method(self.underlying, self.alpha, ClusterSampling.lp)
+
+    def apply(self, cfg: TrainConfig) -> TrainConfig:
+        sampler = dataclasses.replace(cfg.sampler, name=self.sampler, alpha=self.alpha)
+        return dataclasses.replace(cfg, sampler=sampler, cluster_sampling=self.cluster_sampling)
+
+
+def method_of(cfg: TrainConfig) -> Method:
+    """The :class:`Method` a run's config belongs to (OnlineRIG's alpha is irrelevant: -1)."""
+    name = SamplerName.parse(cfg.sampler.name)
+    alpha = -1.0 if name.underlying == "onlinerig" else float(cfg.sampler.alpha)
+    mode = ClusterSampling(cfg.cluster_sampling) if name.grim else ClusterSampling.lp
+    return Method(cfg.sampler.name, alpha, mode)
+
+
+@dataclasses.dataclass(frozen=True)
+class Experiment:
+    """A named grid of methods x seeds on one base config."""
+
+    name: str
+    description: str
+    base: Callable[[], TrainConfig]
+    methods: tuple[Method, ...]
+    seeds: int
+
+    def runs(self, seeds: int | None = None, epochs: int | None = None) -> list[tuple[Method, int, TrainConfig]]:
+        """``(method, seed, config)`` of every run, seed by seed; ``seeds`` / ``epochs`` override the preset's."""
+        n_seeds = self.seeds if seeds is None else seeds
+        if n_seeds <= 0:
+            raise ValueError(f"--seeds must be > 0, got {n_seeds}")
+        if epochs is not None and epochs <= 0:
+            raise ValueError(f"--epochs must be > 0, got {epochs}")
+        out = []
+        # seed-major: a sweep stopped part-way holds the same seeds of every method
+        for seed in range(n_seeds):
+            for m in self.methods:
+                cfg = dataclasses.replace(m.apply(self.base()), seed=seed)
+                if epochs is not None:
+                    cfg = dataclasses.replace(cfg, epochs=epochs)
+                cfg.validate()
+                out.append((m, seed, cfg))
+        return out
+
+
+def explore3d_paper() -> TrainConfig:
+    """The paper's Explore3D config: RIG/Skew-Fit values, pretrained-backbone clustering with k = 25."""
+    return TrainConfig(
+        env_id="grimgep/Explore3D-v1",
+        test_sets=("objects",),
+        grim=GrimConfig(clustering=ClusteringConfig(embedder="pretrained", n_clusters=25)),
+    )
+
+
+def playground_paper() -> TrainConfig:
+    """The paper's PlaygroundRGB config: clustering VAE, GMM k chosen by AIC over 1, 3, ..., 19."""
+    return config_mod.paper()
+
+
+def playground_quick_2d() -> TrainConfig:
+    """`quick` on PlaygroundRGB, shortened for a 2-core CPU sweep (one torch thread per run).
+
+    40 epochs, exploration (and skewing) from epoch 5, a 10,000-state buffer, evaluation every
+    10 epochs, and Skew-Fit's log p(x) from 4 latent samples instead of 10: Skew-Fit's
+    priority refresh over the whole buffer otherwise dominates the epoch on one core.
+    """
+    cfg = config_mod.quick()
+    return dataclasses.replace(
+        cfg,
+        epochs=40,
+        start_exploration=5,
+        eval_every=10,
+        buffer_capacity=10_000,
+        torch_threads=1,
+        sampler=dataclasses.replace(cfg.sampler, start_skew_epoch=5, skew_num_samples=4),
+    )
+
+
+def playground_repro_2d() -> TrainConfig:
+    """PlaygroundRGB-v1 reduced so that 6 seeds of 4 methods run in about 150 minutes on 2 cores.
+
+    The `quick` config (200 SAC updates of batch 256; the rlkit VAE objective at the betas
+    measured to keep the latents informative, ``benchmarks/vae_beta_probe.py``) for 32 epochs,
+    exploration and skewing from epoch 5, a 10,000-state buffer, evaluation every 5 epochs,
+    Skew-Fit's log p(x) from 4 latent samples, and the VAE trained (and everything refreshed)
+    every 3rd epoch from epoch 10 (``benchmarks/bench_sampler_epochs.py`` sized it).
+    """
+    cfg = config_mod.quick()
+    return dataclasses.replace(
+        cfg,
+        epochs=32,
+        start_exploration=5,
+        eval_every=5,
+        buffer_capacity=10_000,
+        torch_threads=1,
+        sampler=dataclasses.replace(cfg.sampler, start_skew_epoch=5, skew_num_samples=4),
+        # from epoch 10 the reward VAE trains 75 batches every 3rd epoch (the same 25 batches per
+        # epoch as `quick`), and latents and Skew-Fit's log p(x) are refreshed after each training,
+        # as rlkit does in its late phase: the refresh over the whole buffer dominated Skew-Fit's epoch
+        vae_schedule=dataclasses.replace(cfg.vae_schedule, mid=75, mid_every=3),
+    )
+
+
+def explore3d_repro_3d() -> TrainConfig:
+    """Explore3D-v1 reduced so that 5 seeds of CountBased and GRIM-CountBased run in about 125 minutes on 2 cores.
+
+    `repro-2d`'s reductions (the `quick` config: 200 SAC updates of batch 256, the reduced VAE
+    schedule with the reward VAE trained every 3rd epoch from epoch 10, the betas of
+    ``benchmarks/vae_beta_probe.py``; exploration from epoch 5, a 10,000-state buffer) on
+    Explore3D, with the paper's 3D clustering (EfficientNet-Lite0 features, PCA 25, k = 25, fit
+    on at most 2,000 states), evaluation on the 20 test goals every 5 epochs, 10 at a time.
+    """
+    cfg = playground_repro_2d()
+    return dataclasses.replace(
+        cfg,
+        env_id="grimgep/Explore3D-v1",
+        test_sets=("objects",),
+        epochs=REPRO_3D_EPOCHS,
+        eval_parallel=10,
+        grim=dataclasses.replace(
+            cfg.grim, clustering=ClusteringConfig(embedder="pretrained", n_clusters=25, fit_max_states=2000)
+        ),
+    )
+
+
+#: Epochs of `repro-3d`. A 16-epoch pilot of both methods at once (2 runs, one thread each) took
+#: 66-76 s to start, 18 and 24 s per early epoch, 11.9 and 14.9 s per later one (CountBased,
+#: GRIM-CountBased): 5 seeds of 100 epochs come to about 124 minutes.
+REPRO_3D_EPOCHS = 100
+
+
+def playground_smoke() -> TrainConfig:
+    """Seconds per run: for tests of the sweep machinery (learns nothing)."""
+    return dataclasses.replace(config_mod.tiny(), torch_threads=1)
+
+
+def _pairs(*methods: Method) -> tuple[Method, ...]:
+    """Each method followed by its GRIM-wrapped version."""
+    out = []
+    for m in methods:
+        out += [m, Method(GRIM_PREFIX + m.sampler, m.alpha, ClusterSampling.lp)]
+    return tuple(out)
+
+
+#: paper-2d's methods (and quick-2d's): each underlying IMGEP with and without GRIMGEP.
+PAPER_2D_METHODS = _pairs(Method("skewfit", -1.0), Method("countbased", -1.0), Method("onlinerig"))
+
+EXPERIMENTS: dict[str, Experiment] = {
+    e.name: e
+    for e in (
+        Experiment(
+            "paper-3d",
+            "Table 1 and its figures: CountBased and Skew-Fit (α=-0.25, -0.75), with and without GRIMGEP, on Explore3D",
+            explore3d_paper,
+            _pairs(Method("countbased", -1.0), Method("skewfit", -0.25), Method("skewfit", -0.75)),
+            seeds=15,
+        ),
+        Experiment(
+            "ablation-3d",
+            "GRIM-LP vs GRIM-UNI CountBased on Explore3D (cluster bandit by ALP vs uniform)",
+            explore3d_paper,
+            (Method("grim-countbased", -1.0, ClusterSampling.lp), Method("grim-countbased", -1.0, ClusterSampling.uni)),
+            seeds=15,
+        ),
+        Experiment(
+            "paper-2d",
+            "Skew-Fit, CountBased and OnlineRIG, with and without GRIMGEP, on PlaygroundRGB",
+            playground_paper,
+            PAPER_2D_METHODS,
+            seeds=10,
+        ),
+        Experiment(
+            "ablation-2d",
+            "GRIM-LP vs GRIM-UNI Skew-Fit and CountBased on PlaygroundRGB",
+            playground_paper,
+            (
+                Method("grim-skewfit", -1.0, ClusterSampling.lp),
+                Method("grim-skewfit", -1.0, ClusterSampling.uni),
+                Method("grim-countbased", -1.0, ClusterSampling.lp),
+                Method("grim-countbased", -1.0, ClusterSampling.uni),
+            ),
+            seeds=10,
+        ),
+        Experiment(
+            "quick-2d",
+            "paper-2d reduced for a 2-core CPU: the `quick` config, 40 epochs, 2 seeds",
+            playground_quick_2d,
+            PAPER_2D_METHODS,
+            seeds=2,
+        ),
+        Experiment(
+            "repro-2d",
+            "the paper's 2D claim at a 2-core scale: Skew-Fit and CountBased with and without GRIMGEP on "
+            "PlaygroundRGB-v1, 6 seeds",
+            playground_repro_2d,
+            _pairs(Method("skewfit", -1.0), Method("countbased", -1.0)),
+            seeds=6,
+        ),
+        Experiment(
+            "repro-3d",
+            "Table 1's distractor effect at a 2-core scale: CountBased with and without GRIMGEP on Explore3D-v1, "
+            "5 seeds",
+            explore3d_repro_3d,
+            _pairs(Method("countbased", -1.0)),
+            seeds=5,
+        ),
+        Experiment(
+            "smoke-2d",
+            "the `tiny` config, Skew-Fit with and without GRIMGEP: checks the sweep machinery in seconds",
+            playground_smoke,
+            _pairs(Method("skewfit", -1.0)),
+            seeds=2,
+        ),
+    )
+}
+
+
+def get(name: str) -> Experiment:
+    if name not in EXPERIMENTS:
+        raise ValueError(f"unknown experiment {name!r}; choose one of {sorted(EXPERIMENTS)}")
+    return EXPERIMENTS[name]

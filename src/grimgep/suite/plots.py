@@ -1,0 +1,301 @@
+"""The paper's figures from run folders: curves over epochs, mean ± s.e. over seeds.
+
+* ``performance``: test performance and the percentage of sampled goals that show the
+  active TV, smoothed over ``smooth`` epochs (25, as in the paper's 2D figures);
+* ``categories``: one panel per ground-truth goal category (room / object), the
+  per-object and per-room sampling panels of the ablation figures;
+* ``cluster_quality`` (GRIM methods): how well the clusters isolate the active TV and the
+  rooms (:mod:`grimgep.training.ground_truth`), and how many clusters there are;
+* :func:`bandit_figure` (one run, ``grimgep bandit``): each cluster's ALP and bandit
+  probability per epoch, coloured by its majority ground-truth category.
+
+Dots along the bottom of a panel mark the epochs where a Welch t-test (p < ``p``)
+separates a method from its reference (GRIM from its unwrapped counterpart, GRIM-UNI
+from GRIM-LP), one row of dots per compared method, in its colour.
+"""
+
+from __future__ import annotations
+
+import pathlib
+
+import numpy as np
+
+from grimgep.suite import analysis, experiments
+from grimgep.training import runs
+from grimgep.training.ground_truth import TV_CLUSTER_THRESHOLD
+
+FORMATS = ("png", "pdf")
+
+
+def _pyplot():
+    from grimgep.extras import require
+
+    matplotlib = require("matplotlib", "plots")
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def curve(group: list[analysis.RunData], column: str, window: int, scale: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """``(epochs (E',), smoothed values (S, E'))``, keeping epochs where some seed logged a value."""
+    epochs, v = analysis.stack(group, column)
+    keep = ~np.all(np.isnan(v), axis=0)
+    return epochs[keep], analysis.smooth(v[:, keep], epochs[keep], window) * scale
+
+
+def panel(
+    ax,
+    groups: dict[experiments.Method, list[analysis.RunData]],
+    column: str,
+    title: str,
+    window: int,
+    p: float,
+    colors: dict,
+    scale: float = 1.0,
+    ylabel: str = "",
+) -> None:
+    """One panel: a mean ± s.e. band per method, significance dots against references."""
+    import matplotlib.transforms as mtransforms
+
+    curves = {m: curve(rs, column, window, scale) for m, rs in groups.items()}
+    for m, (ep, v) in curves.items():
+        mean, sem = analysis.mean_sem(v)
+        ax.plot(ep, mean, color=colors[m], label=f"{m.label} ({v.shape[0]})", lw=1.5)
+        ax.fill_between(ep, mean - np.nan_to_num(sem), mean + np.nan_to_num(sem), color=colors[m], alpha=0.2, lw=0)
+    trans = mtransforms.blended_transform_factory(ax.transData, ax.transAxes)
+    row = 0
+    for m, (ep, v) in curves.items():
+        ref = m.reference
+        if ref not in curves:
+            continue
+        ep_r, v_r = curves[ref]
+        common, i, j = np.intersect1d(ep, ep_r, return_indices=True)
+        pv = analysis.welch_p(v[:, i], v_r[:, j])
+        sig = common[pv < p]
+        ax.scatter(
+            sig, np.full(len(sig), 0.02 + 0.035 * row), s=6, color=colors[m], transform=trans, clip_on=False, zorder=3
+        )
+        row += 1
+    ax.set_title(title, fontsize=9)
+    ax.set_xlabel("epoch")
+    if ylabel:
+        ax.set_ylabel(ylabel)
+    ax.grid(alpha=0.3)
+
+
+def _colors(methods) -> dict:
+    plt = _pyplot()
+    cmap = plt.get_cmap("tab10")
+    return {m: cmap(i % 10) for i, m in enumerate(methods)}
+
+
+def categories_of(groups: dict[experiments.Method, list[analysis.RunData]]) -> tuple[str, list[str]]:
+    """(column prefix, names) of the per-category goal shares: ``goal_share_`` (a goal counts for
+    every object it shows) when logged, else the exclusive ``goal_frac_`` of older runs."""
+    first = next(iter(groups.values()))[0]
+    prefix = "goal_share_" if any(c.startswith("goal_share_") for c in first.columns) else "goal_frac_"
+    return prefix, [c[len(prefix) :] for c in first.columns if c.startswith(prefix)]
+
+
+def _legend(fig, ax) -> None:
+    """One legend for the figure, below the panels (method label and its number of seeds)."""
+    handles, labels = ax.get_legend_handles_labels()
+    fig.legend(
+        handles,
+        labels,
+        loc="upper center",
+        ncol=min(len(labels), 4),
+        fontsize=8,
+        frameon=False,
+        bbox_to_anchor=(0.5, 0.0),
+    )  # below the figure; savefig(bbox_inches="tight") keeps it
+
+
+def _finish(fig, first_ax, title: str, out: pathlib.Path, stem: str, overwrite: bool) -> list[pathlib.Path]:
+    """Legend below the panels, title, layout, then ``save`` and close."""
+    _legend(fig, first_ax)
+    fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    paths = save(fig, out, stem, overwrite)
+    _pyplot().close(fig)
+    return paths
+
+
+def save(fig, out: pathlib.Path, stem: str, overwrite: bool) -> list[pathlib.Path]:
+    paths = [out / f"{stem}.{fmt}" for fmt in FORMATS]
+    runs.refuse_existing(paths, overwrite)
+    out.mkdir(parents=True, exist_ok=True)
+    for p in paths:
+        fig.savefig(p, dpi=130, bbox_inches="tight")
+    return paths
+
+
+def plot_all(
+    groups: dict[experiments.Method, list[analysis.RunData]],
+    out: pathlib.Path,
+    *,
+    window: int = 25,
+    p: float = 0.05,
+    overwrite: bool = False,
+    title: str = "",
+) -> list[pathlib.Path]:
+    """Write ``performance.{png,pdf}`` and ``categories.{png,pdf}`` into ``out``."""
+    plt = _pyplot()
+    colors = _colors(groups)
+    first = next(iter(groups.values()))[0]
+    written = []
+    perf_sets = [c for c in first.columns if c.startswith("test_") and c != "test_success"]
+    cols = [("test_success", f"test performance ({first.cfg.test_sets[0]})", 1.0, "success")]
+    cols += [(c, f"test performance ({c[5:]})", 1.0, "success") for c in perf_sets[1:]]
+    tv_col = analysis.tv_column(first.columns)
+    if tv_col in first.columns:
+        cols.append((tv_col, "sampled goals showing the active TV", 100.0, "% of goals"))
+    fig, axes = plt.subplots(1, len(cols), figsize=(4.2 * len(cols), 3.4), squeeze=False)
+    for ax, (c, t, s, yl) in zip(axes[0], cols, strict=True):
+        panel(ax, groups, c, t, window, p, colors, s, yl)
+    written += _finish(
+        fig,
+        axes[0, 0],
+        title or f"mean ± s.e. over seeds, {window}-epoch smoothing; dots: Welch p < {p} vs reference",
+        out,
+        "performance",
+        overwrite,
+    )
+
+    prefix, cats = categories_of(groups)
+    ncol = min(4, len(cats))
+    nrow = -(-len(cats) // ncol)
+    fig, axes = plt.subplots(nrow, ncol, figsize=(3.6 * ncol, 3.0 * nrow), squeeze=False)
+    for k, c in enumerate(cats):
+        panel(
+            axes[k // ncol, k % ncol],
+            groups,
+            f"{prefix}{c}",
+            f"goals: {c}",
+            window,
+            p,
+            colors,
+            100.0,
+            "% of goals" if k % ncol == 0 else "",
+        )
+    for k in range(len(cats), nrow * ncol):
+        axes[k // ncol, k % ncol].axis("off")
+    written += _finish(
+        fig,
+        axes[0, 0],
+        f"percentage of sampled goals showing each category; mean ± s.e., "
+        f"{window}-epoch smoothing; dots: Welch p < {p} vs reference",
+        out,
+        "categories",
+        overwrite,
+    )
+
+    grim_groups = {m: rs for m, rs in groups.items() if "grim_tv_isolation" in rs[0].columns}
+    if grim_groups:
+        cols = [
+            ("grim_tv_isolation", f"TV-on states in clusters ≥{TV_CLUSTER_THRESHOLD:.0%} TV-on", "share"),
+            ("grim_room_purity", "room purity of the clusters", "share"),
+            ("grim_n_clusters", "clusters", ""),
+        ]
+        fig, axes = plt.subplots(1, len(cols), figsize=(4.2 * len(cols), 3.4), squeeze=False)
+        for ax, (c, t, yl) in zip(axes[0], cols, strict=True):
+            panel(ax, grim_groups, c, t, window, p, colors, 1.0, yl)
+        written += _finish(
+            fig,
+            axes[0, 0],
+            f"GRIMGEP's clusters against the ground truth (logging only); mean ± "
+            f"s.e. over seeds, {window}-epoch smoothing",
+            out,
+            "cluster_quality",
+            overwrite,
+        )
+    return written
+
+
+def _category_colors(categories: list[str]) -> dict[str, tuple]:
+    """A fixed colour per ground-truth category; the active TV always red."""
+    plt = _pyplot()
+    cmap = plt.get_cmap("tab20")
+    # tab20 without its reds and pinks (kept for the active TV) and its dark grey
+    palette = [cmap(i) for i in (0, 2, 4, 8, 10, 16, 18, 1, 3, 5, 9, 11, 15, 17, 19)]
+    others = [c for c in categories if c != "tv_on"]
+    colors = {c: palette[i % len(palette)] for i, c in enumerate(others)}
+    colors["tv_on"] = (0.85, 0.1, 0.1, 1.0)
+    return colors
+
+
+def probability_by_majority(records: list[dict]) -> tuple[np.ndarray, np.ndarray]:
+    """``(epochs (E,), probability (E, C + 1))``: per epoch record of ``clusters.jsonl``, the bandit's
+    probability summed over the clusters whose majority ground-truth category is each category
+    (column C: clusters none of the logged states fell in)."""
+    n_cat = len(records[0]["categories"])
+    summed = np.zeros((len(records), n_cat + 1))  # last column: clusters none of the logged sample fell in
+    for i, r in enumerate(records):
+        np.add.at(summed[i], majority(r["composition"], n_cat), np.asarray(r["probs"], float))
+    return np.array([r["epoch"] for r in records]), summed
+
+
+def majority(composition, n_categories: int) -> np.ndarray:
+    """(K,) majority category of each cluster; ``n_categories`` for a cluster with no logged state."""
+    comp = np.asarray(composition, float).reshape(-1, n_categories)  # (K, C)
+    return np.where(comp.sum(1) > 0, comp.argmax(1), n_categories)
+
+
+def bandit_figure(run_dir: pathlib.Path, out: pathlib.Path, overwrite: bool = False) -> list[pathlib.Path]:
+    """``bandit.{png,pdf}`` of one GRIMGEP run, from its ``clusters.jsonl``: per epoch, every cluster's
+    ALP and bandit probability (a dot each, area by cluster size, colour by the cluster's majority
+    ground-truth category), and the bandit's probability summed by majority category."""
+    path = pathlib.Path(run_dir) / runs.CLUSTERS
+    if not path.exists():
+        raise FileNotFoundError(f"{path} not found: the bandit figure needs a grim-* run folder")
+    records = runs.read_jsonl(path)
+    if not records or "composition" not in records[0]:
+        raise ValueError(f"{path} holds no per-cluster composition (written by grim-* runs)")
+    categories = list(records[0]["categories"]) + ["no logged state"]
+    colors = _category_colors(categories)
+    colors["no logged state"] = (0.6, 0.6, 0.6, 1.0)
+    plt = _pyplot()
+    fig, axes = plt.subplots(3, 1, figsize=(7.5, 8.4), sharex=True)
+    epochs, summed = probability_by_majority(records)
+    for r in records:
+        sizes = np.asarray(r["sizes"], float)
+        major = majority(r["composition"], len(categories) - 1)  # (K,)
+        probs, alp = np.asarray(r["probs"]), np.asarray(r["alp"])
+        area = 4 + 60 * np.sqrt(sizes / max(sizes.sum(), 1))
+        c = [colors[categories[k]] for k in major]
+        axes[0].scatter(np.full(len(alp), r["epoch"]), alp, s=area, c=c, alpha=0.7, lw=0)
+        axes[1].scatter(np.full(len(probs), r["epoch"]), probs, s=area, c=c, alpha=0.7, lw=0)
+    present = [k for k in range(len(categories)) if summed[:, k].any()]
+    axes[2].stackplot(
+        epochs,
+        summed[:, present].T,
+        colors=[colors[categories[k]] for k in present],
+        labels=[categories[k] for k in present],
+        alpha=0.85,
+    )
+    axes[0].set_ylabel("ALP per cluster")
+    axes[1].set_ylabel("bandit probability")
+    axes[2].set_ylabel("probability by majority")
+    axes[2].set_ylim(0, 1)
+    axes[2].set_xlabel("epoch")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    handles = [plt.Line2D([], [], marker="o", ls="", color=colors[categories[k]], label=categories[k]) for k in present]
+    fig.legend(
+        handles=handles,
+        loc="upper center",
+        ncol=min(len(handles), 6),
+        fontsize=8,
+        frameon=False,
+        bbox_to_anchor=(0.5, 0.0),
+    )
+    fig.suptitle(
+        f"{run_dir}: GRIMGEP's clusters per epoch (dot area: cluster size; colour: majority ground-truth category)",
+        fontsize=8,
+    )
+    fig.tight_layout()
+    written = save(fig, pathlib.Path(out), "bandit", overwrite)
+    plt.close(fig)
+    return written

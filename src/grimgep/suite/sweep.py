@@ -1,0 +1,374 @@
+"""Multi-seed sweeps: every (method, seed) of an experiment is one run folder.
+
+Layout of a sweep folder (default ``sweeps/<experiment>``)::
+
+    sweep.json                 experiment, seeds, epochs, and the state of every run
+    <method key>/seed<k>/      one run folder each (config.json, metrics.csv, checkpoint.pt, DONE)
+
+Re-running the same command skips finished runs (a ``DONE`` marker and one metrics row
+per epoch), resumes unfinished ones from their checkpoints, and retries a failing run up
+to ``retries`` more times, each retry resuming too. A run that still fails is reported
+(and recorded in ``sweep.json``) and the command exits non-zero; nothing is dropped
+silently. A run folder whose config differs from the sweep's is refused, never replaced.
+
+Backends: ``ray`` (default) runs each run as one Ray task, on this machine
+(``ray.init()``, at most ``jobs`` runs at once) or on an existing cluster
+(``address``; the sweep folder must then be on storage every node sees);
+``local`` uses a pool of ``jobs`` worker processes and needs no Ray.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import dataclasses
+import json
+import multiprocessing
+import os
+import pathlib
+import socket
+import threading
+import time
+import traceback
+from typing import Any
+
+from tqdm import tqdm
+
+from grimgep.suite import experiments
+from grimgep.training import config as config_mod
+from grimgep.training import runs
+
+MANIFEST = "sweep.json"
+
+
+@dataclasses.dataclass
+class RunSpec:
+    """One run of a sweep."""
+
+    method: experiments.Method
+    seed: int
+    cfg: config_mod.TrainConfig
+    path: pathlib.Path
+
+    @property
+    def name(self) -> str:
+        return f"{self.method.key}/seed{self.seed}"
+
+
+def run_state(spec: RunSpec) -> str:
+    """``done``, ``partial`` (a folder to resume) or ``new``."""
+    if (spec.path / runs.DONE).exists() and (spec.path / runs.METRICS).exists():
+        rows = runs.read_metrics(spec.path / runs.METRICS)
+        if len(rows) >= spec.cfg.epochs:
+            return "done"
+    return "new" if runs.is_empty_run_dir(spec.path) else "partial"
+
+
+def check_config(spec: RunSpec) -> None:
+    """Refuse a run folder that holds another configuration."""
+    path = spec.path / runs.CONFIG
+    if not path.exists():
+        return
+    have = config_mod.used_fields(config_mod.to_dict(config_mod.load(path)))
+    want = config_mod.used_fields(config_mod.to_dict(spec.cfg))
+    if have != want:
+        diff = sorted(k for k in set(have) | set(want) if have.get(k) != want.get(k))
+        raise ValueError(
+            f"run folder {spec.path} holds a different config (fields {diff}); "
+            "use another --out folder, or the same --seeds/--epochs as before"
+        )
+
+
+#: Seconds a worker waits for a run folder's lock (held by a worker of a killed sweep that is exiting).
+LOCK_WAIT = 15.0
+SWEEP_LOCK = "sweep.lock"
+
+
+def _alive(pid: int) -> bool:
+    """Whether process ``pid`` runs (a zombie, dead but not reaped, counts as gone)."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False
+    except OSError:  # no /proc: ask the kernel
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return False
+        except PermissionError:
+            return True
+        return True
+
+
+_watching: list[int] = []
+
+
+def exit_with_driver(driver: tuple[str, int], period: float = 0.5) -> None:
+    """End this worker process as soon as the sweep's driver (``(hostname, pid)``) is gone, so that a
+    killed sweep leaves no run training on: a daemon thread polls the driver, once per process."""
+    host, pid = driver
+    if host != socket.gethostname() or pid in _watching:  # a driver on another node: Ray ends its tasks
+        return
+    _watching.append(pid)
+
+    def watch() -> None:
+        while _alive(pid):
+            time.sleep(period)
+        os._exit(70)  # like SIGKILL: the run resumes from its last checkpoint
+
+    threading.Thread(target=watch, name="grimgep-driver-watch", daemon=True).start()
+
+
+def train_one(cfg_dict: dict, run_dir: str, driver: tuple[str, int] | None = None) -> dict:
+    """Worker entry point (a Ray task or a pool process): train or resume one run.
+
+    Returns ``{"locked": message}`` when another process holds the run folder.
+    """
+    from grimgep.perf import tune_malloc
+    from grimgep.training.loop import train
+
+    tune_malloc()  # this worker process is the entry point: keep the per-step tensor buffers resident
+    if driver is not None:
+        exit_with_driver(driver)
+    cfg = config_mod.from_dict(cfg_dict)
+    path = pathlib.Path(run_dir)
+    try:
+        result = train(cfg, path, resume=not runs.is_empty_run_dir(path), progress=False, lock_wait=LOCK_WAIT)
+    except runs.RunLockedError as e:
+        return {"locked": str(e)}
+    return {"epochs": result.epochs_done, "wall_time": result.wall_time, "last_test": result.last_test}
+
+
+def _safe_train_one(cfg_dict: dict, run_dir: str, driver: tuple[str, int] | None = None) -> dict:
+    """``train_one`` returning ``{"error": traceback}`` instead of raising (the pool backend)."""
+    try:
+        return train_one(cfg_dict, run_dir, driver)
+    except Exception:  # reported and retried by the driver
+        return {"error": traceback.format_exc()}
+
+
+@dataclasses.dataclass
+class SweepResult:
+    done: list[str]
+    failed: dict[str, str]  # run name -> last error
+    skipped: list[str]  # already finished before this call
+    wall_time: float
+    locked: dict[str, str] = dataclasses.field(default_factory=dict)  # run name -> who holds it (not run)
+
+
+class _Manifest:
+    def __init__(self, out: pathlib.Path, exp: experiments.Experiment, seeds: int, epochs: int | None):
+        self.path = out / MANIFEST
+        self.data: dict[str, Any] = {"experiment": exp.name, "seeds": seeds, "epochs": epochs, "runs": {}}
+        if self.path.exists():
+            old = json.loads(self.path.read_text())
+            if old.get("experiment") != exp.name:
+                raise ValueError(
+                    f"{out} holds the sweep of experiment {old.get('experiment')!r}, not {exp.name!r}; "
+                    "choose another --out folder"
+                )
+            self.data["runs"] = old.get("runs", {})
+
+    def set(self, name: str, write: bool = True, **fields: Any) -> None:
+        self.data["runs"].setdefault(name, {}).update(fields)
+        if write:
+            self.write()
+
+    def write(self) -> None:
+        tmp = self.path.with_suffix(".tmp")
+        tmp.write_text(json.dumps(self.data, indent=1) + "\n")
+        os.replace(tmp, self.path)
+
+
+def plan(
+    exp: experiments.Experiment, out: pathlib.Path, seeds: int | None = None, epochs: int | None = None
+) -> list[RunSpec]:
+    return [RunSpec(m, s, cfg, out / m.key / f"seed{s}") for m, s, cfg in exp.runs(seeds, epochs)]
+
+
+def _cpus_per_run(spec: RunSpec) -> int:
+    return max(1, spec.cfg.torch_threads)
+
+
+def _count_epochs(specs: list[RunSpec]) -> int:
+    total = 0
+    for s in specs:
+        p = s.path / runs.METRICS
+        if p.exists():
+            with p.open() as f:
+                total += max(0, sum(1 for _ in f) - 1)
+    return total
+
+
+def run_sweep(
+    exp: experiments.Experiment,
+    out: pathlib.Path,
+    *,
+    seeds: int | None = None,
+    epochs: int | None = None,
+    backend: str = "ray",
+    address: str | None = None,
+    jobs: int = 0,
+    retries: int = 2,
+    progress: bool = True,
+) -> SweepResult:
+    """Run (or continue) every run of ``exp`` under ``out``; see the module docstring."""
+    if backend not in ("ray", "local"):
+        raise ValueError(f"backend must be 'ray' or 'local', got {backend!r}")
+    if retries < 0:
+        raise ValueError(f"--retries must be >= 0, got {retries}")
+    out = pathlib.Path(out)
+    specs = plan(exp, out, seeds, epochs)
+    from grimgep.training.loop import check_runnable
+
+    for spec in specs:
+        check_config(spec)
+        check_runnable(spec.cfg)
+    if out.exists() and not out.is_dir():
+        raise runs.RunExistsError(f"--out {out} is a file, not a folder; choose another --out")
+    if out.exists() and any(out.iterdir()) and not (out / MANIFEST).exists():
+        raise runs.RunExistsError(
+            f"{out} exists and holds no {MANIFEST}: it is not a sweep folder; choose another --out"
+        )
+    out.mkdir(parents=True, exist_ok=True)
+    with runs.RunLock(out, name=SWEEP_LOCK):  # one driver per sweep folder
+        return _run_sweep(exp, out, specs, seeds, epochs, backend, address, jobs, retries, progress)
+
+
+def _run_sweep(exp, out, specs, seeds, epochs, backend, address, jobs, retries, progress) -> SweepResult:
+    manifest = _Manifest(out, exp, seeds or exp.seeds, epochs)
+    finished_before = {s.name for s in specs if run_state(s) == "done"}
+    skipped = [s.name for s in specs if s.name in finished_before]
+    todo = [s for s in specs if s.name not in finished_before]
+    for s in specs:
+        status = "done" if s.name in finished_before else manifest.data["runs"].get(s.name, {}).get("status", "pending")
+        manifest.set(
+            s.name, write=False, method=s.method.label, seed=s.seed, dir=str(s.path.relative_to(out)), status=status
+        )
+    manifest.write()
+    if jobs <= 0:
+        jobs = max(1, (os.cpu_count() or 1) // max([_cpus_per_run(s) for s in specs] or [1]))
+    start = time.perf_counter()
+    total_epochs = sum(s.cfg.epochs for s in specs)
+    bar = tqdm(
+        total=total_epochs, initial=_count_epochs(specs), desc=f"{exp.name} epochs", unit="ep", disable=not progress
+    )
+    bar.set_postfix(runs=f"{len(skipped)}/{len(specs)} done")
+    attempts = {s.name: 0 for s in todo}
+    done, failed, locked = list(skipped), {}, {}
+    driver = (socket.gethostname(), os.getpid())
+
+    def finished(spec: RunSpec, res: dict) -> bool:
+        """Book a result; True when the run needs another attempt."""
+        attempts[spec.name] += 1
+        if "locked" in res:  # another process trains it: not ours to run, not a failure
+            manifest.set(spec.name, status="locked", error=res["locked"])
+            tqdm.write(f"run {spec.name} skipped: {res['locked']}")
+            locked[spec.name] = res["locked"]
+            return False
+        if "error" in res:
+            err = res["error"].strip().splitlines()[-1] if res["error"].strip() else "unknown error"
+            again = attempts[spec.name] <= retries
+            manifest.set(
+                spec.name,
+                status="retrying" if again else "failed",
+                attempts=attempts[spec.name],
+                error=res["error"][-4000:],
+            )
+            tqdm.write(
+                f"run {spec.name} failed (attempt {attempts[spec.name]}): {err}"
+                + ("; retrying from its checkpoint" if again else "; giving up")
+            )
+            if not again:
+                failed[spec.name] = err
+            return again
+        manifest.set(
+            spec.name,
+            status="done",
+            attempts=attempts[spec.name],
+            wall_time=res["wall_time"],
+            last_test=res["last_test"],
+            error=None,
+        )
+        done.append(spec.name)
+        return False
+
+    last_shown: list = [None]
+
+    def refresh() -> None:
+        """Redraw the bar when an epoch or a run finished (not on every poll: logs stay short)."""
+        state = (_count_epochs(specs), len(done), len(failed))
+        if state == last_shown[0]:
+            return
+        last_shown[0] = state
+        bar.n = state[0]
+        bar.set_postfix(runs=f"{len(done)}/{len(specs)} done" + (f", {len(failed)} failed" if failed else ""))
+        bar.refresh()
+
+    if todo and backend == "local":
+        ctx = multiprocessing.get_context("spawn")
+        with concurrent.futures.ProcessPoolExecutor(max_workers=min(jobs, len(todo)), mp_context=ctx) as pool:
+            pending = {pool.submit(_safe_train_one, config_mod.to_dict(s.cfg), str(s.path), driver): s for s in todo}
+            while pending:
+                ready, _ = concurrent.futures.wait(pending, timeout=2.0, return_when=concurrent.futures.FIRST_COMPLETED)
+                for fut in ready:
+                    spec = pending.pop(fut)
+                    try:
+                        res = fut.result()
+                    except Exception:  # the worker process died
+                        res = {"error": traceback.format_exc()}
+                    if finished(spec, res):
+                        pending[pool.submit(_safe_train_one, config_mod.to_dict(spec.cfg), str(spec.path), driver)] = (
+                            spec
+                        )
+                refresh()
+    elif todo:
+        from grimgep.extras import require
+
+        ray = require("ray", "sweep")
+
+        os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
+        if not ray.is_initialized():
+            if address:
+                ray.init(address=address, log_to_driver=False)
+            else:
+                ray.init(
+                    num_cpus=jobs * max(_cpus_per_run(s) for s in todo), include_dashboard=False, log_to_driver=False
+                )
+                # should this driver be killed, Ray's daemons go with it (its tasks watch the driver too)
+                import subprocess
+                import sys
+
+                subprocess.Popen(
+                    [sys.executable, str(pathlib.Path(__file__).with_name("reaper.py")), str(os.getpid())],
+                    stdin=subprocess.DEVNULL,
+                    stdout=subprocess.DEVNULL,
+                    stderr=subprocess.DEVNULL,
+                    start_new_session=True,
+                )
+        remote = ray.remote(max_retries=0)(train_one)
+
+        def submit(spec: RunSpec):
+            return remote.options(num_cpus=_cpus_per_run(spec)).remote(
+                config_mod.to_dict(spec.cfg), str(spec.path), driver
+            )
+
+        try:
+            pending = {submit(s): s for s in todo}
+            while pending:
+                ready, _ = ray.wait(list(pending), num_returns=1, timeout=2.0)
+                for ref in ready:
+                    spec = pending.pop(ref)
+                    try:
+                        res = ray.get(ref)
+                    except Exception as e:  # the task raised, or its worker died
+                        res = {"error": f"{type(e).__name__}: {e}"}
+                    if finished(spec, res):
+                        pending[submit(spec)] = spec
+                refresh()
+        finally:  # also on Ctrl-C: the local Ray instance goes down with the driver
+            if not address:
+                ray.shutdown()
+    refresh()
+    bar.close()
+    return SweepResult(done, failed, skipped, time.perf_counter() - start, locked)

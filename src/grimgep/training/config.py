@@ -1,0 +1,380 @@
+"""Typed, validated training configuration and the named presets (`paper`, `quick`)."""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import functools
+import json
+import pathlib
+import types
+import typing
+from typing import Any
+
+from grimgep.grim.config import ClusteringConfig, ClusterSampling, GrimConfig
+from grimgep.imgep.config import BUILTIN_SAMPLERS, HERConfig, SACConfig, SamplerConfig, VAEConfig, clustering_vae_config
+
+#: Prefix of a `--sampler.name` that wraps the underlying sampler in GRIMGEP (`grim-countbased`).
+GRIM_PREFIX = "grim-"
+
+
+@dataclasses.dataclass(frozen=True)
+class SamplerName:
+    """A `--sampler.name` parsed once, where a run or a method is built: the underlying
+    sampler's name (a key of ``grimgep.imgep.samplers.SAMPLERS``) and whether GRIMGEP wraps it."""
+
+    underlying: str
+    grim: bool
+
+    @classmethod
+    def parse(cls, name: str) -> SamplerName:
+        """``grim-skewfit`` -> ``SamplerName("skewfit", grim=True)``; ``ValueError`` naming the choices."""
+        grim = name.startswith(GRIM_PREFIX)
+        underlying = name[len(GRIM_PREFIX) :] if grim else name
+        if underlying in BUILTIN_SAMPLERS:  # known without importing the samplers (and torch)
+            return cls(underlying, grim)
+        from grimgep.imgep.samplers import SAMPLERS  # the name table (user samplers register there)
+
+        if underlying not in SAMPLERS:
+            names = sorted(SAMPLERS) + [GRIM_PREFIX + k for k in sorted(SAMPLERS)]
+            raise ValueError(
+                f"unknown goal sampler {name!r}; choose one of {names} "
+                "or register yours in grimgep.imgep.samplers.SAMPLERS"
+            )
+        return cls(underlying, grim)
+
+    def __str__(self) -> str:
+        return GRIM_PREFIX * self.grim + self.underlying
+
+
+@dataclasses.dataclass
+class VAEScheduleConfig:
+    """Gradient batches of the reward VAE per epoch (Skew-Fit's schedule by default)."""
+
+    warmup: int = 1000
+    """Batches trained once after the warm-up rollouts, before RL starts."""
+    early: int = 1000
+    """Batches per epoch while epoch < early_until."""
+    early_until: int = 10
+    """End (exclusive) of the early phase."""
+    mid: int = 200
+    """Batches per epoch while early_until <= epoch < mid_until."""
+    mid_until: int = 300
+    """End (exclusive) of the middle phase."""
+    mid_every: int = 1
+    """Period of the middle phase (1: every epoch, Skew-Fit's; k: `mid` batches every k-th epoch)."""
+    late: int = 200
+    """Batches every late_every-th epoch afterwards."""
+    late_every: int = 3
+    """Period of the late phase."""
+
+    def batches(self, epoch: int) -> int:
+        if epoch < self.early_until:
+            return self.early
+        if epoch < self.mid_until:
+            return self.mid if epoch % self.mid_every == 0 else 0
+        return self.late if epoch % self.late_every == 0 else 0
+
+    def validate(self) -> None:
+        if min(self.warmup, self.early, self.mid, self.late) < 0 or self.late_every <= 0 or self.mid_every <= 0:
+            raise ValueError("VAE schedule batch counts must be >= 0, and late_every and mid_every > 0")
+
+
+@dataclasses.dataclass
+class TrainConfig:
+    """One training run of an IMGEP (optionally GRIMGEP-wrapped) agent."""
+
+    env_id: str = "grimgep/PlaygroundRGB-v1"
+    """Gymnasium id of the environment."""
+    image_size: int = 48
+    """Observation height and width."""
+    test_sets: tuple[str, ...] = ("object", "start")
+    """Test sets of the env to evaluate on; the first is the headline `test_success`."""
+    seed: int = 0
+    """Seed of everything (numpy generator, torch generators, env resets)."""
+    epochs: int = 1000
+    """Training epochs."""
+    warmup_steps: int = 10_000
+    """Random-action env steps filling the buffer before training."""
+    goals_per_epoch: int = 10
+    """Goals (episodes, run as one vector of envs) per epoch."""
+    sac_updates_per_epoch: int = 1000
+    """SAC gradient steps per epoch."""
+    start_exploration: int = 10
+    """Epochs of uniform goal sampling before the sampler's priorities are used."""
+    eval_every: int = 10
+    """Evaluate on the test sets every this many epochs (and at the last epoch)."""
+    eval_parallel: int = 25
+    """Envs stepped together during evaluation (one test goal each)."""
+    checkpoint_every: int = 10
+    """Checkpoint every this many epochs (and at the last epoch)."""
+    buffer_capacity: int = 100_000
+    """States kept in the replay buffer."""
+    device: str = "auto"
+    """`auto` (CUDA when available), `cpu`, `cuda`, `cuda:1`..."""
+    torch_threads: int = 0
+    """torch intra-op threads on CPU (0: torch's default)."""
+    sampler: SamplerConfig = dataclasses.field(default_factory=SamplerConfig)
+    """Goal sampler of the underlying IMGEP."""
+    vae: VAEConfig = dataclasses.field(default_factory=VAEConfig)
+    """Reward VAE."""
+    vae_schedule: VAEScheduleConfig = dataclasses.field(default_factory=VAEScheduleConfig)
+    """Reward VAE training schedule."""
+    sac: SACConfig = dataclasses.field(default_factory=SACConfig)
+    """Goal-conditioned SAC."""
+    her: HERConfig = dataclasses.field(default_factory=HERConfig)
+    """HER relabelling fractions."""
+    cluster_sampling: ClusterSampling = ClusterSampling.lp
+    """GRIMGEP (`grim-*` samplers): clusters drawn by learning progress (`lp`) or uniformly (`uni`, GRIM-UNI)."""
+    grim: GrimConfig = dataclasses.field(default_factory=GrimConfig)
+    """GRIMGEP's hyperparameters (used by `grim-*` samplers)."""
+
+    def validate(self) -> None:
+        for name in (
+            "image_size",
+            "epochs",
+            "goals_per_epoch",
+            "eval_every",
+            "eval_parallel",
+            "checkpoint_every",
+            "buffer_capacity",
+        ):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+        for name in ("warmup_steps", "sac_updates_per_epoch", "start_exploration", "torch_threads"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
+        if self.image_size < 8:
+            raise ValueError(f"image_size must be >= 8 (the envs' smallest observation), got {self.image_size}")
+        if not self.test_sets:
+            raise ValueError("test_sets must name at least one test set of the env")
+        SamplerName.parse(self.sampler.name)
+        self.sampler.validate()
+        if not isinstance(self.cluster_sampling, ClusterSampling) and self.cluster_sampling not in ("lp", "uni"):
+            raise ValueError(f"cluster_sampling must be 'lp' or 'uni', got {self.cluster_sampling!r}")
+        self.cluster_sampling = ClusterSampling(self.cluster_sampling)  # typed from here on
+        self.grim.validate()
+        self.vae.validate()
+        self.vae_schedule.validate()
+        self.sac.validate()
+        self.her.validate()
+
+
+def paper() -> TrainConfig:
+    """The paper's values (RIG / Skew-Fit Visual Door hyperparameters): a GPU config."""
+    return TrainConfig()
+
+
+#: Reduced configs' betas in rlkit's reading (mean over the 48 * 48 * 3 pixel values).
+QUICK_REWARD_BETA = 2.0 / (48 * 48 * 3)
+QUICK_CLUSTERING_BETA = 1.0 / (48 * 48 * 3)
+
+
+def quick() -> TrainConfig:
+    """Reduced config that learns Start-room goals on a 2-core CPU in minutes."""
+    return TrainConfig(
+        epochs=150,
+        warmup_steps=2000,
+        sac_updates_per_epoch=200,
+        eval_every=5,
+        checkpoint_every=10,
+        buffer_capacity=20_000,
+        vae_schedule=VAEScheduleConfig(warmup=400, early=100, early_until=10, mid=25, mid_until=300, late=25),
+        # rlkit's objective (squared error averaged over pixels) at beta 20 nearly collapses the
+        # posterior on PlaygroundRGB (benchmarks/vae_beta_probe.py: KL 0.05 nats per image after
+        # 1400 batches, gripper-position probe R^2 0.22); beta 2 / 6912 (the same objective as a
+        # per-image *sum* of squared errors at beta 2) keeps KL 5.2 and R^2 0.76.
+        vae=VAEConfig(beta=QUICK_REWARD_BETA),
+        sac=SACConfig(batch_size=256),
+        # the clustering VAE likewise: beta 1 / 6912 (category probe accuracy 0.79 vs 0.64 at beta 1)
+        grim=GrimConfig(
+            clustering=ClusteringConfig(
+                vae=dataclasses.replace(clustering_vae_config(), beta=QUICK_CLUSTERING_BETA),
+                vae_batches_per_epoch=50,
+                fit_max_states=2000,
+                aic_candidates=(1, 3, 5, 7, 9, 11),
+            )
+        ),
+    )
+
+
+def tiny() -> TrainConfig:
+    """Seconds-long config for tests and smoke runs (learns nothing)."""
+    return TrainConfig(
+        epochs=2,
+        warmup_steps=100,
+        goals_per_epoch=2,
+        sac_updates_per_epoch=3,
+        start_exploration=1,
+        eval_every=1,
+        checkpoint_every=1,
+        buffer_capacity=2000,
+        vae_schedule=VAEScheduleConfig(warmup=2, early=2, mid=1, late=1),
+        vae=VAEConfig(batch_size=16),
+        sac=SACConfig(batch_size=32, hidden_sizes=(32, 32)),
+        sampler=SamplerConfig(start_skew_epoch=0, skew_num_samples=2),
+        grim=GrimConfig(
+            clustering=ClusteringConfig(
+                vae_batches_per_epoch=2, fit_max_states=200, aic_candidates=(1, 3), gmm_max_iter=20
+            )
+        ),
+    )
+
+
+PRESETS = {"paper": paper, "quick": quick, "tiny": tiny}
+
+
+#: Fields added after runs were already stored: a ``config.json`` without them was written by
+#: code that behaved as these values say, so a resumed or re-evaluated old run keeps its meaning.
+LEGACY_DEFAULTS: dict[type, dict[str, Any]] = {
+    VAEConfig: {"recon_reduction": "sum", "min_variance": 0.0, "clamp_output": False},
+    ClusteringConfig: {"backbone_runtime": "torch", "backbone_input": 0},
+}
+
+
+def to_dict(cfg: Any) -> dict:
+    return dataclasses.asdict(cfg)
+
+
+#: Fields of the clustering config that only one embedder reads.
+EMBEDDER_FIELDS = {
+    "vae": ("vae", "vae_batches_per_epoch"),
+    "pretrained": ("backbone", "backbone_runtime", "backbone_input", "pca_dim"),
+}
+
+
+def used_fields(d: dict) -> dict:
+    """A config dict (:func:`to_dict`) without the fields its run never reads: the other embedder's
+    settings. Two runs whose used fields agree train identically (what sweeps compare)."""
+    out = json.loads(json.dumps(d, default=str))
+    clustering = out.get("grim", {}).get("clustering", {})
+    for embedder, fields in EMBEDDER_FIELDS.items():
+        if clustering.get("embedder") != embedder:
+            for f in fields:
+                clustering.pop(f, None)
+    return out
+
+
+def flatten(d: dict, prefix: str = "") -> dict[str, Any]:
+    """Nested config dict -> ``{"grim.clustering.n_clusters": 0, ...}``."""
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out.update(flatten(v, f"{prefix}{k}."))
+        else:
+            out[prefix + k] = v
+    return out
+
+
+def differences(a: TrainConfig, b: TrainConfig) -> dict[str, tuple[Any, Any]]:
+    """``{dotted field: (value in a, value in b)}`` of the fields a run reads (:func:`used_fields`)."""
+    fa, fb = flatten(used_fields(to_dict(a))), flatten(used_fields(to_dict(b)))
+    return {k: (fa.get(k), fb.get(k)) for k in sorted(set(fa) | set(fb)) if fa.get(k) != fb.get(k)}
+
+
+def with_overrides(cfg: TrainConfig, overrides: dict[str, Any]) -> TrainConfig:
+    """``cfg`` with dotted fields (:func:`flatten`'s keys) set to new values."""
+    d = json.loads(json.dumps(to_dict(cfg), default=str))
+    for key, v in overrides.items():
+        *path, last = key.split(".")
+        node = d
+        for part in path:
+            node = node[part]
+        node[last] = list(v) if isinstance(v, tuple) else v
+    return from_dict(d)
+
+
+class ConfigError(ValueError):
+    """A config dict with an unknown field or a value of the wrong type."""
+
+
+@functools.cache
+def _hints(cls: type) -> dict[str, Any]:
+    return typing.get_type_hints(cls)
+
+
+def _convert(where: str, hint: Any, v: Any) -> Any:
+    """``v`` (from JSON) as a value of type ``hint``; :class:`ConfigError` naming ``where`` if it is not one."""
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if origin in (types.UnionType, typing.Union):
+        if v is None and type(None) in args:
+            return None
+        (hint,) = [a for a in args if a is not type(None)]
+        return _convert(where, hint, v)
+    if origin is tuple:
+        if not isinstance(v, (list, tuple)):
+            raise ConfigError(f"{where} must be a list, got {v!r}")
+        return tuple(_convert(f"{where}[{i}]", args[0], x) for i, x in enumerate(v))
+    if isinstance(hint, type) and issubclass(hint, enum.Enum):
+        try:
+            return hint(v)
+        except ValueError:
+            raise ConfigError(f"{where} must be one of {[m.value for m in hint]}, got {v!r}") from None
+    if hint is bool:
+        ok = isinstance(v, bool)
+    elif hint is int:
+        ok = isinstance(v, int) and not isinstance(v, bool)
+    elif hint is float:
+        ok = isinstance(v, (int, float)) and not isinstance(v, bool)
+        v = float(v) if ok else v
+    elif hint is str:
+        ok = isinstance(v, str)
+    else:
+        raise TypeError(f"no JSON reading of type {hint} ({where})")
+    if not ok:
+        raise ConfigError(f"{where} must be {hint.__name__}, got {v!r}")
+    return v
+
+
+def from_dict(d: dict) -> TrainConfig:
+    """Rebuild a :class:`TrainConfig` from its JSON dict (tuples restored, every type checked).
+
+    Raises :class:`ConfigError` naming the field for an unknown field or a value of the wrong type.
+    """
+
+    def build(cls, data, where):
+        if not isinstance(data, dict):
+            raise ConfigError(f"{where or 'the config'} must be an object of fields, got {data!r}")
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - names)
+        if unknown:
+            raise ConfigError(f"unknown field{'s' * (len(unknown) > 1)} {', '.join(where + k for k in unknown)}")
+        kwargs = {}
+        legacy = LEGACY_DEFAULTS.get(cls, {})
+        for f in dataclasses.fields(cls):
+            if f.name not in data:
+                if f.name in legacy:
+                    kwargs[f.name] = legacy[f.name]
+                continue
+            hint = _hints(cls)[f.name]
+            if dataclasses.is_dataclass(hint):
+                kwargs[f.name] = build(hint, data[f.name], f"{where}{f.name}.")
+            else:
+                kwargs[f.name] = _convert(where + f.name, hint, data[f.name])
+        return cls(**kwargs)
+
+    return build(TrainConfig, d, "")
+
+
+def save(cfg: TrainConfig, path: pathlib.Path) -> None:
+    path.write_text(json.dumps(to_dict(cfg), indent=2, default=str) + "\n")
+
+
+def load(path: pathlib.Path) -> TrainConfig:
+    """A run's ``config.json``; a :class:`grimgep.training.runs.RunFileError` names what is wrong with it."""
+    from grimgep.training.runs import RunFileError
+
+    path = pathlib.Path(path)
+    remedy = "fix the file (see `grimgep train --help` for the fields), or pass --overwrite to start the run again"
+    if not path.exists():
+        raise RunFileError(path, "is missing: the folder is not a grimgep run", "choose another --run-dir")
+    try:
+        data = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise RunFileError(path, f"is not valid JSON ({e})", remedy) from None
+    try:
+        cfg = from_dict(data)
+        cfg.validate()
+    except ValueError as e:
+        raise RunFileError(path, f"is not a valid config: {e}", remedy) from None
+    return cfg

@@ -1,0 +1,135 @@
+"""How well GRIMGEP's clusters separate what the ground truth separates (for logging only).
+
+GRIMGEP can avoid the distractor only if some clusters hold (nearly) only states showing the
+active TV: the bandit then gives those clusters a low probability as their learning progress
+stays flat. These pure functions measure that on a sample of stored states, from their cluster
+labels and ground truth the algorithm never sees:
+
+* ``tv_isolation``: the share of TV-on states that lie in clusters made mostly (at least
+  ``threshold``, 80% by default) of TV-on states;
+* ``room_purity``: the share of states in their cluster's majority room (1.0: every cluster
+  lies in one room; the share of the largest room for a single cluster).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: A cluster is a *TV cluster* when at least this share of its states shows the active TV.
+TV_CLUSTER_THRESHOLD = 0.8
+
+
+def composition(clusters: np.ndarray, classes: np.ndarray, n_clusters: int, n_classes: int) -> np.ndarray:
+    """Counts (K, C): states of each class in each cluster; states of cluster -1 are left out.
+
+    ``clusters`` (n,) int in [-1, K), ``classes`` (n,) int in [0, C).
+    """
+    clusters, classes = np.asarray(clusters, np.int64), np.asarray(classes, np.int64)
+    if clusters.shape != classes.shape:
+        raise ValueError(f"clusters {clusters.shape} and classes {classes.shape} must have the same shape")
+    keep = clusters >= 0
+    counts = np.zeros((n_clusters, n_classes))
+    np.add.at(counts, (clusters[keep], classes[keep]), 1.0)
+    return counts
+
+
+def cluster_quality(
+    clusters: np.ndarray,
+    tv_on: np.ndarray,
+    rooms: np.ndarray,
+    n_clusters: int,
+    n_rooms: int,
+    threshold: float = TV_CLUSTER_THRESHOLD,
+) -> dict:
+    """Quality of a clustering against the TV and the rooms.
+
+    ``clusters`` (n,) int in [-1, K) (-1: in no cluster, left out), ``tv_on`` (n,) bool (the
+    state shows the active TV), ``rooms`` (n,) int in [0, R).
+
+    Returns ``tv_isolation`` (NaN without TV-on states), ``tv_clusters`` (how many clusters are
+    TV clusters), ``tv_state_share`` (share of the states showing the active TV), ``room_purity``
+    (NaN without states), and per cluster ``tv_on_fraction`` (K,) and ``room_composition`` (K, R)
+    (shares; rows of empty clusters are zero).
+    """
+    tv_counts = composition(clusters, np.asarray(tv_on, bool).astype(np.int64), n_clusters, 2)  # (K, 2)
+    room_counts = composition(clusters, rooms, n_clusters, n_rooms)  # (K, R)
+    size = tv_counts.sum(1)  # (K,)
+    n = size.sum()
+    tv_frac = np.divide(tv_counts[:, 1], size, out=np.zeros(n_clusters), where=size > 0)  # (K,)
+    is_tv = (size > 0) & (tv_frac >= threshold)
+    n_tv = tv_counts[:, 1].sum()
+    return {
+        "tv_isolation": float(tv_counts[is_tv, 1].sum() / n_tv) if n_tv else float("nan"),
+        "tv_clusters": int(is_tv.sum()),
+        "tv_state_share": float(n_tv / n) if n else float("nan"),
+        "room_purity": float(room_counts.max(1).sum() / n) if n else float("nan"),
+        "tv_on_fraction": tv_frac,
+        "room_composition": room_counts / np.maximum(size, 1)[:, None],
+    }
+
+
+class StoredGroundTruth:
+    """The env's ground truth of the buffer's stored states, computed once per state (the
+    loop's logger and goal statistics; never the algorithm's input).
+
+    ``gt_dim == 0`` envs store each state's category at collection; the others store vectors and
+    :meth:`GroundTruthEnv.ground_truth` computes category, labels and room when first asked.
+    """
+
+    def __init__(self, env, buffer):
+        self.env, self.buffer = env, buffer
+        self.categories: tuple[str, ...] = tuple(env.categories)
+        self.label_names: tuple[str, ...] = tuple(env.label_names)
+        self.room_names: tuple[str, ...] = tuple(env.room_names)
+        cap = buffer.capacity
+        self._labels = np.zeros((cap, len(self.label_names)), bool)  # (capacity, labels)
+        self._rooms = np.zeros(cap, np.int64)  # (capacity,)
+        self._known = np.zeros(cap, bool)  # (capacity,) labels and room computed for the current state
+
+    def forget(self, flat_idx: np.ndarray) -> None:
+        """New states were written at ``flat_idx``."""
+        self._known[flat_idx] = False
+
+    def _fill(self, flat_idx: np.ndarray) -> None:
+        missing = np.unique(flat_idx[~self._known[flat_idx]])
+        if not len(missing):
+            return
+        cats = self.buffer.categories.reshape(-1)  # flat view over all slots
+        vectors = self.buffer.gt.reshape(self.buffer.capacity, self.buffer.gt.shape[-1])[missing]  # (m, gt_dim)
+        c, labels, rooms = self.env.ground_truth(cats[missing], vectors)
+        cats[missing], self._labels[missing], self._rooms[missing] = c, labels, rooms
+        self._known[missing] = True
+
+    def categories_of(self, flat_idx: np.ndarray) -> np.ndarray:
+        """Category index (n,) of stored states."""
+        self._fill(flat_idx)
+        return self.buffer.categories.reshape(-1)[flat_idx]
+
+    def labels_of(self, flat_idx: np.ndarray) -> np.ndarray:
+        """(n, len(label_names)) bool: every label each stored state's image shows."""
+        self._fill(flat_idx)
+        return self._labels[flat_idx]
+
+    def rooms_of(self, flat_idx: np.ndarray) -> np.ndarray:
+        """Room index (n,) (into :attr:`room_names`) of stored states."""
+        self._fill(flat_idx)
+        return self._rooms[flat_idx]
+
+    def cluster_record(self, sample: np.ndarray, clusters: np.ndarray, n_clusters: int) -> dict:
+        """Ground-truth view of a clustering on the stored states ``sample`` (m,) with clusters
+        (m,): each cluster's category composition and the quality figures of :func:`cluster_quality`."""
+        counts = composition(clusters, self.categories_of(sample), n_clusters, len(self.categories))
+        out = {"composition": (counts / np.maximum(counts.sum(1, keepdims=True), 1)).round(4).tolist()}
+        if self.room_names and "tv_on" in self.label_names:
+            q = cluster_quality(
+                clusters,
+                self.labels_of(sample)[:, self.label_names.index("tv_on")],
+                self.rooms_of(sample),
+                n_clusters,
+                len(self.room_names),
+            )
+            out["quality"] = {k: q[k] for k in ("tv_isolation", "tv_clusters", "tv_state_share", "room_purity")}
+            out["tv_on_fraction"] = q["tv_on_fraction"].round(4).tolist()
+            out["room_composition"] = q["room_composition"].round(4).tolist()
+            out["rooms"] = list(self.room_names)
+        return out

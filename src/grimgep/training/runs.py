@@ -1,0 +1,399 @@
+"""Run folders: config, per-epoch metrics CSV, atomic checkpoints, one writer, no silent overwrite.
+
+A run folder holds ``config.json``, ``metrics.csv`` (one row per epoch), ``checkpoint.pt`` and
+the one before it, ``checkpoint.prev.pt``, ``clusters.jsonl`` (GRIMGEP runs), ``DONE`` once
+finished, and ``run.lock``: the training process holds an OS lock on it (``fcntl.flock``),
+released however that process ends, so a second writer is refused with the holder's pid.
+Every damaged or missing file is reported as a :class:`RunFileError` that names the file,
+what is wrong with it and what the user can do.
+"""
+
+from __future__ import annotations
+
+import csv
+import errno
+import fcntl
+import json
+import math
+import os
+import pathlib
+import pickle
+import re
+import shutil
+import time
+from typing import Any
+
+import numpy as np
+
+CONFIG = "config.json"
+METRICS = "metrics.csv"
+CHECKPOINT = "checkpoint.pt"
+PREV_CHECKPOINT = "checkpoint.prev.pt"
+CLUSTERS = "clusters.jsonl"
+DONE = "DONE"
+LOCK = "run.lock"
+#: What every checkpoint holds (:meth:`grimgep.training.loop.Trainer.state_dict`).
+CHECKPOINT_KEYS = ("epoch", "env_steps", "wall_time", "rng", "vae", "sac", "buffer", "sampler", "sampler_gen")
+
+
+class RunExistsError(FileExistsError):
+    pass
+
+
+class RunFileError(ValueError):
+    """A file of a run folder is missing, empty, truncated, unparseable or of the wrong schema."""
+
+    def __init__(self, path: pathlib.Path, problem: str, remedy: str):
+        self.path, self.problem, self.remedy = path, problem, remedy
+        super().__init__(f"{path}: {problem}; {remedy}")
+
+
+class RunNotFoundError(FileNotFoundError):
+    """``--resume`` of a folder that does not exist or is empty."""
+
+
+class RunLockedError(RuntimeError):
+    """Another live process holds a run (or sweep) folder's lock."""
+
+    def __init__(self, lock_path: pathlib.Path, pid: int | None):
+        self.lock_path, self.pid = lock_path, pid
+        who = f"process {pid}" if pid else "another process"
+        super().__init__(
+            f"{lock_path.parent} is in use by {who} (it holds {lock_path}); "
+            "wait for it to finish or stop it, then run the command again"
+        )
+
+
+def is_empty_run_dir(path: pathlib.Path) -> bool:
+    """True when ``path`` does not exist or holds nothing but a stale lock file."""
+    return not path.exists() or all(p.name == LOCK for p in path.iterdir())
+
+
+class RunLock:
+    """An exclusive ``flock`` on ``<folder>/<name>`` (default ``run.lock``) holding the owner's pid.
+
+    The OS releases it when the process ends, however it ends (SIGKILL included). ``wait``:
+    seconds to keep trying while another process holds it (a killed sweep's worker exiting).
+    """
+
+    def __init__(self, folder: pathlib.Path, wait: float = 0.0, name: str = LOCK):
+        self.path = pathlib.Path(folder) / name
+        self.fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        deadline = time.monotonic() + wait
+        while True:
+            try:
+                fcntl.flock(self.fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                break
+            except OSError as e:
+                if e.errno not in (errno.EAGAIN, errno.EACCES):
+                    raise
+                if time.monotonic() >= deadline:
+                    pid = self.holder()
+                    os.close(self.fd)
+                    raise RunLockedError(self.path, pid) from None
+                time.sleep(0.2)
+        os.ftruncate(self.fd, 0)
+        os.write(self.fd, f"{os.getpid()}\n".encode())
+
+    def holder(self) -> int | None:
+        try:
+            return int(self.path.read_text().split()[0])
+        except (OSError, ValueError, IndexError):
+            return None
+
+    def release(self) -> None:
+        if self.fd >= 0:
+            os.close(self.fd)  # closing the descriptor releases the flock
+            self.fd = -1
+
+    def __enter__(self) -> RunLock:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.release()
+
+
+def refuse_existing(paths: list[pathlib.Path], overwrite: bool) -> None:
+    """Raise ``FileExistsError`` for the first of ``paths`` that exists, unless ``overwrite``."""
+    clash = [p for p in paths if p.exists()]
+    if clash and not overwrite:
+        raise FileExistsError(f"{clash[0]} exists; pass --overwrite to replace it, or choose another --out")
+
+
+class MetricsWriter:
+    """Appends one CSV row per epoch; columns fixed by the first row written."""
+
+    def __init__(self, path: pathlib.Path):
+        self.path = path
+        self.columns: list[str] | None = None
+        if path.exists():
+            with path.open() as f:
+                header = f.readline().strip()
+            self.columns = header.split(",") if header else None
+
+    def truncate_after(self, epoch: int) -> None:
+        """Drop rows of epochs > ``epoch`` (work after the last checkpoint, lost in a crash)."""
+        if not self.path.exists():
+            return
+        rows = read_metrics(self.path)
+        kept = [r for r in rows if int(float(r["epoch"])) <= epoch]
+        tmp = self.path.with_suffix(".tmp")
+        with tmp.open("w", newline="") as f:
+            if self.columns:
+                w = csv.DictWriter(f, self.columns)
+                w.writeheader()
+                w.writerows(kept)
+        os.replace(tmp, self.path)
+
+    def write(self, row: dict[str, Any]) -> None:
+        new = self.columns is None
+        if new:
+            self.columns = list(row)
+        extra = [k for k in row if k not in self.columns]
+        if extra:  # a run written by an earlier version, resumed: widen the header, old rows blank
+            rows = read_metrics(self.path)
+            self.columns += extra
+            tmp = self.path.with_suffix(".tmp")
+            with tmp.open("w", newline="") as f:
+                w = csv.DictWriter(f, self.columns)
+                w.writeheader()
+                w.writerows(rows)
+            os.replace(tmp, self.path)
+        with self.path.open("a", newline="") as f:
+            w = csv.DictWriter(f, self.columns)
+            if new:
+                w.writeheader()
+            w.writerow({k: _fmt(row.get(k, "")) for k in self.columns})
+
+
+class JsonLog:
+    """One JSON object per line and epoch (GRIMGEP's per-cluster statistics)."""
+
+    def __init__(self, path: pathlib.Path):
+        self.path = path
+
+    def write(self, record: dict) -> None:
+        with self.path.open("a") as f:
+            f.write(json.dumps(record) + "\n")
+
+    def truncate_after(self, epoch: int) -> None:
+        """Drop the records of epochs > ``epoch`` (and a last line cut short by a crash)."""
+        if not self.path.exists():
+            return
+        lines = self.path.read_text().splitlines()
+        kept = []
+        for i, line in enumerate(lines):
+            try:
+                e = json.loads(line)["epoch"]
+            except (json.JSONDecodeError, KeyError, TypeError) as err:
+                if i == len(lines) - 1:  # the write a crash interrupted
+                    break
+                raise RunFileError(
+                    self.path,
+                    f"line {i + 1} is not a JSON record with an epoch ({err})",
+                    "delete the file to resume without the earlier records, or pass --overwrite to start again",
+                ) from None
+            if e <= epoch:
+                kept.append(line)
+        tmp = self.path.with_suffix(".tmp")
+        tmp.write_text("".join(line + "\n" for line in kept))
+        os.replace(tmp, self.path)
+
+
+def read_jsonl(path: pathlib.Path) -> list[dict]:
+    return [json.loads(line) for line in path.read_text().splitlines() if line]
+
+
+def _fmt(v: Any) -> Any:
+    if isinstance(v, np.generic):  # numpy scalars are written as plain numbers, not "np.float64(...)"
+        v = v.item()
+    if isinstance(v, float):
+        return "" if math.isnan(v) else repr(v)
+    return v
+
+
+def read_metrics(path: pathlib.Path) -> list[dict[str, str]]:
+    with path.open(newline="") as f:
+        return list(csv.DictReader(f))
+
+
+#: Key of the one-entry dict a numpy array travels in through a checkpoint (as a tensor).
+_NDARRAY = "__ndarray__"
+
+
+def to_checkpoint(x: Any) -> Any:
+    """``x`` with every numpy array as ``{"__ndarray__": tensor}`` (same dtype and values) and
+    numpy scalars as Python ones: what ``torch.load(weights_only=True)`` reads back, so a
+    checkpoint holds tensors, arrays and plain values only and loading one runs no code."""
+    import torch
+
+    if isinstance(x, np.ndarray):
+        if x.dtype == object:
+            raise TypeError("a checkpoint cannot hold object arrays; store plain arrays")
+        return {_NDARRAY: torch.from_numpy(np.array(x, copy=True, order="K"))}  # keeps a Fortran layout
+    if isinstance(x, np.generic):
+        return x.item()
+    if isinstance(x, dict):
+        return {k: to_checkpoint(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return type(x)(to_checkpoint(v) for v in x)
+    if x is None or isinstance(x, (bool, int, float, str, torch.Tensor)):
+        return x
+    raise TypeError(
+        f"a checkpoint holds tensors, arrays and plain values only, not {type(x).__name__}; "
+        "store its parameters as arrays"
+    )
+
+
+def from_checkpoint(x: Any) -> Any:
+    """The inverse of :func:`to_checkpoint`."""
+    if isinstance(x, dict):
+        if len(x) == 1 and _NDARRAY in x:
+            return x[_NDARRAY].cpu().numpy()
+        return {k: from_checkpoint(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return type(x)(from_checkpoint(v) for v in x)
+    return x
+
+
+def _first_line(e: Exception) -> str:
+    text = next((x.strip() for x in str(e).splitlines() if "error" in x.lower() and x.strip()), str(e))
+    return f"{type(e).__name__}: {text[:160]}"
+
+
+def save_checkpoint(run_dir: pathlib.Path, state: dict) -> None:
+    """Write atomically, keeping the one before as ``checkpoint.prev.pt``: a crash mid-write
+    leaves the latest checkpoint intact, and a damaged latest one still has a predecessor."""
+    import torch
+
+    tmp = run_dir / (CHECKPOINT + ".tmp")
+    torch.save(to_checkpoint(state), tmp)
+    latest = run_dir / CHECKPOINT
+    if latest.exists():  # checkpoint.pt exists at every moment: a crash here loses nothing
+        prev_tmp = run_dir / (PREV_CHECKPOINT + ".tmp")
+        prev_tmp.unlink(missing_ok=True)
+        try:
+            os.link(latest, prev_tmp)
+        except OSError:  # a file system without hard links
+            shutil.copyfile(latest, prev_tmp)
+        os.replace(prev_tmp, run_dir / PREV_CHECKPOINT)
+    os.replace(tmp, latest)
+
+
+def _read_checkpoint(path: pathlib.Path, device: Any = "cpu") -> dict:
+    """A checkpoint file's dict; :class:`RunFileError` when it is not a whole grimgep checkpoint.
+    Read with ``weights_only=True``: a file holding anything but tensors and plain values (e.g.
+    pickled objects) is refused, never executed."""
+    import torch
+
+    if not path.exists():
+        raise FileNotFoundError(path)
+    if path.stat().st_size == 0:
+        raise RunFileError(path, "is empty", "")
+    try:
+        d = from_checkpoint(torch.load(path, map_location=device, weights_only=True))
+    except pickle.UnpicklingError as e:
+        found = re.search(r"Unsupported global: GLOBAL ([\w.]+)", str(e))
+        if found is None:  # random bytes, a truncated file
+            raise RunFileError(path, f"cannot be read as a checkpoint ({_first_line(e)})", "") from None
+        raise RunFileError(
+            path,
+            f"holds pickled objects ({found.group(1)}), not only tensors and plain values, "
+            "as checkpoints of grimgep before 0.2 did; it is not loaded, since loading it could "
+            "run code",
+            "",
+        ) from None
+    except Exception as e:  # truncated zip, random bytes, a pickle of something else
+        raise RunFileError(
+            path, f"cannot be read as a checkpoint ({type(e).__name__}: {str(e).split('. ')[0][:160]})", ""
+        ) from None
+    missing = [k for k in CHECKPOINT_KEYS if not isinstance(d, dict) or k not in d]
+    if missing:
+        raise RunFileError(path, f"is not a grimgep checkpoint (it lacks {', '.join(missing)})", "")
+    return d
+
+
+def load_checkpoint(run_dir: pathlib.Path, device: Any = "cpu") -> dict:
+    """The run's latest checkpoint; a damaged one is reported with what can be done about it."""
+    run_dir = pathlib.Path(run_dir)
+    path = run_dir / CHECKPOINT
+    if not path.exists():
+        raise FileNotFoundError(f"{run_dir} has no {CHECKPOINT}: train (or resume) the run first")
+    try:
+        return _read_checkpoint(path, device)
+    except RunFileError as e:
+        raise RunFileError(path, e.problem, damaged_checkpoint_remedy(run_dir)) from None
+
+
+def damaged_checkpoint_remedy(run_dir: pathlib.Path) -> str:
+    """What to do about a damaged latest checkpoint: use the previous one if it is whole."""
+    prev = run_dir / PREV_CHECKPOINT
+    if prev.exists():
+        try:
+            epoch = int(_read_checkpoint(prev)["epoch"])
+        except RunFileError:
+            pass
+        else:
+            return (
+                f"the previous checkpoint ({PREV_CHECKPOINT}, epoch {epoch}) is whole: to continue from it, "
+                f"move it in place (mv {prev} {run_dir / CHECKPOINT}) and resume; "
+                "or pass --overwrite to start the run again"
+            )
+    return "no earlier checkpoint is kept: pass --overwrite to start the run again, or choose another --run-dir"
+
+
+def check_metrics(run_dir: pathlib.Path, epoch: int) -> None:
+    """The metrics of a run to resume from a checkpoint of ``epoch``: rows 1..epoch, each once."""
+    path = run_dir / METRICS
+    remedy = (
+        "restore the file, or pass --overwrite to start the run again"
+        if epoch
+        else "pass --overwrite to start the run again"
+    )
+    if not path.exists():
+        if epoch:
+            raise RunFileError(
+                path,
+                f"is missing, but the checkpoint is at epoch {epoch}: the metrics of epochs 1-{epoch} would be lost",
+                remedy,
+            )
+        return
+    try:
+        rows = read_metrics(path)
+        epochs = [int(float(r["epoch"])) for r in rows]
+    except (KeyError, ValueError, TypeError, csv.Error, UnicodeDecodeError) as e:
+        raise RunFileError(
+            path, f"is not a metrics table with an 'epoch' column ({type(e).__name__}: {e})", remedy
+        ) from None
+    kept = [e for e in epochs if e <= epoch]
+    if kept != list(range(1, epoch + 1)):
+        seen = set(kept)
+        lost = [e for e in range(1, epoch + 1) if e not in seen]
+        twice = sorted({e for e in kept if kept.count(e) > 1})
+        what = (
+            f"lacks the rows of epochs {_span(lost)}"
+            if lost
+            else f"holds epochs {_span(twice)} more than once"
+            if twice
+            else "has its rows out of order"
+        )
+        raise RunFileError(path, f"{what} (the checkpoint is at epoch {epoch})", remedy)
+
+
+def logged_epochs(run_dir: pathlib.Path) -> int:
+    """The last epoch in ``metrics.csv`` (0 when it has no rows or does not exist)."""
+    path = run_dir / METRICS
+    if not path.exists():
+        return 0
+    try:
+        return max((int(float(r["epoch"])) for r in read_metrics(path)), default=0)
+    except (KeyError, ValueError, TypeError, csv.Error) as e:
+        raise RunFileError(
+            path,
+            f"is not a metrics table with an 'epoch' column ({type(e).__name__}: {e})",
+            "pass --overwrite to start the run again",
+        ) from None
+
+
+def _span(xs: list[int]) -> str:
+    return ", ".join(map(str, xs[:8])) + (f" and {len(xs) - 8} more" if len(xs) > 8 else "")
