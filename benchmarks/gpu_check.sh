@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # One device check (under 8 minutes on a GPU): a `paper` epoch of PlaygroundRGB (Skew-Fit) and of
 # Explore3D (GRIM-CountBased), split by phase, then the SAC benchmark, on CUDA when torch sees a
-# GPU and on the CPU otherwise (the same script, slower: about 10 minutes on a 2-core machine).
+# GPU and on the CPU otherwise (the same script, slower: about 12 minutes on a 2-core machine).
 #
 #   bash benchmarks/gpu_check.sh                 # everything, into stdout
 #   EPOCHS=1 SAC_ROUNDS=3 bash benchmarks/gpu_check.sh

@@ -104,3 +104,40 @@ def test_readme_plug_in_example_runs(tmp_path):
     sampler.begin_epoch(0)
     goals = sampler.sample_goals(4, rng)
     assert goals.shape == (4,) and space.candidates[goals].all()
+
+
+GROUND_TRUTH_API = (
+    "categories",
+    "label_names",
+    "room_names",
+    "test_set_names",
+    "gt_dim",
+    "state_vectors",
+    "ground_truth",
+    "test_states",
+    "evaluate",
+    "render_state",
+    "get_state",
+    "set_state",
+)
+
+
+@pytest.mark.parametrize(
+    "env_id",
+    [
+        "grimgep/PlaygroundRGB-v1",
+        "grimgep/PlaygroundRGB-v0",
+        pytest.param("grimgep/Explore3D-v1", marks=pytest.mark.integration),
+        pytest.param("grimgep/Explore3D-v0", marks=pytest.mark.integration),
+    ],
+)
+def test_every_env_offers_the_ground_truth_api(env_id):
+    """What the loop and the analysis ask of an env (``GroundTruthEnv``), on every registered id."""
+    from grimgep.envs import ENV_IDS, env_class, one_per_process
+
+    assert env_id in ENV_IDS
+    cls = env_class(env_id)
+    missing = [a for a in GROUND_TRUTH_API if not hasattr(cls, a)]
+    assert not missing, f"{cls.__name__} lacks {missing}"
+    assert set(cls.label_names) >= {"tv_on"} and cls.test_set_names and cls.room_names
+    assert one_per_process(env_id) == ("Explore3D" in env_id)  # read from metadata, not from the id

@@ -7,7 +7,7 @@ from gymnasium.utils.env_checker import check_env
 
 import grimgep
 from grimgep.envs import playground as pg
-from grimgep.envs.playground import PlaygroundRGBEnv, PlaygroundState
+from grimgep.envs.playground import CATEGORIES, PlaygroundRGBEnv, PlaygroundState
 
 
 @pytest.mark.parametrize("env_id", [e for e in grimgep.ENV_IDS if "Playground" in e])
@@ -273,3 +273,15 @@ def test_bad_arguments():
         PlaygroundRGBEnv(height=4)
     with pytest.raises(ValueError, match="max_step"):
         PlaygroundRGBEnv(max_step=0)
+
+
+def test_ground_truth_of_stored_categories():
+    """PlaygroundRGB stores each state's category: labels are its one-hot, rooms its room."""
+    env = PlaygroundRGBEnv()
+    cats = np.array([CATEGORIES.index(c) for c in ("start", "tv_on", "object", "tv_off")])
+    c, labels, rooms = env.ground_truth(cats, np.zeros((4, 0), np.float32))
+    np.testing.assert_array_equal(c, cats)
+    np.testing.assert_array_equal(labels, np.eye(len(CATEGORIES), dtype=bool)[cats])
+    names = [env.room_names[r] for r in rooms]
+    assert names[1] == names[3] != names[0] != names[2]  # both TV states in the TV room
+    assert env.state_vectors({"category": ["start", "tv_on"]}).shape == (2, 0) and env.gt_dim == 0

@@ -58,7 +58,7 @@ def check_runnable(cfg: config_mod.TrainConfig) -> None:
     T = gym.spec(cfg.env_id).max_episode_steps
     if T is None:
         raise ValueError(f"{cfg.env_id} has no max_episode_steps; IMGEP episodes need a fixed length")
-    names = tuple(getattr(cls, "test_set_names", ()))
+    names = tuple(cls.test_set_names)  # GroundTruthEnv: every grimgep env names its test sets
     bad = [t for t in cfg.test_sets if t not in names]
     if bad:
         raise ValueError(
