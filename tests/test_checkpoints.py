@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import copy
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
@@ -58,3 +61,66 @@ def test_fitted_gmm_and_pca_as_arrays_predict_exactly_as_before():
     np.testing.assert_array_equal(gmm2.predict_proba(probe), gmm.predict_proba(probe))
     np.testing.assert_array_equal(pca2.transform(probe), pca.transform(probe))
     assert estimator_arrays(None) is None and estimator_from_arrays(PCA, None) is None
+
+
+def same(a, b, path="") -> None:
+    """Deep equality of checkpoint dicts (arrays and tensors by value, dtype and shape)."""
+    if isinstance(a, dict):
+        assert set(a) == set(b), f"{path}: keys {sorted(set(a) ^ set(b))}"
+        for k in a:
+            same(a[k], b[k], f"{path}.{k}")
+    elif isinstance(a, (list, tuple)):
+        assert len(a) == len(b), path
+        for i, (x, y) in enumerate(zip(a, b)):
+            same(x, y, f"{path}[{i}]")
+    elif isinstance(a, np.ndarray):
+        assert a.dtype == b.dtype and a.shape == b.shape and np.array_equal(a, b, equal_nan=True), path
+    elif isinstance(a, torch.Tensor):
+        assert torch.equal(a, b), path
+    else:
+        assert a == b, f"{path}: {a!r} != {b!r}"
+
+
+def pre_02_layout(d: dict) -> dict:
+    """The layout grimgep wrote before 0.2 (what ``grimgep upgrade`` reads): GRIMGEP's state
+    beside the sampler's, no ``n_stored``, scikit-learn objects pickled."""
+    d = copy.deepcopy(d)
+    old = {k: v for k, v in d.items() if k != "sampler"}
+    grim = d["sampler"]
+    inner = grim.pop("inner")
+    inner.pop("n_stored")
+    grim["gmm"] = estimator_from_arrays(GaussianMixture, grim["gmm"])
+    grim["embedder"] = {**grim["embedder"], "pca": estimator_from_arrays(PCA, grim["embedder"]["pca"])}
+    old.update(sampler=inner, grim=grim)
+    return old
+
+
+@pytest.mark.integration
+def test_a_pre_02_checkpoint_is_refused_then_upgraded_and_resumed(tmp_path, capsys):
+    from grimgep import cli
+    from grimgep.training import config as config_mod
+    from grimgep.training import upgrade
+    from grimgep.training.loop import train
+
+    cfg = config_mod.tiny()
+    cfg.sampler.name = "grim-countbased"
+    cfg.grim.clustering.embedder, cfg.grim.clustering.n_clusters, cfg.grim.clustering.pca_dim = "pretrained", 3, 5
+    run = tmp_path / "run"
+    train(cfg, run, progress=False)
+    today = runs.load_checkpoint(run)
+    torch.save(pre_02_layout(today), run / runs.CHECKPOINT)  # pickled objects inside
+    with pytest.raises(runs.PickledCheckpointError, match=f"grimgep upgrade {run} --trust"):
+        runs.load_checkpoint(run)
+    with pytest.raises(ValueError, match="pass --trust"):
+        upgrade.upgrade_run(run, trust=False)
+    assert not (run / "checkpoint.v01.pt").exists()
+    with pytest.raises(SystemExit):  # the CLI refuses without --trust too
+        cli.main(["upgrade", str(run)])
+    cli.main(["upgrade", str(tmp_path), "--trust"])  # a sweep-like parent folder: every run under it
+    assert "checkpoint.pt upgraded" in capsys.readouterr().out
+    same(runs.load_checkpoint(run), today)
+    assert (run / "checkpoint.v01.pt").exists()  # the old file is kept
+    assert upgrade.upgrade_run(run, trust=True) == []  # nothing left to upgrade
+    (run / runs.DONE).unlink()
+    result = train(dataclasses.replace(cfg, epochs=3), run, resume=True, progress=False)
+    assert result.epochs_done == 3

@@ -332,7 +332,37 @@ def eval_main(argv: list[str]) -> None:
         print(f"{r.name}: success {r.success.mean():.3f} over {len(r.success)} goals (epoch {epoch}); wrote {path}")
 
 
+@dataclasses.dataclass
+class UpgradeCommand:
+    """Rewrite the checkpoints of run folders written before grimgep 0.2 (pickled scikit-learn
+    objects) as tensors and arrays, so they load again; the old files are kept as *.v01.pt."""
+
+    run_dirs: Annotated[tuple[pathlib.Path, ...], tyro.conf.Positional]
+    """Run folders (or sweep folders: every run folder under them)."""
+    trust: bool = False
+    """Required: the old checkpoints are unpickled, which can run code. Pass it only for folders you trust."""
+
+
+def upgrade_main(argv: list[str]) -> None:
+    from grimgep.training import runs, upgrade
+
+    cmd = tyro.cli(UpgradeCommand, args=argv, prog="grimgep upgrade")
+    folders = []
+    for p in cmd.run_dirs:
+        found = [p] if (p / runs.CONFIG).exists() else sorted(c.parent for c in p.rglob(runs.CONFIG))
+        if not found:
+            raise SystemExit(f"grimgep upgrade: error: {p} holds no run folder (no {runs.CONFIG})")
+        folders += found
+    try:
+        for run_dir in folders:
+            done = upgrade.upgrade_run(run_dir, cmd.trust)
+            print(f"{run_dir}: " + (", ".join(f"{d.name} upgraded" for d in done) if done else "nothing to upgrade"))
+    except user_errors() as e:
+        raise SystemExit(f"grimgep upgrade: error: {e}") from None
+
+
 SUBCOMMANDS = {
+    "upgrade": upgrade_main,
     "sweep": sweep_main,
     "plot": plot_main,
     "table": table_main,
@@ -353,6 +383,7 @@ def main(argv: list[str] | None = None) -> None:
         "bandit": "figure of a GRIMGEP run's cluster ALPs and bandit probabilities over epochs",
         "eval": "evaluate a checkpoint on the test goals; final frames next to goals (PNG)",
         "rollout": "random-policy rollout: PNG strip and goal-category counts",
+        "upgrade": "rewrite the checkpoints of run folders from before grimgep 0.2 (--trust)",
     }
     if argv and argv[0] == "train":
         return train_main(argv[1:])

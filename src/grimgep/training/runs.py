@@ -48,6 +48,10 @@ class RunFileError(ValueError):
         super().__init__(f"{path}: {problem}; {remedy}")
 
 
+class PickledCheckpointError(RunFileError):
+    """A checkpoint holding pickled objects (grimgep before 0.2): never loaded, upgradable."""
+
+
 class RunNotFoundError(FileNotFoundError):
     """``--resume`` of a folder that does not exist or is empty."""
 
@@ -296,7 +300,7 @@ def _read_checkpoint(path: pathlib.Path, device: Any = "cpu") -> dict:
         found = re.search(r"Unsupported global: GLOBAL ([\w.]+)", str(e))
         if found is None:  # random bytes, a truncated file
             raise RunFileError(path, f"cannot be read as a checkpoint ({_first_line(e)})", "") from None
-        raise RunFileError(
+        raise PickledCheckpointError(
             path,
             f"holds pickled objects ({found.group(1)}), not only tensors and plain values, "
             "as checkpoints of grimgep before 0.2 did; it is not loaded, since loading it could "
@@ -321,6 +325,10 @@ def load_checkpoint(run_dir: pathlib.Path, device: Any = "cpu") -> dict:
         raise FileNotFoundError(f"{run_dir} has no {CHECKPOINT}: train (or resume) the run first")
     try:
         return _read_checkpoint(path, device)
+    except PickledCheckpointError as e:
+        raise PickledCheckpointError(
+            path, e.problem, f"if you trust this run folder, convert its checkpoints: grimgep upgrade {run_dir} --trust"
+        ) from None
     except RunFileError as e:
         raise RunFileError(path, e.problem, damaged_checkpoint_remedy(run_dir)) from None
 
