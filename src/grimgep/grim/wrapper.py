@@ -135,10 +135,6 @@ class Grimgep:
         self.time_add_states = 0.0  # seconds in add_states since the last update (embedding new states)
 
     @property
-    def ready(self) -> bool:
-        return self.fitted
-
-    @property
     def active(self) -> bool:
         """Goals come from the bandit and the masked ``p_imgep`` (fitted, exploration begun)."""
         return self.fitted and self.exploring
