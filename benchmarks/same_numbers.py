@@ -134,7 +134,7 @@ def same(a: str, b: str) -> bool:
 
 def compare(ref: pathlib.Path, new: pathlib.Path) -> list[str]:
     """Every difference between the two folders' metrics.csv files, as lines (empty: identical)."""
-    problems = []
+    problems, n_values = [], 0
     names = sorted(p.parent.name for p in ref.glob("*/metrics.csv"))
     if not names:
         return [f"{ref} holds no */metrics.csv"]
@@ -154,14 +154,12 @@ def compare(ref: pathlib.Path, new: pathlib.Path) -> list[str]:
         if len(rows_ref) != len(rows_new):
             problems.append(f"{name}: {len(rows_ref)} rows in the reference, {len(rows_new)} in new")
             continue
+        n_values += len(cols_ref) * len(rows_ref)
         for r_ref, r_new in zip(rows_ref, rows_new):
             for c in cols_ref:
                 if not same(r_ref[c], r_new[c]):
                     problems.append(f"{name} epoch {r_ref['epoch']} {c}: reference {r_ref[c]}, new {r_new[c]}")
         problems += compare_clusters(name, ref / name / "clusters.jsonl", new / name / "clusters.jsonl")
-    n_values = sum(
-        len(result_columns(read(ref / n / "metrics.csv")[0])) * len(read(ref / n / "metrics.csv")[1]) for n in names
-    )
     n_lines = sum(
         len((ref / n / "clusters.jsonl").read_text().splitlines())
         for n in names

@@ -150,9 +150,10 @@ class TrainConfig:
             raise ValueError("test_sets must name at least one test set of the env")
         SamplerName.parse(self.sampler.name)
         self.sampler.validate()
-        if not isinstance(self.cluster_sampling, ClusterSampling) and self.cluster_sampling not in ("lp", "uni"):
-            raise ValueError(f"cluster_sampling must be 'lp' or 'uni', got {self.cluster_sampling!r}")
-        self.cluster_sampling = ClusterSampling(self.cluster_sampling)  # typed from here on
+        try:
+            self.cluster_sampling = ClusterSampling(self.cluster_sampling)  # typed from here on
+        except ValueError:
+            raise ValueError(f"cluster_sampling must be 'lp' or 'uni', got {self.cluster_sampling!r}") from None
         self.grim.validate()
         self.vae.validate()
         self.vae_schedule.validate()

@@ -234,7 +234,9 @@ def to_checkpoint(x: Any) -> Any:
     if isinstance(x, np.ndarray):
         if x.dtype == object:
             raise TypeError("a checkpoint cannot hold object arrays; store plain arrays")
-        return {_NDARRAY: torch.from_numpy(np.array(x, copy=True, order="K"))}  # keeps a Fortran layout
+        if not (x.flags.writeable and (x.flags.c_contiguous or x.flags.f_contiguous)):
+            x = np.array(x, copy=True, order="K")  # from_numpy needs a writeable array; K keeps the layout
+        return {_NDARRAY: torch.from_numpy(x)}  # shares memory (the view's extent only): no copy of the buffer
     if isinstance(x, np.generic):
         return x.item()
     if isinstance(x, dict):
