@@ -7,13 +7,19 @@ Builds the preset's Trainer, fills the buffer with its warm-up rollouts (the war
 training is cut to a few batches: it is a one-off cost, not part of an epoch), then times
 epochs as if at ``--at-epoch`` (10 = Skew-Fit's steady schedule of 200 VAE batches, 0 = the
 first 10 epochs' 1000 batches). Evaluation is excluded (it runs every ``eval_every`` epochs).
+
+``--precision fp32 bf16`` builds one Trainer per precision (same seed, same warm-up) and
+alternates their epochs, then prints a Markdown table of the median epoch and phase times of
+each and the ratio to the first.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import pathlib
+import statistics
 import tempfile
 import time
 
@@ -31,6 +37,8 @@ def main() -> None:
     p.add_argument("--at-epoch", type=int, default=10)
     p.add_argument("--epochs", type=int, default=1)
     p.add_argument("--device", default=None, help="override the preset's device (`cpu`, `cuda`, `auto`)")
+    p.add_argument("--precision", nargs="+", default=None, help="precisions to compare (default: the preset's)")
+    p.add_argument("--torch-threads", type=int, default=None, help="override the preset's torch threads")
     args = p.parse_args()
     tune_malloc()  # as the CLI does
     if args.preset in config_mod.PRESETS:
@@ -42,32 +50,62 @@ def main() -> None:
     cfg.vae_schedule.warmup = 5
     if args.device is not None:
         cfg.device = args.device
+    if args.torch_threads is not None:
+        cfg.torch_threads = args.torch_threads
     cfg.eval_every = 10**9
-    with tempfile.TemporaryDirectory() as d:
-        tr = Trainer(cfg, pathlib.Path(d))
-        tr.progress = False
-        t0 = time.perf_counter()
-        tr.warmup()
-        print(
-            f"warm-up rollouts ({cfg.warmup_steps} steps, {tr.buffer.n_states} states): "
-            f"{time.perf_counter() - t0:.1f} s"
-        )
-        tr.epoch = args.at_epoch
-        for _ in range(args.epochs):
+    precisions = args.precision or [str(cfg.precision)]
+    phases = ("time_rollout", "time_vae", "time_sac", "time_sampler", "time_log")
+    times: dict[str, list[dict[str, float]]] = {pr: [] for pr in precisions}
+    with contextlib.ExitStack() as stack:
+        trainers = {}
+        for pr in precisions:
+            d = stack.enter_context(tempfile.TemporaryDirectory())
+            tr = Trainer(dataclasses.replace(cfg, precision=pr), pathlib.Path(d))
+            tr.progress = False
             t0 = time.perf_counter()
-            log = tr.run_epoch()
-            row = log.row
-            total = time.perf_counter() - t0
-            work = total - row["time_log"]  # ground-truth logging is not part of the algorithm's epoch
+            tr.warmup()
             print(
-                f"preset {args.preset}, sampler {args.sampler}, {tr.device}, epoch {row['epoch']}: {total:.1f} s "
-                f"(rollout {row['time_rollout']:.1f}, VAE+refresh {row['time_vae']:.1f}, SAC {row['time_sac']:.1f}, "
-                f"goal sampler {row['time_sampler']:.1f}, ground-truth logging {row['time_log']:.1f}); "
-                f"the goal sampler's share of the epoch without logging: {row['time_sampler'] / work:.1%}"
+                f"{pr} ({tr.precision}): warm-up rollouts ({cfg.warmup_steps} steps, {tr.buffer.n_states} states): "
+                f"{time.perf_counter() - t0:.1f} s",
+                flush=True,
             )
-            if log.clusters is not None:  # GRIMGEP's clusters.jsonl line
-                t = log.clusters["timings"]
-                print("  GRIMGEP by phase (s): " + ", ".join(f"{k} {v:.2f}" for k, v in t.items()))
+            tr.epoch = args.at_epoch
+            trainers[pr] = tr
+        for _ in range(args.epochs):
+            for pr, tr in trainers.items():
+                t0 = time.perf_counter()
+                log = tr.run_epoch()
+                row = log.row
+                total = time.perf_counter() - t0
+                work = total - row["time_log"]  # ground-truth logging is not part of the algorithm's epoch
+                times[pr].append({"epoch": total, **{k: row[k] for k in phases}})
+                print(
+                    f"preset {args.preset}, sampler {args.sampler}, {tr.device}, {tr.precision}, epoch {row['epoch']}: "
+                    f"{total:.1f} s (rollout {row['time_rollout']:.1f}, VAE+refresh {row['time_vae']:.1f}, SAC "
+                    f"{row['time_sac']:.1f}, goal sampler {row['time_sampler']:.1f}, ground-truth logging "
+                    f"{row['time_log']:.1f}); the goal sampler's share of the epoch without logging: "
+                    f"{row['time_sampler'] / work:.1%}",
+                    flush=True,
+                )
+                if log.clusters is not None:  # GRIMGEP's clusters.jsonl line
+                    t = log.clusters["timings"]
+                    print("  GRIMGEP by phase (s): " + ", ".join(f"{k} {v:.2f}" for k, v in t.items()))
+    if len(precisions) > 1:
+        med = {pr: {k: statistics.median(r[k] for r in rows) for k in rows[0]} for pr, rows in times.items()}
+        first = precisions[0]
+        print()
+        print(f"{args.preset}, {args.sampler}, epochs from {args.at_epoch + 1}, median of {args.epochs} each:")
+        print(
+            "| precision | epoch (s) | speed-up | rollout | VAE + refresh | SAC | SAC speed-up "
+            "| goal sampler | logging |"
+        )
+        print("|---|---:|---:|---:|---:|---:|---:|---:|---:|")
+        for pr, m in med.items():
+            print(
+                f"| {pr} | {m['epoch']:.1f} | {med[first]['epoch'] / m['epoch']:.2f} | {m['time_rollout']:.1f} "
+                f"| {m['time_vae']:.1f} | {m['time_sac']:.1f} | {med[first]['time_sac'] / m['time_sac']:.2f} "
+                f"| {m['time_sampler']:.1f} | {m['time_log']:.1f} |"
+            )
 
 
 if __name__ == "__main__":

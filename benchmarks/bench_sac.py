@@ -1,9 +1,9 @@
 """Gradient steps per second of ``grimgep.imgep.sac.SAC`` next to Stable-Baselines3's ``SAC.train()``.
 
-Run: ``.venv/bin/python benchmarks/bench_sac.py`` (CPU, 2 torch threads by default).
+Run: ``.venv/bin/python benchmarks/bench_sac.py`` (CPU; batch 256 and 1024, 1 and 2 threads).
 Needs the benchmark-only dependency ``.venv/bin/pip install "stable-baselines3>=2.3,<3"``.
 
-Both sides use the same sizes: batch 1024, hidden [400, 300] for the policy and each of
+Every side uses the same sizes: hidden [400, 300] for the policy and each of
 the twin critics, obs dim 32 (16-d state latent + 16-d goal latent), act dim 3, lr 1e-3,
 automatic entropy tuning, a soft target update after every gradient step.
 
@@ -15,9 +15,12 @@ automatic entropy tuning, a soft target update after every gradient step.
   tensors (same capacity) by ``torch.randint`` + tensor indexing inside the timed loop,
   so the data-preparation cost is comparable to SB3's buffer sampling.
 
-After warm-up the two measurements alternate ``--rounds`` times in one process; the
-best-of steps/s of each and the ratio ours/SB3 are printed as a Markdown table, with the
-median of the within-round ratios (robust to a machine whose speed drifts). Both run under
+Ours runs twice: ``compute_dtype=torch.float32`` (``--precision fp32``) and
+``torch.bfloat16`` (``--precision bf16``, mixed precision). For each batch size and thread
+count (``--batch-size 256 1024 --threads 1 2`` by default) the three alternate ``--rounds``
+times in one process after one untimed measurement each; the best-of steps/s of each, their
+ratios, and the median of the within-round bf16 / fp32 ratios (robust to a machine whose
+speed drifts) are printed as a Markdown table. Both run under
 the allocator settings training uses (:func:`grimgep.perf.tune_malloc`, process-wide);
 ``--default-malloc`` keeps glibc's defaults for both.
 """
@@ -107,17 +110,59 @@ class TensorBuffer:
             yield SACBatch(self.obs[idx], self.actions[idx], self.rewards[idx], self.next_obs[idx], self.dones[idx])
 
 
+IMPLS = ("sb3", "fp32", "bf16")
+
+
+def median(xs: list[float]) -> float:
+    xs = sorted(xs)
+    mid = len(xs) // 2
+    return xs[mid] if len(xs) % 2 else 0.5 * (xs[mid - 1] + xs[mid])
+
+
+def measure(args: argparse.Namespace, batch_size: int, threads: int, device: torch.device) -> dict[str, list[float]]:
+    """Steps/s of each implementation, alternating ``args.rounds`` times at one batch size and thread count."""
+    torch.set_num_threads(threads)
+    cfg = SACConfig(hidden_sizes=tuple(args.hidden), batch_size=batch_size)
+    runs: dict[str, list[float]] = {}
+    timers = {}
+    if not args.no_sb3:
+        sb3 = make_sb3(args.buffer, batch_size, args.hidden, args.seed, args.device)
+
+        def time_sb3(model=sb3) -> None:
+            model.train(gradient_steps=args.steps, batch_size=batch_size)
+
+        timers["sb3"] = time_sb3
+    buf = TensorBuffer(args.buffer, batch_size, args.seed, device)
+    for name, dtype in (("fp32", torch.float32), ("bf16", torch.bfloat16)):
+        agent = SAC(OBS_DIM, ACT_DIM, cfg, device, seed=args.seed, compute_dtype=dtype)
+
+        def time_ours(agent=agent) -> None:
+            agent.update_many(buf.batches(args.steps))  # stats synced once at the end
+
+        timers[name] = time_ours
+    for name, fn in timers.items():  # warm-up, untimed
+        fn()
+        runs[name] = []
+    for r in range(args.rounds):
+        for name, fn in timers.items():
+            t0 = time.perf_counter()
+            fn()
+            runs[name].append(args.steps / (time.perf_counter() - t0))
+        line = ", ".join(f"{k} {v[-1]:.2f}" for k, v in runs.items())
+        print(f"batch {batch_size}, {threads} threads, round {r}: {line} steps/s", flush=True)
+    return runs
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--threads", type=int, default=2, help="torch.set_num_threads")
+    p.add_argument("--threads", type=int, nargs="+", default=[1, 2], help="torch.set_num_threads values")
     p.add_argument("--steps", type=int, default=25, help="gradient steps per timed measurement")
-    p.add_argument("--warmup", type=int, default=10, help="untimed gradient steps of each side first")
-    p.add_argument("--rounds", type=int, default=12, help="alternating measurements of each side (best-of)")
-    p.add_argument("--batch-size", type=int, default=1024)
+    p.add_argument("--rounds", type=int, default=8, help="alternating measurements of each side (best-of)")
+    p.add_argument("--batch-size", type=int, nargs="+", default=[256, 1024])
     p.add_argument("--buffer", type=int, default=10_000, help="replay buffer transitions")
     p.add_argument("--hidden", type=int, nargs="+", default=[400, 300])
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--device", default="cpu", help="`cpu` or `cuda` (both sides)")
+    p.add_argument("--device", default="cpu", help="`cpu` or `cuda` (every side)")
     p.add_argument("--no-sb3", action="store_true", help="time grimgep's SAC alone (Stable-Baselines3 not installed)")
     p.add_argument(
         "--default-malloc",
@@ -125,58 +170,30 @@ def main() -> None:
         help="keep glibc's default allocator settings (training calls grimgep.perf.tune_malloc)",
     )
     args = p.parse_args()
-    torch.set_num_threads(args.threads)
-    tuned = False if args.default_malloc else tune_malloc()  # process-wide: both sides get it
-
+    tuned = False if args.default_malloc else tune_malloc()  # process-wide: every side gets it
     device = torch.device(args.device)
-    sb3 = None if args.no_sb3 else make_sb3(args.buffer, args.batch_size, args.hidden, args.seed, args.device)
-    ours = SAC(
-        OBS_DIM, ACT_DIM, SACConfig(hidden_sizes=tuple(args.hidden), batch_size=args.batch_size), device, seed=args.seed
-    )
-    buf = TensorBuffer(args.buffer, args.batch_size, args.seed, device)
+    results = {(b, t): measure(args, b, t, device) for b in args.batch_size for t in args.threads}
 
-    def time_sb3() -> float:
-        if sb3 is None:
-            return float("nan")
-        t0 = time.perf_counter()
-        sb3.train(gradient_steps=args.steps, batch_size=args.batch_size)
-        return args.steps / (time.perf_counter() - t0)
-
-    def time_ours() -> float:
-        t0 = time.perf_counter()
-        ours.update_many(buf.batches(args.steps))  # stats synced once at the end
-        return args.steps / (time.perf_counter() - t0)
-
-    if sb3 is not None:
-        sb3.train(gradient_steps=args.warmup, batch_size=args.batch_size)
-    ours.update_many(buf.batches(args.warmup))
-    sb3_runs, our_runs = [], []
-    for r in range(args.rounds):
-        sb3_runs.append(time_sb3())
-        our_runs.append(time_ours())
-        print(f"round {r}: SB3 {sb3_runs[-1]:.2f} steps/s, ours {our_runs[-1]:.2f} steps/s", flush=True)
-
-    best_sb3, best_ours = max(sb3_runs), max(our_runs)
-    paired = sorted(o / s for o, s in zip(our_runs, sb3_runs, strict=True))  # ratio within each round
-    median_paired = (
-        paired[len(paired) // 2] if len(paired) % 2 else 0.5 * sum(paired[len(paired) // 2 - 1 : len(paired) // 2 + 1])
+    print()
+    print(
+        f"hidden {args.hidden}, obs {OBS_DIM}, act {ACT_DIM}, {args.device}, {args.steps} steps x {args.rounds} "
+        f"rounds, best-of, {'tuned' if tuned else 'default'} malloc; ratios: best over best, and the median of "
+        "the within-round ratios"
     )
     print()
     print(
-        f"batch {args.batch_size}, hidden {args.hidden}, obs {OBS_DIM}, act {ACT_DIM}, "
-        f"{args.device}, {args.threads} torch threads, {args.steps} steps x {args.rounds} rounds, best-of, "
-        f"{'tuned' if tuned else 'default'} malloc"
+        "| batch | threads | SB3 steps/s | fp32 steps/s | bf16 steps/s | bf16 / fp32 (best) | bf16 / fp32 (median) "
+        "| fp32 / SB3 | bf16 / SB3 |"
     )
-    print()
-    print("| implementation | gradient steps/s | ratio vs SB3 |")
-    print("|---|---:|---:|")
-    if sb3 is None:  # --no-sb3
-        print(f"| grimgep `SAC.update_many` | {best_ours:.2f} | |")
-        return
-    print(f"| Stable-Baselines3 `SAC.train()` | {best_sb3:.2f} | 1.00 |")
-    print(f"| grimgep `SAC.update_many` | {best_ours:.2f} | {best_ours / best_sb3:.2f} |")
-    print()
-    print(f"median over rounds of the within-round ratio ours/SB3: {median_paired:.2f}")
+    print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    for (b, t), runs in results.items():
+        best = {k: max(v) for k, v in runs.items()}
+        sb3 = best.get("sb3", float("nan"))
+        within = median([x / y for x, y in zip(runs["bf16"], runs["fp32"], strict=True)])
+        print(
+            f"| {b} | {t} | {sb3:.2f} | {best['fp32']:.2f} | {best['bf16']:.2f} | {best['bf16'] / best['fp32']:.2f} "
+            f"| {within:.2f} | {best['fp32'] / sb3:.2f} | {best['bf16'] / sb3:.2f} |"
+        )
 
 
 if __name__ == "__main__":

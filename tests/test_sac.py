@@ -10,7 +10,19 @@ import pytest
 import torch
 from torch import nn
 
-from grimgep.imgep.sac import SAC, SACBatch, SACConfig, TwinQ, _TwinQTrainFn, polyak_, squashed_gaussian, td_target
+from grimgep.imgep.sac import (
+    SAC,
+    GaussianPolicy,
+    SACBatch,
+    SACConfig,
+    TwinQ,
+    _MLPTrainFnLowP,
+    _TwinQTrainFn,
+    _TwinQTrainFnLowP,
+    polyak_,
+    squashed_gaussian,
+    td_target,
+)
 
 OBS, ACT, B = 6, 2, 64
 TINY = SACConfig(hidden_sizes=(32, 32), batch_size=B)
@@ -255,11 +267,12 @@ def one_thread():
     torch.set_num_threads(n)
 
 
-def test_learns_one_step_bandit(one_thread: None) -> None:
-    """rewards = -||a - c||^2, every transition terminal: the greedy action must reach c."""
+@pytest.mark.parametrize("dtype", [torch.float32, torch.bfloat16])
+def test_learns_one_step_bandit(one_thread: None, dtype: torch.dtype) -> None:
+    """rewards = -||a - c||^2, every transition terminal: the greedy action must reach c (in both precisions)."""
     c = torch.tensor([0.5, -0.3])
     cfg = SACConfig(hidden_sizes=(32, 32), lr=3e-3, gamma=0.5, tau=0.05, batch_size=128, init_log_alpha=-3.0)
-    agent = SAC(OBS, ACT, cfg, seed=0)
+    agent = SAC(OBS, ACT, cfg, seed=0, compute_dtype=dtype)
     g = torch.Generator().manual_seed(0)
     obs = torch.randn(1, OBS, generator=g).expand(1024, OBS)  # one state: a bandit
     act = torch.rand(1024, ACT, generator=g) * 2 - 1
@@ -309,3 +322,94 @@ def test_tune_malloc_applies_on_glibc() -> None:
     if platform.libc_ver()[0] != "glibc":
         pytest.skip("mallopt is glibc's")
     assert tune_malloc() is True
+
+
+# --------------------------------------------------------------------------- mixed precision
+
+
+def test_low_precision_twin_q_layout_is_exact_in_double() -> None:
+    """The bf16 path's layout and hand-written backward, run in float64, equal autograd exactly."""
+    g = torch.Generator().manual_seed(0)
+    q = TwinQ(OBS, ACT, (7, 5), g, torch.device("cpu")).double()
+    obs, a = torch.randn(9, OBS, dtype=torch.double), torch.randn(9, ACT, dtype=torch.double)
+    w = torch.randn(2, 2, 9, dtype=torch.double)
+    for needs_pi in (True, False):
+        pi = torch.randn(9, ACT, dtype=torch.double, requires_grad=needs_pi)
+        for p in q.params():
+            p.grad = None
+        out = _TwinQTrainFnLowP.apply(torch.double, obs, a, pi, *q.params())
+        assert torch.allclose(out, _TwinQTrainFn.apply(obs, a, pi, *q.params()), atol=1e-12)
+        (out * w).sum().backward()
+        ref = torch.autograd.grad((q(obs, a) * w[:, 0]).sum(), q.params())  # critic rows only
+        for p, r in zip(q.params(), ref, strict=True):
+            assert torch.allclose(p.grad, r, atol=1e-10)
+        if needs_pi:
+            (ref_pi,) = torch.autograd.grad((q(obs, pi) * w[:, 1]).sum(), pi)
+            assert torch.allclose(pi.grad, ref_pi, atol=1e-10)
+
+
+def test_low_precision_policy_mlp_is_exact_in_double() -> None:
+    g = torch.Generator().manual_seed(1)
+    pol = GaussianPolicy(OBS, ACT, (7, 5), g, torch.device("cpu")).double()
+    obs = torch.randn(9, OBS, dtype=torch.double)
+    out = _MLPTrainFnLowP.apply(torch.double, obs, *pol.weights, *pol.biases)
+    w = torch.randn(9, 2 * ACT, dtype=torch.double)
+    got = torch.autograd.grad((out * w).sum(), list(pol.parameters()))
+    h = obs
+    for i, (wt, b) in enumerate(zip(pol.weights, pol.biases, strict=True)):
+        h = h @ wt + b
+        if i < len(pol.weights) - 1:
+            h = torch.relu(h)
+    assert torch.allclose(out, h, atol=1e-12)
+    ref = torch.autograd.grad((h * w).sum(), list(pol.parameters()))
+    for x, y in zip(got, ref, strict=True):
+        assert torch.allclose(x, y, atol=1e-10)
+
+
+def _grads(agent: SAC, batch: SACBatch) -> list[torch.Tensor]:
+    agent.optimizer.zero_grad(set_to_none=True)
+    q_loss, policy_loss, alpha_loss, _ = agent._losses(batch)
+    (q_loss + policy_loss + alpha_loss).backward()
+    return [p.grad.clone() for p in [*agent.policy.parameters(), *agent.q.params(), agent.log_alpha]]
+
+
+def test_bf16_update_matches_fp32_within_tolerance() -> None:
+    """Same weights, same noise: the bf16 losses and gradients are the fp32 ones up to bfloat16 rounding.
+
+    Tolerances, from bf16's 8 significant bits (0.4% per rounding): losses within 1%; the whole
+    gradient within 5% of its norm and each parameter's within 15% (measured at seeds 0-2: at most
+    1.0% and 11.7%; the first layer's gradients, sums over the batch with much cancellation, are
+    the least precise).
+    """
+    cfg = dataclasses.replace(TINY, hidden_sizes=(64, 48))
+    for seed in range(3):
+        f32 = SAC(OBS, ACT, cfg, seed=seed)
+        b16 = SAC(OBS, ACT, cfg, seed=seed, compute_dtype=torch.bfloat16)
+        batch = make_batch(seed)
+        state = copy.deepcopy(f32.gen.get_state())
+        l32 = f32._losses(batch)[3]
+        b16.gen.set_state(state)
+        l16 = b16._losses(batch)[3]
+        assert torch.allclose(l16, l32, rtol=1e-2, atol=1e-3)
+        f32.gen.set_state(state)
+        b16.gen.set_state(state)
+        g32, g16 = _grads(f32, batch), _grads(b16, batch)
+        assert all(g.dtype == torch.float32 for g in g16)
+        for a, b in zip(g32, g16, strict=True):
+            assert (b - a).norm() <= 0.15 * a.norm() + 1e-6
+        flat32, flat16 = torch.cat([g.flatten() for g in g32]), torch.cat([g.flatten() for g in g16])
+        assert (flat16 - flat32).norm() <= 0.05 * flat32.norm()
+    # acting: the same deterministic actions up to rounding (the last seed's agents)
+    obs = torch.randn(10, OBS, generator=torch.Generator().manual_seed(2))
+    assert torch.allclose(b16.act(obs, deterministic=True), f32.act(obs, deterministic=True), atol=2e-2)
+
+
+def test_bf16_masters_and_optimizer_state_stay_fp32() -> None:
+    agent = SAC(OBS, ACT, TINY, seed=0, compute_dtype=torch.bfloat16)
+    agent.update_many([make_batch(i) for i in range(3)])
+    for p in [*agent.policy.parameters(), *agent.q.parameters(), *agent.q_target.parameters(), agent.log_alpha]:
+        assert p.dtype == torch.float32
+    for st in agent.optimizer.state.values():
+        assert all(v.dtype == torch.float32 for v in st.values() if torch.is_tensor(v) and v.ndim)
+    with pytest.raises(ValueError, match="compute_dtype"):
+        SAC(OBS, ACT, TINY, seed=0, compute_dtype=torch.float16)

@@ -3,6 +3,7 @@ import dataclasses
 import pytest
 
 from grimgep.cli import main as cli_main
+from grimgep.perf import Precision, resolve_precision
 from grimgep.training import config as config_mod
 from grimgep.training import runs
 from grimgep.training.loop import Trainer, train
@@ -42,7 +43,10 @@ def test_tiny_end_to_end_each_sampler(tmp_path, sampler):
         for c in ("start", "object", "tv_off", "tv_on"):
             assert r[f"goal_share_{c}"] == r[f"goal_frac_{c}"]
     assert (tmp_path / "run" / runs.DONE).exists() and (tmp_path / "run" / runs.CHECKPOINT).exists()
-    assert config_mod.load(tmp_path / "run" / runs.CONFIG) == cfg
+    # the stored config is the given one with `auto` precision resolved for this machine
+    resolved = resolve_precision(cfg.precision, "cpu")[0]
+    assert resolved in (Precision.fp32, Precision.bf16)
+    assert config_mod.load(tmp_path / "run" / runs.CONFIG) == dataclasses.replace(cfg, precision=resolved)
     assert set(res.last_test) == {"object", "start"}
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import ctypes
 import ctypes.util
+import enum
 import functools
 
 # glibc mallopt parameters (malloc.h)
@@ -33,3 +34,79 @@ def tune_malloc(mmap_threshold: int = 32 << 20, trim_threshold: int = 1 << 30, t
     ok &= mallopt(_M_TRIM_THRESHOLD, trim_threshold) == 1
     ok &= mallopt(_M_TOP_PAD, top_pad) == 1
     return bool(ok)
+
+
+class Precision(enum.StrEnum):
+    """Arithmetic of the networks' matrix products (``--precision``).
+
+    ``fp32``: everything in float32. ``bf16``: mixed precision, matrix products of the
+    hidden layers in bfloat16 (float32 accumulation), everything else in float32 (see
+    :mod:`grimgep.imgep.sac`). ``auto``: ``bf16`` where the device has fast bfloat16 matrix
+    units (:func:`has_fast_bf16`), ``fp32`` elsewhere; resolved once, when a run starts.
+    """
+
+    fp32 = "fp32"
+    bf16 = "bf16"
+    auto = "auto"
+
+
+def cpu_flags() -> set[str]:
+    """The CPU feature flags of ``/proc/cpuinfo`` (empty where there is no such file)."""
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("flags"):
+                    return set(line.split(":", 1)[1].split())
+    except OSError:
+        pass
+    return set()
+
+
+def has_fast_bf16(device: str) -> tuple[bool, str]:
+    """``(fast, why)``: whether ``device`` multiplies bfloat16 matrices much faster than float32.
+
+    CUDA: compute capability 8.0 or newer (tensor cores with bf16). CPU: Intel AMX with bf16
+    tiles (``amx_bf16`` in ``/proc/cpuinfo``, and the kernel granting the tile state), which
+    oneDNN uses for bf16 GEMMs; AVX-512 BF16 alone is not counted (about 2x on paper, not
+    measured here). ``why`` says what was found, for the run's log.
+    """
+    import torch
+
+    dev = torch.device(device)
+    if dev.type == "cuda":
+        major, minor = torch.cuda.get_device_capability(dev)
+        return major >= 8, f"CUDA compute capability {major}.{minor}"
+    if dev.type != "cpu":
+        return False, f"device type {dev.type!r} (no bf16 check)"
+    if "amx_bf16" not in cpu_flags():
+        return False, "this CPU has no AMX-BF16"
+    if not amx_granted():
+        return False, "this CPU has AMX-BF16 but the kernel refused the tile state"
+    return True, "this CPU has AMX-BF16"
+
+
+def amx_granted() -> bool:
+    """Whether the kernel lets this process use AMX tiles (torch asks it once; True where torch cannot tell)."""
+    import torch
+
+    init = getattr(torch._C._cpu, "_init_amx", None)
+    return init is None or bool(init())
+
+
+def resolve_precision(precision: str | Precision, device: str) -> tuple[Precision, str]:
+    """``auto`` -> ``bf16`` or ``fp32`` for ``device``; ``(precision, why)`` for the log."""
+    p = Precision(precision)
+    if p is not Precision.auto:
+        return p, "as asked"
+    fast, why = has_fast_bf16(device)
+    return (Precision.bf16 if fast else Precision.fp32), f"auto: {why}"
+
+
+def torch_dtype(precision: str | Precision):
+    """The compute dtype of a resolved precision (``fp32`` -> ``torch.float32``, ``bf16`` -> ``torch.bfloat16``)."""
+    import torch
+
+    p = Precision(precision)
+    if p is Precision.auto:
+        raise ValueError("precision 'auto' must be resolved first: call grimgep.perf.resolve_precision(p, device)")
+    return torch.bfloat16 if p is Precision.bf16 else torch.float32

@@ -29,6 +29,17 @@ Speed (the work removed relative to SB3's ``SAC.train``; numerics stay float32 S
   discards) gradients for the Q parameters, as SB3 does;
 * one backward pass for all three losses, one fused Adam over all parameters,
   polyak with ``torch._foreach_lerp_``, and no ``.item()`` inside :meth:`SAC.update_many`.
+
+Precision (``SAC(..., compute_dtype=torch.bfloat16)``, ``--precision bf16``): the matrix
+products of every *hidden* layer (the first layer and each layer before the last) run in
+bfloat16, forward and backward, with float32 accumulation inside the GEMM and bfloat16
+results (what ``torch.autocast`` does for ``mm``); their weights are cast from the float32
+masters once per forward. Float32 stays for: the master weights, their gradients and Adam's
+state (one fused float32 Adam), the output layers (the Q heads ``H -> 1`` and the policy's
+``H -> 2A`` head, input cast up), so Q values, TD targets, the critic loss, means, log-stds,
+``tanh``, log-probabilities, the entropy temperature and the polyak update are float32
+throughout. With ``compute_dtype=torch.float32`` (the default) every cast is a no-op and the
+arithmetic is the float32 SAC above, bit for bit.
 """
 
 from __future__ import annotations
@@ -115,6 +126,38 @@ def add_relu_(x: torch.Tensor, other: torch.Tensor) -> torch.Tensor:
     return x.add_(other).relu_()
 
 
+def _fused_linear_pointwise():
+    """oneDNN's fused ``linear + bias + activation`` (``torch.ops.mkldnn._linear_pointwise``,
+    the kernel torch's inductor uses on CPU), or None where this torch build lacks it."""
+    try:
+        if torch.backends.mkldnn.is_available():
+            return torch.ops.mkldnn._linear_pointwise
+    except (AttributeError, RuntimeError):
+        pass
+    return None
+
+
+_LINEAR_POINTWISE = _fused_linear_pointwise()
+
+
+def linear_relu(x: torch.Tensor, w: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """``relu(x @ w + b)``: x (N, in), w (in, out), b (out,), all of one dtype -> (N, out).
+
+    Without autograd, bfloat16 on CPU runs as one oneDNN call (bias and ReLU in the GEMM's
+    epilogue: measured 1.04 ms against 1.52 for ``baddbmm`` + ``relu_`` and 1.89 for ``bmm``
+    + ``add_`` + ``relu_``, two critics at 2048 x 400 -> 300, one thread); elsewhere
+    ``addmm`` + ``relu``, differentiable.
+    """
+    if (
+        _LINEAR_POINTWISE is not None
+        and x.dtype == torch.bfloat16
+        and x.device.type == "cpu"
+        and not (torch.is_grad_enabled() and (x.requires_grad or w.requires_grad or b.requires_grad))
+    ):
+        return _LINEAR_POINTWISE(x, w.t(), b, "relu", [None], "")
+    return torch.relu(torch.addmm(b, x, w))
+
+
 def polyak_(target: list[torch.Tensor], online: list[torch.Tensor], tau: float) -> None:
     """In place ``target <- tau * online + (1 - tau) * target``."""
     with torch.no_grad():
@@ -144,8 +187,16 @@ class GaussianPolicy(nn.Module):
             nn.Parameter(_uniform((o,), i, gen, device)) for i, o in zip(sizes[:-1], sizes[1:], strict=True)
         )
 
-    def forward(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """``obs (B, obs_dim) -> mean (B, A), log_std (B, A)`` (log-std clamped)."""
+    def forward(self, obs: torch.Tensor, cdt: torch.dtype | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """``obs (B, obs_dim) -> mean (B, A), log_std (B, A)`` (log-std clamped).
+
+        ``cdt``: the hidden layers' compute dtype (None: the parameters' own, float32 in
+        :class:`SAC`); the output layer always computes in the parameters' dtype.
+        """
+        if cdt is not None and cdt != self.biases[0].dtype:
+            out = _MLPTrainFnLowP.apply(cdt, obs, *self.weights, *self.biases)  # (B, 2A)
+            mean, log_std = out.split(self.act_dim, dim=-1)
+            return mean, log_std.clamp(LOG_STD_MIN, LOG_STD_MAX)
         h = obs
         n = len(self.weights)
         fused = not torch.is_grad_enabled()  # no autograd: matmul, then bias + ReLU in one pass
@@ -190,9 +241,24 @@ class TwinQ(nn.Module):
         """All parameters in the fixed order used by :class:`_TwinQTrainFn`."""
         return [self.w0_obs, self.w0_act, self.b0, *self.weights, *self.biases]
 
-    def forward(self, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-        """``obs (B, obs_dim), actions (B, A) -> Q (E, B)`` (plain autograd)."""
+    def forward(self, obs: torch.Tensor, actions: torch.Tensor, cdt: torch.dtype | None = None) -> torch.Tensor:
+        """``obs (B, obs_dim), actions (B, A) -> Q (E, B)`` (plain autograd).
+
+        ``cdt``: the hidden layers' compute dtype (None: the parameters' own); the Q heads
+        always compute in the parameters' dtype.
+        """
         e = self.n_critics
+        if cdt is not None and cdt != self.b0.dtype:
+            x = torch.cat([obs, actions], 1).to(cdt)  # (B, obs_dim + A)
+            ws = [torch.cat([self.w0_obs, self.w0_act], 1), *self.weights[:-1]]  # (E, in, out) each
+            bs = [self.b0, *self.biases[:-1]]
+            q = []
+            for k in range(e):
+                h = x
+                for w, b in zip(ws, bs, strict=True):
+                    h = linear_relu(h, w[k].to(cdt), b[k, 0].to(cdt))  # (B, out)
+                q.append(torch.addmm(self.biases[-1][k, 0], h.to(self.b0.dtype), self.weights[-1][k]).squeeze(-1))
+            return torch.stack(q)  # (E, B)
         x = torch.cat([obs, actions], 1)  # (B, obs_dim + A)
         w0 = torch.cat([self.w0_obs, self.w0_act], 1)  # (E, obs_dim + A, H0)
         if torch.is_grad_enabled():
@@ -297,6 +363,128 @@ class _TwinQTrainFn(torch.autograd.Function):
         return (None, None, g_act_pi, g_w0o, g_w0a, g_b0, *g_ws, *g_bs)
 
 
+class _TwinQTrainFnLowP(torch.autograd.Function):
+    """:class:`_TwinQTrainFn` with the hidden layers in a low precision ``cdt`` (bfloat16).
+
+    The same values and gradients (up to bfloat16 rounding): forward returns ``q (E, 2, B)``
+    in the parameters' dtype; backward gives the Q parameters gradients from branch 0 (the
+    replay actions) only and the policy actions gradients from branch 1 only. What differs
+    is the layout, chosen by measurement on oneDNN (AMX): elementwise passes over bfloat16
+    activations cost as much as the GEMMs, so each critic's hidden layer is one fused
+    ``linear + bias + ReLU`` over the ``2B`` stacked rows of both branches
+    (:func:`linear_relu`), with the observation part of layer 0 computed per branch (a
+    ``K = obs_dim + act_dim`` GEMM costs no more in bfloat16 than the ``K = act_dim`` one).
+    Casts: the hidden weights to ``cdt`` once per call, the last hidden activation to the
+    parameters' dtype for the Q head, and every gradient of a parameter back to it.
+    """
+
+    @staticmethod
+    def forward(
+        ctx: Any,
+        cdt: torch.dtype,
+        obs: torch.Tensor,
+        act_data: torch.Tensor,
+        act_pi: torch.Tensor,
+        *params: torch.Tensor,
+    ):
+        n_layers = (len(params) - 3) // 2
+        w0o, w0a, b0 = params[:3]
+        ws, bs = params[3 : 3 + n_layers], params[3 + n_layers :]
+        bsz, obs_dim = obs.shape
+        e = w0o.shape[0]
+        rows = torch.cat([torch.cat([obs, act_data], 1), torch.cat([obs, act_pi], 1)], 0).to(cdt)  # (2B, O + A)
+        # hidden layers l = 0 .. n-1, weights (E, in, out) and biases (E, 1, out) in cdt
+        w_hidden = [torch.cat([w0o, w0a], 1).to(cdt), *(w.to(cdt) for w in ws[:-1])]
+        b_hidden = [b0.to(cdt), *(b.to(cdt) for b in bs[:-1])]
+        q = []
+        hs: list[torch.Tensor] = []  # per critic k, per hidden layer l: post-ReLU (2B, out) at k * n_layers + l
+        for k in range(e):
+            h = rows
+            for w, b in zip(w_hidden, b_hidden, strict=True):
+                h = linear_relu(h, w[k], b[k, 0])  # (2B, out)
+                hs.append(h)
+            q.append(torch.addmm(bs[-1][k, 0], h.to(ws[-1].dtype), ws[-1][k]))  # (2B, 1) the head
+        ctx.save_for_backward(rows, *hs, *w_hidden, ws[-1])
+        ctx.dims = (n_layers, e, bsz, obs_dim)
+        return torch.stack(q).view(e, 2, bsz)  # (E, 2, B)
+
+    @staticmethod
+    def backward(ctx: Any, g_q: torch.Tensor):
+        n_layers, e, bsz, obs_dim = ctx.dims
+        saved = ctx.saved_tensors
+        rows, hs = saved[0], saved[1 : 1 + e * n_layers]
+        w_hidden, w_head = saved[1 + e * n_layers : -1], saved[-1]
+        cdt, mdt = rows.dtype, w_head.dtype
+        need_pi = ctx.needs_input_grad[3]
+        # rows [0, B): the critic branch, whose grads reach the Q parameters; rows [B, 2B): the
+        # policy branch, whose grads reach the policy actions only. Both go down each layer in
+        # one GEMM of 2B rows (B rows when the actions need no grad); weight and bias grads
+        # read the first B rows only.
+        n = 2 * bsz if need_pi else bsz
+        g_q = g_q.reshape(e, 2 * bsz, 1)[:, :n]  # (E, n, 1)
+        g_w = [torch.empty(e, *w.shape[1:], dtype=mdt, device=w.device) for w in (*w_hidden, w_head)]
+        g_b = [torch.empty(e, 1, w.shape[-1], dtype=mdt, device=w.device) for w in (*w_hidden, w_head)]
+        g_act_pi = torch.zeros(bsz, rows.shape[1] - obs_dim, dtype=mdt, device=rows.device) if need_pi else None
+        for k in range(e):
+            h_k = [h[:n] for h in hs[k * n_layers : (k + 1) * n_layers]]  # (n, out) each, layer 0 first
+            ins = [rows[:n], *h_k[:-1]]  # the input of each hidden layer, (n, in)
+            g = g_q[k]  # (n, 1)
+            g_w[-1][k] = h_k[-1][:bsz].to(mdt).t() @ g[:bsz]  # (H, 1) the head
+            g_b[-1][k] = g[:bsz].sum(0)
+            gh = _threshold_backward(g.to(cdt) * w_head[k].t().to(cdt), h_k[-1], 0.0)  # (n, H) in cdt
+            for layer in reversed(range(n_layers)):
+                x = ins[layer]  # (n, in)
+                g_w[layer][k] = x[:bsz].t() @ gh[:bsz]  # (in, out), cast into mdt
+                g_b[layer][k] = gh[:bsz].sum(0)
+                if layer:
+                    gh = _threshold_backward(gh @ w_hidden[layer][k].t(), x, 0.0)  # (n, in)
+            if need_pi:  # the action rows of layer 0
+                g_act_pi += gh[bsz:] @ w_hidden[0][k, obs_dim:].t()  # (B, A)
+        g_w0o, g_w0a = g_w[0][:, :obs_dim].contiguous(), g_w[0][:, obs_dim:].contiguous()
+        return (None, None, None, g_act_pi, g_w0o, g_w0a, g_b[0], *g_w[1:], *g_b[1:])
+
+
+class _MLPTrainFnLowP(torch.autograd.Function):
+    """The policy's MLP ``x -> head`` with its hidden layers in ``cdt`` (bfloat16), for training.
+
+    Forward: each hidden layer one fused ``linear + bias + ReLU`` (:func:`linear_relu`), the
+    head in the parameters' dtype; backward by hand (autograd's bfloat16 ``addmm`` + ``relu``
+    measured slower). ``params`` are the weights ``(in, out)`` then the biases ``(out,)``;
+    the input needs no gradient (observations).
+    """
+
+    @staticmethod
+    def forward(ctx: Any, cdt: torch.dtype, x: torch.Tensor, *params: torch.Tensor):
+        n = len(params) // 2
+        ws, bs = params[:n], params[n:]
+        w_hidden = [w.to(cdt) for w in ws[:-1]]
+        h = x.to(cdt)
+        hs = [h]
+        for w, b in zip(w_hidden, bs[:-1], strict=True):
+            h = linear_relu(h, w, b.to(cdt))  # (B, out)
+            hs.append(h)
+        ctx.save_for_backward(*hs, *w_hidden, ws[-1])
+        return torch.addmm(bs[-1], h.to(ws[-1].dtype), ws[-1])  # (B, out) the head
+
+    @staticmethod
+    def backward(ctx: Any, g: torch.Tensor):
+        saved = ctx.saved_tensors
+        n = (len(saved) + 1) // 2  # layers
+        hs, w_hidden, w_head = saved[:n], saved[n : 2 * n - 1], saved[-1]
+        mdt, cdt = w_head.dtype, hs[0].dtype
+        g_w: list[torch.Tensor] = [None] * n  # type: ignore[list-item]
+        g_b: list[torch.Tensor] = [None] * n  # type: ignore[list-item]
+        g_w[-1] = hs[-1].to(mdt).t() @ g  # (H, out)
+        g_b[-1] = g.sum(0)
+        gh = _threshold_backward((g @ w_head.t()).to(cdt), hs[-1], 0.0)  # (B, H)
+        for layer in reversed(range(n - 1)):
+            g_w[layer] = (hs[layer].t() @ gh).to(mdt)
+            g_b[layer] = gh.sum(0).to(mdt)
+            if layer:
+                gh = _threshold_backward(gh @ w_hidden[layer].t(), hs[layer], 0.0)
+        return (None, None, *g_w, *g_b)
+
+
 # --------------------------------------------------------------------------- agent
 
 
@@ -310,8 +498,14 @@ class SAC:
         cfg: SACConfig,
         device: torch.device | str = "cpu",
         seed: int | None = None,
+        compute_dtype: torch.dtype = torch.float32,
     ):
         cfg.validate()
+        if compute_dtype not in (torch.float32, torch.bfloat16):
+            raise ValueError(
+                f"SAC: compute_dtype={compute_dtype} is not supported; use torch.float32 or torch.bfloat16"
+            )
+        self.compute_dtype = compute_dtype
         if obs_dim <= 0 or act_dim <= 0:
             raise ValueError(f"SAC: obs_dim={obs_dim} and act_dim={act_dim} must both be positive")
         self.cfg = cfg
@@ -345,7 +539,7 @@ class SAC:
     def act(self, obs: torch.Tensor, deterministic: bool = False) -> torch.Tensor:
         """``obs (B, obs_dim) -> actions (B, act_dim)`` in ``[-1, 1]``."""
         obs = obs.to(self.device, torch.float32)
-        mean, log_std = self.policy(obs)
+        mean, log_std = self.policy(obs, self.compute_dtype)
         if deterministic:
             return torch.tanh(mean)
         return torch.tanh(mean + log_std.exp() * self._noise(tuple(mean.shape)))
@@ -362,16 +556,21 @@ class SAC:
         dones = None if batch.dones is None else batch.dones.to(dev, torch.float32, non_blocking=True).reshape(-1)
         bsz = obs.shape[0]
         alpha = self.log_alpha.detach().exp()  # pre-step temperature
+        cdt = self.compute_dtype
 
         with torch.no_grad():
-            mean_n, log_std_n = self.policy(next_obs)
+            mean_n, log_std_n = self.policy(next_obs, cdt)
             a_next, logp_next = squashed_gaussian(mean_n, log_std_n, self._noise((bsz, self.act_dim)))
-            q_next = self.q_target(next_obs, a_next)  # (E, B)
+            q_next = self.q_target(next_obs, a_next, cdt)  # (E, B)
             y = td_target(rew, dones, self.cfg.gamma, q_next[0], q_next[1], logp_next, alpha)  # (B,)
 
-        mean, log_std = self.policy(obs)
+        mean, log_std = self.policy(obs, cdt)
         a_pi, logp = squashed_gaussian(mean, log_std, self._noise((bsz, self.act_dim)))  # (B, A), (B,)
-        q_all = _TwinQTrainFn.apply(obs, act, a_pi, *self._q_params)  # (E, 2, B)
+        q_all = (
+            _TwinQTrainFn.apply(obs, act, a_pi, *self._q_params)
+            if cdt == torch.float32
+            else _TwinQTrainFnLowP.apply(cdt, obs, act, a_pi, *self._q_params)
+        )  # (E, 2, B)
         q_data, q_pi = q_all[:, 0], q_all[:, 1]  # (E, B) each
         q_loss = 0.5 * (q_data - y).square().mean(1).sum()
         policy_loss = (alpha * logp - q_pi.min(0).values).mean()

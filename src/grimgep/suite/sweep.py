@@ -68,10 +68,8 @@ def check_config(spec: RunSpec) -> None:
     path = spec.path / runs.CONFIG
     if not path.exists():
         return
-    have = config_mod.used_fields(config_mod.to_dict(config_mod.load(path)))
-    want = config_mod.used_fields(config_mod.to_dict(spec.cfg))
-    if have != want:
-        diff = sorted(k for k in set(have) | set(want) if have.get(k) != want.get(k))
+    diff = sorted(config_mod.differences(config_mod.load(path), spec.cfg))
+    if diff:
         raise ValueError(
             f"run folder {spec.path} holds a different config (fields {diff}); "
             "use another --out folder, or the same --seeds/--epochs as before"

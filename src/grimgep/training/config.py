@@ -13,6 +13,7 @@ from typing import Any
 
 from grimgep.grim.config import ClusteringConfig, ClusterSampling, GrimConfig
 from grimgep.imgep.config import BUILTIN_SAMPLERS, HERConfig, SACConfig, SamplerConfig, VAEConfig, clustering_vae_config
+from grimgep.perf import Precision
 
 #: Prefix of a `--sampler.name` that wraps the underlying sampler in GRIMGEP (`grim-countbased`).
 GRIM_PREFIX = "grim-"
@@ -114,6 +115,10 @@ class TrainConfig:
     """`auto` (CUDA when available), `cpu`, `cuda`, `cuda:1`..."""
     torch_threads: int = 0
     """torch intra-op threads on CPU (0: torch's default)."""
+    precision: Precision = Precision.fp32
+    """SAC's matrix products: `fp32`, `bf16` (mixed: hidden layers in bfloat16, masters, optimiser,
+    losses and targets in float32) or `auto` (bf16 where the device has fast bf16 matrix units:
+    AMX-BF16 CPUs, CUDA >= 8.0; fp32 elsewhere). A new run stores what `auto` resolved to."""
     sampler: SamplerConfig = dataclasses.field(default_factory=SamplerConfig)
     """Goal sampler of the underlying IMGEP."""
     vae: VAEConfig = dataclasses.field(default_factory=VAEConfig)
@@ -151,6 +156,12 @@ class TrainConfig:
         SamplerName.parse(self.sampler.name)
         self.sampler.validate()
         try:
+            self.precision = Precision(self.precision)  # typed from here on
+        except ValueError:
+            raise ValueError(
+                f"precision must be one of {[p.value for p in Precision]}, got {self.precision!r}"
+            ) from None
+        try:
             self.cluster_sampling = ClusterSampling(self.cluster_sampling)  # typed from here on
         except ValueError:
             raise ValueError(f"cluster_sampling must be 'lp' or 'uni', got {self.cluster_sampling!r}") from None
@@ -174,6 +185,7 @@ QUICK_CLUSTERING_BETA = 1.0 / (48 * 48 * 3)
 def quick() -> TrainConfig:
     """Reduced config that learns Start-room goals on a 2-core CPU in minutes."""
     return TrainConfig(
+        precision=Precision.auto,  # bf16 on AMX CPUs: the learning comparison in docs/precision
         epochs=150,
         warmup_steps=2000,
         sac_updates_per_epoch=200,
@@ -202,6 +214,7 @@ def quick() -> TrainConfig:
 def tiny() -> TrainConfig:
     """Seconds-long config for tests and smoke runs (learns nothing)."""
     return TrainConfig(
+        precision=Precision.auto,
         epochs=2,
         warmup_steps=100,
         goals_per_epoch=2,
@@ -228,6 +241,7 @@ PRESETS = {"paper": paper, "quick": quick, "tiny": tiny}
 #: Fields added after runs were already stored: a ``config.json`` without them was written by
 #: code that behaved as these values say, so a resumed or re-evaluated old run keeps its meaning.
 LEGACY_DEFAULTS: dict[type, dict[str, Any]] = {
+    TrainConfig: {"precision": Precision.fp32},
     VAEConfig: {"recon_reduction": "sum", "min_variance": 0.0, "clamp_output": False},
     ClusteringConfig: {"backbone_runtime": "torch", "backbone_input": 0},
 }
@@ -270,6 +284,10 @@ def flatten(d: dict, prefix: str = "") -> dict[str, Any]:
 def differences(a: TrainConfig, b: TrainConfig) -> dict[str, tuple[Any, Any]]:
     """``{dotted field: (value in a, value in b)}`` of the fields a run reads (:func:`used_fields`)."""
     fa, fb = flatten(used_fields(to_dict(a))), flatten(used_fields(to_dict(b)))
+    # a run started with precision `auto` stores what it resolved to; `auto` asks for exactly that
+    for x, y in ((fa, fb), (fb, fa)):
+        if x.get("precision") == Precision.auto:
+            x["precision"] = y.get("precision")
     return {k: (fa.get(k), fb.get(k)) for k in sorted(set(fa) | set(fb)) if fa.get(k) != fb.get(k)}
 
 

@@ -26,6 +26,7 @@ from grimgep.imgep.buffer import EpisodeBuffer
 from grimgep.imgep.sac import SAC, SACBatch
 from grimgep.imgep.samplers import EpochOutcome, EpochReport, GoalSampler, GoalSpace, RefreshContext, make_sampler
 from grimgep.imgep.vae import VAETrainer, to_float
+from grimgep.perf import resolve_precision, torch_dtype
 from grimgep.training import config as config_mod
 from grimgep.training import runs
 from grimgep.training.ground_truth import StoredGroundTruth
@@ -144,6 +145,7 @@ class Trainer:
         if cfg.torch_threads:
             torch.set_num_threads(cfg.torch_threads)
         self.device = pick_device(cfg.device)
+        self.precision, why = resolve_precision(cfg.precision, str(self.device))
         self.rng = np.random.default_rng(cfg.seed)
         self.tool_env: GroundTruthEnv = gym.make(cfg.env_id, height=cfg.image_size, width=cfg.image_size).unwrapped
         spec = gym.spec(cfg.env_id)
@@ -157,7 +159,9 @@ class Trainer:
         act_dim = self.tool_env.action_space.shape[0]
         L = cfg.vae.latent_dim
         self.vae = VAETrainer(cfg.vae, image_shape, self.device, seed=cfg.seed)
-        self.sac = SAC(2 * L, act_dim, cfg.sac, self.device, seed=cfg.seed)
+        self.sac = SAC(2 * L, act_dim, cfg.sac, self.device, seed=cfg.seed, compute_dtype=torch_dtype(self.precision))
+        what = "SAC's hidden layers in bfloat16" if self.precision == "bf16" else "float32 throughout"
+        self.say(f"precision: {self.precision} ({what}{'; ' + why if why != 'as asked' else ''})")
         self.buffer = EpisodeBuffer(cfg.buffer_capacity, self.T, image_shape, act_dim, L, gt_dim=self.tool_env.gt_dim)
         self.truth = StoredGroundTruth(self.tool_env, self.buffer)
         self.label_names, self.room_names = self.truth.label_names, self.truth.room_names
@@ -591,6 +595,11 @@ def train(
             )
             return Trainer(cfg, run_dir, progress).run(checkpoint)
     check_runnable(cfg)
+    # `auto` is decided here, once: the run's config.json stores the precision it trains with
+    precision, why = resolve_precision(cfg.precision, str(pick_device(cfg.device)))
+    if precision != cfg.precision:
+        say(f"precision {cfg.precision} -> {precision} ({why}; stored in the run's {runs.CONFIG})")
+        cfg = dataclasses.replace(cfg, precision=precision)
     if not runs.is_empty_run_dir(run_dir):
         if not overwrite:
             raise runs.RunExistsError(
