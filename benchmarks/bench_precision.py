@@ -9,8 +9,9 @@ process after one untimed call each, and the best round of each is kept:
 * reward VAE training step (``VAETrainer.train_batches``, the reward VAE's architecture, batch
   128 of 48x48 frames): float32; ``torch.autocast("cpu", bfloat16)`` around the step;
   the same with the model and the inputs in ``channels_last``;
-* reward VAE inference: latent means of 2,048 frames (the refresh after each VAE training) and
-  Skew-Fit's ``log p(x)`` with K = 4 samples of 512 frames, float32 and under autocast;
+* reward VAE inference: latent means of 2,048 frames (the refresh after each VAE training)
+  under autocast, and Skew-Fit's ``log p(x)`` with K = 4 samples of 512 frames with its
+  decoder under autocast (``decode_dtype``, what ``--precision bf16`` runs);
 * the embedder backbone (EfficientNet-Lite0 features of 510 frames upscaled to 96x96, the
   ``paper`` epoch's new states): PyTorch float32, PyTorch under bf16 autocast in
   ``channels_last``, and ONNX Runtime float32 (the CPU default).
@@ -30,7 +31,7 @@ import numpy as np
 import torch
 
 from grimgep.imgep.config import VAEConfig
-from grimgep.imgep.vae import VAETrainer
+from grimgep.imgep.vae import VAETrainer, to_float
 from grimgep.perf import tune_malloc
 
 
@@ -79,14 +80,16 @@ def vae_rows(rounds: int, steps: int) -> list[tuple[str, float, float, str]]:
     gen = torch.Generator().manual_seed(0)
     outs: dict[str, np.ndarray] = {}
 
-    def means(bf16: bool, key: str):
+    @torch.no_grad()
+    def means(bf16: bool, key: str):  # ConvVAE.latent_means, with the means cast back to float32
         with autocast(bf16):
-            outs[key] = model.latent_means(imgs, cpu)
+            outs[key] = model.encode(to_float(imgs, cpu))[0].float().numpy()
 
-    def logpx(bf16: bool, key: str):
+    def logpx(bf16: bool, key: str):  # the decoder under autocast (decode_dtype), as --precision bf16 runs it
         gen.manual_seed(0)
-        with autocast(bf16):
-            outs[key] = model.log_px(imgs[:512], cpu, gen, num_samples=4)
+        outs[key] = model.log_px(
+            imgs[:512], cpu, gen, num_samples=4, decode_dtype=torch.bfloat16 if bf16 else torch.float32
+        )
 
     for label, fn in (("latent means of 2,048 frames", means), ("Skew-Fit log p(x), K = 4, 512 frames", logpx)):
         best = best_seconds({"fp32": lambda fn=fn: fn(False, "a"), "bf16": lambda fn=fn: fn(True, "b")}, rounds)

@@ -153,3 +153,23 @@ def test_rlkit_decoder_range_and_variance_floor():
             p.mul_(1000.0)
     o = raw.decode(torch.randn(5, 2) * 10)
     assert o.min() < 0 or o.max() > 1
+
+
+def test_log_px_with_a_bf16_decoder_is_the_fp32_estimate_up_to_rounding():
+    """`--precision bf16` decodes under autocast; densities stay float32 and within bf16 rounding.
+
+    The squared error of each pixel is computed from a bfloat16 decoder mean (8 significant
+    bits): per image the estimate moved by at most 0.0063 nats here, against a spread of about
+    1,000 nats between these images, so the skewed priorities keep their order.
+    """
+    torch.manual_seed(0)
+    vae = ConvVAE(reward_vae_config())
+    imgs = np.random.default_rng(1).integers(0, 255, (16, 48, 48, 3), dtype=np.uint8)
+    imgs[8:] //= 4  # two groups of clearly different density
+    g = lambda: torch.Generator().manual_seed(3)  # noqa: E731
+    f32 = vae.log_px(imgs, torch.device("cpu"), g(), 4)
+    b16 = vae.log_px(imgs, torch.device("cpu"), g(), 4, decode_dtype=torch.bfloat16)
+    assert b16.dtype == np.float64
+    assert np.abs(b16 - f32).max() < 0.02
+    assert not np.array_equal(b16, f32)  # the decoder really ran in bf16
+    assert np.array_equal(np.argsort(f32), np.argsort(b16))

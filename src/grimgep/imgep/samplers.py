@@ -63,6 +63,8 @@ class RefreshContext:
     vae: Any  # grimgep.imgep.vae.ConvVAE, the reward VAE
     device: torch.device
     generator: torch.Generator
+    decode_dtype: torch.dtype = torch.float32
+    """Compute dtype of the VAE decoder's convolutions in density estimates (``--precision``)."""
 
 
 @dataclasses.dataclass
@@ -299,7 +301,12 @@ class SkewFit(PrioritySampler):
             return
         n = len(ctx.images)
         self.log_px[:n] = ctx.vae.log_px(
-            ctx.images, ctx.device, ctx.generator, self.cfg.skew_num_samples, self.cfg.skew_estimator
+            ctx.images,
+            ctx.device,
+            ctx.generator,
+            self.cfg.skew_num_samples,
+            self.cfg.skew_estimator,
+            decode_dtype=ctx.decode_dtype,
         )
         self.stale[:n] = False
 

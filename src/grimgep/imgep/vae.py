@@ -120,11 +120,16 @@ class ConvVAE(nn.Module):
         return out
 
     @torch.no_grad()
-    def log_px_terms(self, x: torch.Tensor, eps: torch.Tensor) -> torch.Tensor:
+    def log_px_terms(
+        self, x: torch.Tensor, eps: torch.Tensor, decode_dtype: torch.dtype = torch.float32
+    ) -> torch.Tensor:
         """Importance-sampling log-weights ``log p(z_k) + log p(x|z_k) - log q(z_k|x)``.
 
         x (B, 3, H, W); eps (K, B, latent) standard normal noise; returns (K, B). Each
         density is the full Gaussian log-density (identity variance for p(x|z)).
+        ``decode_dtype``: the decoder's K decodes (most of the work) run under autocast in
+        this dtype (bfloat16: 2.05x here, ``benchmarks/bench_precision.py``); the encoder and
+        every density stay float32.
         """
         mu, logvar = self.encode(x)
         std = (0.5 * logvar).exp()
@@ -132,7 +137,8 @@ class ConvVAE(nn.Module):
         k, b, ld = z.shape
         log_pz = -0.5 * (z.pow(2) + LOG_2PI).sum(-1)
         log_qz = -0.5 * (eps.pow(2) + LOG_2PI + logvar).sum(-1)
-        recon = self.decode(z.reshape(k * b, ld)).view(k, b, -1)
+        with torch.autocast(x.device.type, dtype=decode_dtype, enabled=decode_dtype != torch.float32):
+            recon = self.decode(z.reshape(k * b, ld)).float().view(k, b, -1)
         log_px_z = -0.5 * ((recon - x.flatten(1)).pow(2) + LOG_2PI).sum(-1)
         return log_pz + log_px_z - log_qz
 
@@ -145,6 +151,7 @@ class ConvVAE(nn.Module):
         num_samples: int = 10,
         estimator: str = "mean",
         batch: int = 512,
+        decode_dtype: torch.dtype = torch.float32,
     ) -> np.ndarray:
         """Importance-sampled estimate of ``log p(x)`` for uint8 images (N, H, W, 3) -> (N,).
 
@@ -159,7 +166,7 @@ class ConvVAE(nn.Module):
             eps = torch.randn(
                 (num_samples, len(x), self.cfg.latent_dim), generator=generator, device=generator.device
             ).to(device)
-            w = self.log_px_terms(x, eps)  # (K, B)
+            w = self.log_px_terms(x, eps, decode_dtype)  # (K, B)
             if estimator == "mean":
                 val = w.mean(0)
             else:

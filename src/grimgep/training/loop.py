@@ -279,7 +279,14 @@ class Trainer:
 
     def refresh_sampler(self) -> None:
         self.sampler.refresh(
-            RefreshContext(self.epoch, self.buffer.flat_obs(), self.vae.model, self.device, self.sampler_gen)
+            RefreshContext(
+                self.epoch,
+                self.buffer.flat_obs(),
+                self.vae.model,
+                self.device,
+                self.sampler_gen,
+                torch_dtype(self.precision),
+            )
         )
 
     def train_sac(self, n_updates: int):
