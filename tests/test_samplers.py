@@ -84,7 +84,7 @@ def space(capacity: int) -> GoalSpace:
 
 
 class FakeVAE:
-    def log_px(self, images, device, generator, k, estimator):
+    def log_px(self, images, device, generator, k, estimator, decode_dtype=None):
         return images.reshape(len(images), -1)[:, 0].astype(np.float64) * np.log(2.0)
 
 
