@@ -53,6 +53,7 @@ def main() -> None:
     if args.torch_threads is not None:
         cfg.torch_threads = args.torch_threads
     cfg.eval_every = 10**9
+    cfg.eval_parallel = 1  # evaluation is not timed: one eval env (a MiniWorld env is a process of ~300 MB)
     precisions = args.precision or [str(cfg.precision)]
     phases = ("time_rollout", "time_vae", "time_sac", "time_sampler", "time_log")
     times: dict[str, list[dict[str, float]]] = {pr: [] for pr in precisions}
