@@ -74,6 +74,8 @@ def record_one(name: str, out: pathlib.Path, src: pathlib.Path | None) -> tuple[
         "grimgep.cli",
         "train",
         "tiny",
+        "--precision",  # the reference is float32 (tiny's default, auto, is bf16 on AMX CPUs)
+        "fp32",
         "--epochs",
         str(EPOCHS),
         "--seed",

@@ -1,6 +1,10 @@
 """grimgep: robust goal exploration (GRIMGEP) for visual deep reinforcement learning."""
 
-from grimgep.envs import ENV_IDS, register_envs
+from grimgep.perf import bound_kernel_caches
+
+bound_kernel_caches()  # before any convolution runs in this process (see grimgep.perf)
+
+from grimgep.envs import ENV_IDS, register_envs  # noqa: E402
 
 register_envs()
 

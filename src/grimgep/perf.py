@@ -110,3 +110,30 @@ def torch_dtype(precision: str | Precision):
     if p is Precision.auto:
         raise ValueError("precision 'auto' must be resolved first: call grimgep.perf.resolve_precision(p, device)")
     return torch.bfloat16 if p is Precision.bf16 else torch.float32
+
+
+#: Entries kept by each of the two per-shape kernel caches on CPU (both default to 1024).
+KERNEL_CACHE_ENTRIES = 64
+
+#: The environment variables that size them: oneDNN's primitive cache, and the operator cache
+#: of ideep (PyTorch's oneDNN bridge, used by every CPU convolution).
+KERNEL_CACHE_VARIABLES = ("ONEDNN_PRIMITIVE_CACHE_CAPACITY", "LRU_CACHE_CAPACITY")
+
+
+def bound_kernel_caches(entries: int = KERNEL_CACHE_ENTRIES) -> dict[str, str]:
+    """Cap the CPU kernel caches that grow with every new input shape; returns the settings in force.
+
+    PyTorch's CPU convolutions keep a compiled oneDNN primitive, in two caches of 1024 entries
+    each, for every input shape they meet, at about 1.5 to 4 MB per entry here. A loop whose
+    batch sizes change every epoch (GRIMGEP re-encodes its whole, growing, performance history
+    each epoch) fills them with one-off shapes: encoding 2, 4, ..., 1,400 images in turn grew
+    this process by 3.1 GB (``benchmarks/soak.py``); with both caps at 64, by 0.49 GB at most,
+    and a 60-epoch `tiny` GRIM run stays flat. Results are unchanged (a cache holds primitives,
+    not numbers; same-numbers check). Each cap is set only where the user has not set it, and
+    must be set before the process's first convolution: ``import grimgep`` does it.
+    """
+    import os
+
+    for var in KERNEL_CACHE_VARIABLES:
+        os.environ.setdefault(var, str(entries))
+    return {var: os.environ[var] for var in KERNEL_CACHE_VARIABLES}

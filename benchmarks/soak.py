@@ -1,0 +1,118 @@
+"""Soak: the process's memory (RSS) and seconds per epoch over a long `tiny` run, per sampler.
+
+Run: ``.venv/bin/python benchmarks/soak.py`` (defaults: 400 epochs of CountBased and
+GRIM-CountBased with the VAE and the pretrained embedder, on PlaygroundRGB-v1, one torch
+thread each, one run at a time). ``--default-caches`` runs the same with the CPU kernel caches
+at the libraries' default size (1024 entries each, what grimgep used before
+:func:`grimgep.perf.bound_kernel_caches`).
+
+Each run is its own process (an in-process Trainer without evaluation or checkpoints, so the
+epochs measure training alone), so caches and allocator state are its own. Printed: RSS and the
+mean epoch time at every ``--every``-th epoch, then per run the RSS slope over the second half
+of the run (least squares, MB per epoch) next to what the stored performance history explains:
+GRIMGEP keeps every attempted goal's image and the episode's last image (2 x 48 x 48 x 3 bytes),
+its epoch (8 bytes) and, for the pretrained embedder, its cached backbone features (1280 x 4
+bytes), ``goals_per_epoch`` of them per epoch; the history arrays grow by doubling, so the
+allocated bytes step up rather than rise smoothly.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+
+WORKER = r"""
+import json, os, pathlib, sys, tempfile, time
+import grimgep
+from grimgep.training import config as C
+from grimgep.training.loop import Trainer
+
+def rss_mb():
+    with open(f"/proc/{os.getpid()}/status") as f:
+        return next(int(l.split()[1]) / 1024 for l in f if l.startswith("VmRSS"))
+
+sampler, embedder, epochs, every = sys.argv[1], sys.argv[2], int(sys.argv[3]), int(sys.argv[4])
+cfg = C.tiny()
+cfg.sampler.name = sampler
+cfg.torch_threads = 1
+cfg.epochs = cfg.eval_every = cfg.checkpoint_every = 10**9
+if embedder == "pretrained":
+    cfg.grim.clustering.embedder = "pretrained"
+    cfg.grim.clustering.n_clusters = 3
+    cfg.grim.clustering.pca_dim = 5
+tr = Trainer(cfg, pathlib.Path(tempfile.mkdtemp()))
+tr.progress = False
+tr.warmup()
+t0, last = time.perf_counter(), 0
+for e in range(1, epochs + 1):
+    tr.run_epoch()
+    if e % every == 0 or e == 1:
+        t = time.perf_counter()
+        row = {"epoch": e, "rss_mb": rss_mb(), "seconds_per_epoch": (t - t0) / (e - last)}
+        print(json.dumps(row), flush=True)
+        t0, last = t, e
+print(json.dumps({"goals_per_epoch": cfg.goals_per_epoch, "image_bytes": cfg.image_size**2 * 3}), flush=True)
+"""
+
+FEATURES = 1280  # EfficientNet-Lite0's pooled features, float32
+
+
+def run(sampler: str, embedder: str, epochs: int, every: int, default_caches: bool) -> tuple[list[dict], dict]:
+    env = dict(os.environ, OMP_NUM_THREADS="1")
+    if default_caches:
+        env.update(ONEDNN_PRIMITIVE_CACHE_CAPACITY="1024", LRU_CACHE_CAPACITY="1024")
+    proc = subprocess.run(
+        [sys.executable, "-c", WORKER, sampler, embedder, str(epochs), str(every)],
+        capture_output=True,
+        text=True,
+        env=env,
+    )
+    if proc.returncode:
+        raise SystemExit(f"{sampler} ({embedder}) failed:\n{proc.stderr[-3000:]}")
+    lines = [json.loads(line) for line in proc.stdout.splitlines() if line.startswith("{")]
+    return lines[:-1], lines[-1]
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--epochs", type=int, default=400)
+    p.add_argument("--every", type=int, default=50)
+    p.add_argument(
+        "--runs",
+        nargs="+",
+        default=["countbased:vae", "grim-countbased:vae", "grim-countbased:pretrained"],
+        help="SAMPLER:EMBEDDER pairs (the embedder matters for grim-* samplers only)",
+    )
+    p.add_argument("--default-caches", action="store_true", help="the kernel caches at 1024 entries each")
+    args = p.parse_args()
+    caches = "default kernel caches (1024 entries each)" if args.default_caches else "kernel caches capped (grimgep)"
+    print(f"`tiny` on PlaygroundRGB-v1, {args.epochs} epochs, one torch thread, {caches}")
+    summary = []
+    for spec in args.runs:
+        sampler, embedder = spec.split(":")
+        name = sampler if not sampler.startswith("grim-") else f"{sampler} ({embedder} embedder)"
+        rows, meta = run(sampler, embedder, args.epochs, args.every, args.default_caches)
+        print(f"\n{name}\n\n| epoch | RSS (MB) | seconds per epoch |\n|---:|---:|---:|")
+        for r in rows:
+            print(f"| {r['epoch']} | {r['rss_mb']:.0f} | {r['seconds_per_epoch']:.3f} |")
+        half = [r for r in rows if r["epoch"] >= args.epochs // 2]
+        slope = np.polyfit([r["epoch"] for r in half], [r["rss_mb"] for r in half], 1)[0] if len(half) > 1 else 0.0
+        per_goal = 2 * meta["image_bytes"] + 8 + (4 * FEATURES if embedder == "pretrained" else 0)
+        history = meta["goals_per_epoch"] * per_goal / 2**20 if sampler.startswith("grim-") else 0.0
+        summary.append((name, rows[0]["rss_mb"], rows[-1]["rss_mb"], slope, history, per_goal))
+    print(
+        "\n| run | RSS epoch 1 (MB) | RSS last (MB) | slope, 2nd half (MB/epoch) | history (MB/epoch) "
+        "| bytes per goal |"
+    )
+    print("|---|---:|---:|---:|---:|---:|")
+    for name, first, last, slope, history, per_goal in summary:
+        print(f"| {name} | {first:.0f} | {last:.0f} | {slope:.3f} | {history:.3f} | {per_goal if history else '-'} |")
+
+
+if __name__ == "__main__":
+    main()
