@@ -6,6 +6,9 @@ thread each, one run at a time). ``--default-caches`` runs the same with the CPU
 at the libraries' default size (1024 entries each, what grimgep used before
 :func:`grimgep.perf.bound_kernel_caches`).
 
+``--cause`` measures the cause alone: the reward VAE encodes 2, 4, ..., 1,398 frames in turn,
+with the caches capped and at their default size.
+
 Each run is its own process (an in-process Trainer without evaluation or checkpoints, so the
 epochs measure training alone), so caches and allocator state are its own. Printed: RSS and the
 mean epoch time at every ``--every``-th epoch, then per run the RSS slope over the second half
@@ -61,6 +64,35 @@ print(json.dumps({"goals_per_epoch": cfg.goals_per_epoch, "image_bytes": cfg.ima
 
 FEATURES = 1280  # EfficientNet-Lite0's pooled features, float32
 
+#: The cause, alone: the reward VAE encodes 2, 4, ..., 1,398 frames in turn (a new batch shape each
+#: call, as GRIMGEP's growing history gives); prints the process's growth in MB.
+GROWING = r"""
+import os
+import grimgep
+import numpy as np, torch
+from grimgep.imgep.vae import ConvVAE, reward_vae_config
+def rss_mb():
+    with open(f"/proc/{os.getpid()}/status") as f:
+        return next(int(l.split()[1]) / 1024 for l in f if l.startswith("VmRSS"))
+torch.set_num_threads(1)
+vae = ConvVAE(reward_vae_config()).eval()
+imgs = np.random.default_rng(0).integers(0, 255, (1400, 48, 48, 3), dtype=np.uint8)
+start = rss_mb()
+for n in range(2, 1400, 2):
+    vae.latent_means(imgs[:n], torch.device("cpu"))
+print(rss_mb() - start)
+"""
+
+
+def growing_batches(caps: str | None) -> float:
+    env = dict(os.environ)
+    for var in ("ONEDNN_PRIMITIVE_CACHE_CAPACITY", "LRU_CACHE_CAPACITY"):
+        env.pop(var, None)
+        if caps is not None:
+            env[var] = caps
+    out = subprocess.run([sys.executable, "-c", GROWING], capture_output=True, text=True, env=env, check=True)
+    return float(out.stdout.strip())
+
 
 def run(sampler: str, embedder: str, epochs: int, every: int, default_caches: bool) -> tuple[list[dict], dict]:
     env = dict(os.environ, OMP_NUM_THREADS="1")
@@ -89,7 +121,14 @@ def main() -> None:
         help="SAMPLER:EMBEDDER pairs (the embedder matters for grim-* samplers only)",
     )
     p.add_argument("--default-caches", action="store_true", help="the kernel caches at 1024 entries each")
+    p.add_argument("--cause", action="store_true", help="only the growing-batch-size measurement, capped and not")
     args = p.parse_args()
+    if args.cause:
+        print("reward VAE latent means of 2, 4, ..., 1398 frames in turn (699 batch shapes), one process each:")
+        print("\n| kernel caches | process growth (MB) |\n|---|---:|")
+        for label, caps in (("capped by grimgep (64 entries each)", None), ("libraries' default (1024 each)", "1024")):
+            print(f"| {label} | {growing_batches(caps):.0f} |")
+        return
     caches = "default kernel caches (1024 entries each)" if args.default_caches else "kernel caches capped (grimgep)"
     print(f"`tiny` on PlaygroundRGB-v1, {args.epochs} epochs, one torch thread, {caches}")
     summary = []

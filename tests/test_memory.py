@@ -97,6 +97,7 @@ def _held_bytes(obj, seen: dict | None = None) -> int:
     return 0
 
 
+@pytest.mark.integration
 def test_grimgep_holds_nothing_per_epoch_beyond_its_history():
     """60 epochs of GRIMGEP's loop on a fixed buffer: what it holds grows by its performance
     history only (goal and last-state images of every attempted goal, their epochs)."""

@@ -38,8 +38,9 @@ masters once per forward. Float32 stays for: the master weights, their gradients
 state (one fused float32 Adam), the output layers (the Q heads ``H -> 1`` and the policy's
 ``H -> 2A`` head, input cast up), so Q values, TD targets, the critic loss, means, log-stds,
 ``tanh``, log-probabilities, the entropy temperature and the polyak update are float32
-throughout. With ``compute_dtype=torch.float32`` (the default) every cast is a no-op and the
-arithmetic is the float32 SAC above, bit for bit.
+throughout. The bf16 layers run through their own functions (:func:`linear_relu`,
+:class:`_TwinQTrainFnLowP`, :class:`_MLPTrainFnLowP`); ``compute_dtype=torch.float32`` (the
+default) runs the float32 code above, unchanged.
 """
 
 from __future__ import annotations
