@@ -118,7 +118,7 @@ def report(args: argparse.Namespace) -> None:
         "|---|---:|---:|---:|",
     ]
     for ax, (col, label) in zip(axes, cols.items(), strict=True):
-        last, tail = {}, {}
+        last, tail, whole = {}, {}, {}
         for p, color in zip(PRECISIONS, ("tab:blue", "tab:orange"), strict=True):
             per_seed = [series(rows, col) for rows in data[p]]
             epochs = per_seed[0][0]
@@ -128,16 +128,23 @@ def report(args: argparse.Namespace) -> None:
             ax.fill_between(epochs, m - se, m + se, color=color, alpha=0.25)
             last[p] = vals[:, -1]
             tail[p] = vals[:, -5:].mean(1)
+            whole[p] = vals.mean(1)
         ax.set_xlabel("epoch")
         ax.set_title(label)
         if col == "vae_loss":
             ax.set_yscale("log")
         ax.legend(fontsize=8)
-        for name, d in ((f"{label}, last epoch", last), (f"{label}, mean of the last 5 points", tail)):
-            p_val = stats.ttest_ind(d["fp32"], d["bf16"], equal_var=False).pvalue
+        for name, d in (
+            (f"{label}, last epoch", last),
+            (f"{label}, mean of the last 5 points", tail),
+            (f"{label}, mean over the whole run", whole),
+        ):
+            same = np.all(d["fp32"] == d["fp32"][0]) and np.all(d["bf16"] == d["fp32"][0])
+            p_val = float("nan") if same else stats.ttest_ind(d["fp32"], d["bf16"], equal_var=False).pvalue
             lines.append(
                 f"| {name} | {d['fp32'].mean():.4g} ± {d['fp32'].std(ddof=1):.2g} "
-                f"| {d['bf16'].mean():.4g} ± {d['bf16'].std(ddof=1):.2g} | {p_val:.3g} |"
+                f"| {d['bf16'].mean():.4g} ± {d['bf16'].std(ddof=1):.2g} "
+                f"| {'- (all values equal)' if same else f'{p_val:.3g}'} |"
             )
     fig.suptitle("fp32 vs bf16 (mean ± standard error over seeds)")
     fig.tight_layout()

@@ -126,9 +126,10 @@ def bound_kernel_caches(entries: int = KERNEL_CACHE_ENTRIES) -> dict[str, str]:
     PyTorch's CPU convolutions keep a compiled oneDNN primitive, in two caches of 1024 entries
     each, for every input shape they meet, at about 1.5 to 4 MB per entry here. A loop whose
     batch sizes change every epoch (GRIMGEP re-encodes its whole, growing, performance history
-    each epoch) fills them with one-off shapes: encoding 2, 4, ..., 1,400 images in turn grew
-    this process by 3.1 GB (``benchmarks/soak.py``); with both caps at 64, by 0.49 GB at most,
-    and a 60-epoch `tiny` GRIM run stays flat. Results are unchanged (a cache holds primitives,
+    each epoch) fills them with one-off shapes: encoding 2, 4, ..., 1,398 images in turn grew
+    this process by 3.65 GB; with both caps at 64, by 0.52 GB (``benchmarks/soak.py --cause``;
+    an entry's size grows with its batch, so a cap by entries bounds, but does not fix, the
+    bytes), and a `tiny` GRIM run stays flat (``benchmarks/soak.py``). Results are unchanged (a cache holds primitives,
     not numbers; same-numbers check). Each cap is set only where the user has not set it, and
     must be set before the process's first convolution: ``import grimgep`` does it.
     """
