@@ -10,8 +10,10 @@ A change that must not alter any result (a refactor) passes when every value is 
 ``--src DIR`` records with the package sources in ``DIR`` (e.g. a ``git worktree`` of an older
 commit: ``--src /tmp/old/src``) instead of this checkout's. The reference in
 ``benchmarks/same_numbers_ref`` was recorded on the 2-core CPU machine described in the README
-(torch 2.13 CPU build); floating-point results are only comparable on the same platform, torch
-build and thread count.
+(torch 2.13.0+cpu, numpy 2.4.6, scikit-learn 1.9.1; recorded again on 2026-12-15 with the code of
+``54122af`` after the earlier reference stopped matching its own code in this environment);
+floating-point results are only comparable on the same platform, package versions, torch build
+and thread count.
 """
 
 from __future__ import annotations
