@@ -128,7 +128,7 @@ class ConvVAE(nn.Module):
         x (B, 3, H, W); eps (K, B, latent) standard normal noise; returns (K, B). Each
         density is the full Gaussian log-density (identity variance for p(x|z)).
         ``decode_dtype``: the decoder's K decodes (most of the work) run under autocast in
-        this dtype (bfloat16: 2.05x here, ``benchmarks/bench_precision.py``); the encoder and
+        this dtype (bfloat16: 2.03x here, ``benchmarks/bench_precision.py``); the encoder and
         every density stay float32.
         """
         mu, logvar = self.encode(x)
