@@ -175,6 +175,19 @@ def test_old_run_configs_keep_the_vae_objective_they_were_written_with(tmp_path)
         assert (v.recon_reduction, v.min_variance, v.clamp_output) == ("sum", 0.0, False)
 
 
+def test_old_run_configs_keep_the_skewfit_density_they_were_written_with(tmp_path):
+    """Before rlkit's decoder variance e, Skew-Fit's log p(x|z) had variance 1 (log-variance 0)."""
+    import json
+
+    cfg = tiny()
+    assert cfg.sampler.skew_decoder_logvar == 1.0
+    config_mod.save(cfg, tmp_path / "config.json")
+    d = json.loads((tmp_path / "config.json").read_text())
+    del d["sampler"]["skew_decoder_logvar"]
+    (tmp_path / "config.json").write_text(json.dumps(d))
+    assert config_mod.load(tmp_path / "config.json").sampler.skew_decoder_logvar == 0.0
+
+
 @pytest.mark.integration
 def test_metrics_of_an_older_run_gain_new_columns_on_resume(tmp_path):
     """A run logged by an earlier version (fewer columns) resumed by this one: the header widens,

@@ -35,7 +35,7 @@ def test_importance_sampled_log_px_matches_direct_computation():
     vae = ConvVAE(TINY, (12, 12, 3))
     x = torch.rand(3, 3, 12, 12)
     eps = torch.randn(5, 3, 2)
-    w = vae.log_px_terms(x, eps)  # (K, B)
+    w = vae.log_px_terms(x, eps, decoder_logvar=0.0)  # (K, B), identity-variance decoder
     mu, logvar = vae.encode(x)
     std = (0.5 * logvar).exp()
     for k in range(5):
@@ -48,6 +48,31 @@ def test_importance_sampled_log_px_matches_direct_computation():
                 - Normal(mu[b], std[b]).log_prob(z).sum()
             )
             torch.testing.assert_close(w[k, b], direct, rtol=1e-5, atol=1e-3)
+
+
+def test_skewfit_density_uses_rlkits_decoder_variance_e():
+    """rlkit: p(x|z) = N(decode(z), exp(1)) per pixel. Hand formula on fixed tensors, the
+    encoder and decoder replaced by known maps so every term is computed by hand."""
+
+    class Fixed(ConvVAE):
+        def encode(self, x):
+            return torch.tensor([[0.5, -1.0]]), torch.tensor([[math.log(0.25), 0.0]])  # std 0.5 and 1
+
+        def decode(self, z):
+            return torch.full((len(z), 3, 2, 2), 0.5)
+
+    vae = Fixed(TINY, (12, 12, 3))
+    x = torch.tensor([0.0, 1.0, 0.5, 0.25] * 3).view(1, 3, 2, 2)  # 12 pixels
+    eps = torch.tensor([[[2.0, 0.0]]])  # (K=1, B=1, L=2): z = (0.5 + 2 * 0.5, -1) = (1.5, -1)
+    sq = 3 * (0.25 + 0.25 + 0.0 + 0.0625)  # sum of (x - 0.5)^2 over the 12 pixels = 1.6875
+    log_pz = -0.5 * (1.5**2 + 1.0) - math.log(2 * math.pi)
+    log_qz = -0.5 * (2.0**2 + 0.0) - 0.5 * math.log(0.25) - math.log(2 * math.pi)
+    for logvar in (1.0, 0.0):
+        log_pxz = -0.5 * (sq / math.exp(logvar) + 12 * (math.log(2 * math.pi) + logvar))
+        w = vae.log_px_terms(x, eps, decoder_logvar=logvar)
+        assert w.shape == (1, 1)
+        assert abs(float(w) - (log_pz + log_pxz - log_qz)) < 1e-4
+    assert abs(float(vae.log_px_terms(x, eps)) - float(vae.log_px_terms(x, eps, decoder_logvar=1.0))) == 0  # default
 
 
 def test_log_px_estimators():

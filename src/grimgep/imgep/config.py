@@ -155,6 +155,10 @@ class SamplerConfig:
     """Skew-Fit: K latent samples per state in the importance-sampled log p(x)."""
     skew_estimator: str = "mean"
     """Skew-Fit: `mean` of the K log-weights (rlkit) or `logmeanexp` (IWAE)."""
+    skew_decoder_logvar: float = 1.0
+    """Skew-Fit: log-variance of the decoder's Gaussian p(x|z) in log p(x). 1 (variance e) is rlkit's
+    `compute_log_p_log_q_log_d`, which reads the `ones_like` that `ConvVAE.decode` returns as a
+    log-variance; 0 (variance 1, the VAE objective's) skews about e times more sharply at the same alpha."""
     count_grid: int = 3
     """CountBased: images are downsized to count_grid x count_grid cells."""
     count_levels: int = 4
@@ -169,6 +173,8 @@ class SamplerConfig:
             raise ValueError("skew_num_samples must be > 0")
         if self.skew_estimator not in ("mean", "logmeanexp"):
             raise ValueError("skew_estimator must be 'mean' or 'logmeanexp'")
+        if not -10.0 <= self.skew_decoder_logvar <= 10.0:
+            raise ValueError(f"skew_decoder_logvar must be in [-10, 10] (rlkit: 1), got {self.skew_decoder_logvar}")
         if self.start_skew_epoch < 0:
             raise ValueError("start_skew_epoch must be >= 0")
         if self.count_grid <= 0 or not 2 <= self.count_levels <= 256:

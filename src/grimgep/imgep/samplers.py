@@ -307,6 +307,7 @@ class SkewFit(PrioritySampler):
             self.cfg.skew_num_samples,
             self.cfg.skew_estimator,
             decode_dtype=ctx.decode_dtype,
+            decoder_logvar=self.cfg.skew_decoder_logvar,
         )
         self.stale[:n] = False
 

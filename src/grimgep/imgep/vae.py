@@ -33,6 +33,8 @@ from torch.nn import functional as F
 from grimgep.imgep.config import RECON_REDUCTIONS, VAEConfig, clustering_vae_config, reward_vae_config  # noqa: F401
 
 LOG_2PI = math.log(2 * math.pi)
+#: Log-variance of Skew-Fit's decoder density p(x|z) in rlkit (``decode`` returns ones for it).
+RLKIT_DECODER_LOGVAR = 1.0
 
 
 def to_float(images: np.ndarray | torch.Tensor, device: torch.device) -> torch.Tensor:
@@ -121,12 +123,20 @@ class ConvVAE(nn.Module):
 
     @torch.no_grad()
     def log_px_terms(
-        self, x: torch.Tensor, eps: torch.Tensor, decode_dtype: torch.dtype = torch.float32
+        self,
+        x: torch.Tensor,
+        eps: torch.Tensor,
+        decode_dtype: torch.dtype = torch.float32,
+        decoder_logvar: float = RLKIT_DECODER_LOGVAR,
     ) -> torch.Tensor:
         """Importance-sampling log-weights ``log p(z_k) + log p(x|z_k) - log q(z_k|x)``.
 
         x (B, 3, H, W); eps (K, B, latent) standard normal noise; returns (K, B). Each
-        density is the full Gaussian log-density (identity variance for p(x|z)).
+        density is the full Gaussian log-density. ``p(x|z) = N(x; decode(z), exp(decoder_logvar))``
+        per pixel: ``-0.5 * ((x - x_hat)^2 / v + log(2 pi) + log v)`` summed over the pixels.
+        The default ``decoder_logvar = 1`` (variance e) is rlkit's: its ``ConvVAE.decode`` returns
+        ``ones_like(x_hat)`` as the decoder's second parameter and ``compute_log_p_log_q_log_d``
+        reads it as a log-variance; ``0`` is the identity variance of the training objective.
         ``decode_dtype``: the decoder's K decodes (most of the work) run under autocast in
         this dtype (bfloat16: 2.03x here, ``benchmarks/bench_precision.py``); the encoder and
         every density stay float32.
@@ -139,7 +149,8 @@ class ConvVAE(nn.Module):
         log_qz = -0.5 * (eps.pow(2) + LOG_2PI + logvar).sum(-1)
         with torch.autocast(x.device.type, dtype=decode_dtype, enabled=decode_dtype != torch.float32):
             recon = self.decode(z.reshape(k * b, ld)).float().view(k, b, -1)
-        log_px_z = -0.5 * ((recon - x.flatten(1)).pow(2) + LOG_2PI).sum(-1)
+        inv_var = math.exp(-decoder_logvar)
+        log_px_z = -0.5 * ((recon - x.flatten(1)).pow(2) * inv_var + (LOG_2PI + decoder_logvar)).sum(-1)
         return log_pz + log_px_z - log_qz
 
     @torch.no_grad()
@@ -152,8 +163,10 @@ class ConvVAE(nn.Module):
         estimator: str = "mean",
         batch: int = 512,
         decode_dtype: torch.dtype = torch.float32,
+        decoder_logvar: float = RLKIT_DECODER_LOGVAR,
     ) -> np.ndarray:
         """Importance-sampled estimate of ``log p(x)`` for uint8 images (N, H, W, 3) -> (N,).
+        ``decoder_logvar``: log-variance of ``p(x|z)`` (:meth:`log_px_terms`; 1 is rlkit's).
 
         ``estimator="mean"`` averages the K log-weights (rlkit's Skew-Fit, an ELBO-like
         estimate); ``"logmeanexp"`` takes ``log(mean(exp(w)))`` (the IWAE bound, tighter).
@@ -166,7 +179,7 @@ class ConvVAE(nn.Module):
             eps = torch.randn(
                 (num_samples, len(x), self.cfg.latent_dim), generator=generator, device=generator.device
             ).to(device)
-            w = self.log_px_terms(x, eps, decode_dtype)  # (K, B)
+            w = self.log_px_terms(x, eps, decode_dtype, decoder_logvar)  # (K, B)
             if estimator == "mean":
                 val = w.mean(0)
             else:

@@ -243,6 +243,7 @@ PRESETS = {"paper": paper, "quick": quick, "tiny": tiny}
 LEGACY_DEFAULTS: dict[type, dict[str, Any]] = {
     TrainConfig: {"precision": Precision.fp32},
     VAEConfig: {"recon_reduction": "sum", "min_variance": 0.0, "clamp_output": False},
+    SamplerConfig: {"skew_decoder_logvar": 0.0},
     ClusteringConfig: {"backbone_runtime": "torch", "backbone_input": 0},
 }
 
