@@ -127,3 +127,80 @@ def test_synthetic_rising_cluster_wins_noisy_cluster_at_floor():
     # GRIM-UNI ignores ALP
     uni = simulate(epochs=60, seed=0, mode=ClusterSampling.uni)
     np.testing.assert_allclose(uni["probs"], 1 / 3)
+
+
+def naive_noise(h):
+    """Loop version of alp_noise_from_histories for one history (list)."""
+    n = len(h)
+    m = n // 2
+    if m == 0:
+        return 0.0
+    first, second = np.array(h[:m]), np.array(h[n - m :])
+    if m == 1:
+        s2 = (second[0] - first[0]) ** 2 / 2
+    else:
+        s2 = (((first - first.mean()) ** 2).sum() + ((second - second.mean()) ** 2).sum()) / (2 * m - 2)
+    return 2 * np.sqrt(s2) / np.sqrt(np.pi * m)
+
+
+def test_alp_noise_hand_computed():
+    values = np.array(
+        [
+            [1.0, 3.0, 2.0, 6.0, 0.0],  # halves (1, 3), (2, 6): within-half ss 2 + 8, dof 2 -> s^2 5
+            [1.0, 2.0, 100.0, 3.0, 4.0],  # odd: the middle 100 is in neither half; s^2 = 1 / 2
+            [1.0, 4.0, 0.0, 0.0, 0.0],  # two entries: s^2 = (4 - 1)^2 / 2
+            [7.0, 0.0, 0.0, 0.0, 0.0],  # one entry: 0
+        ]
+    )
+    lengths = np.array([4, 5, 2, 1])
+    noise = A.alp_noise_from_histories(values, lengths)
+    expected = [
+        2 * np.sqrt(5) / np.sqrt(2 * np.pi),  # 1.78412
+        2 * np.sqrt(0.5) / np.sqrt(2 * np.pi),  # 0.56419
+        np.sqrt(2 / np.pi) * 3.0,  # 2.39365 = sqrt(2 / pi) * ALP
+        0.0,
+    ]
+    np.testing.assert_allclose(noise, expected, rtol=1e-12)
+    assert noise[0] == pytest.approx(1.78412, abs=1e-5)
+
+
+def test_alp_noise_batched_equals_loop():
+    rng = np.random.default_rng(3)
+    W = 9
+    lengths = rng.integers(0, W + 1, 40)
+    values = rng.normal(size=(40, W))
+    got = A.alp_noise_from_histories(values, lengths)
+    want = [naive_noise(list(values[c, : lengths[c]])) for c in range(40)]
+    np.testing.assert_allclose(got, want, rtol=1e-12)
+
+
+def test_alp_noise_is_the_mean_alp_of_iid_histories():
+    """Histories of i.i.d. N(0, 1) entries (n = 50): the paper's ALP averages 2 / sqrt(25 pi) = 0.2257,
+    and so does the noise estimate; a history with a real step keeps an ALP well above its noise."""
+    rng = np.random.default_rng(0)
+    values = rng.normal(size=(4000, 50))
+    lengths = np.full(4000, 50)
+    expected = 2 / np.sqrt(25 * np.pi)
+    assert A.alp_from_histories(values, lengths).mean() == pytest.approx(expected, rel=0.03)
+    assert A.alp_noise_from_histories(values, lengths).mean() == pytest.approx(expected, rel=0.03)
+    step = values[:100] * 0.1 + np.repeat([0.0, 1.0], 25)[None, :]  # progress of 1, noise 0.1
+    alp, noise = A.alp_from_histories(step, lengths[:100]), A.alp_noise_from_histories(step, lengths[:100])
+    assert np.all(alp > 0.9) and np.all(noise < 0.05)  # the step does not inflate the within-half spread
+    assert np.all(A.denoised_alp(alp, noise) > 0.85)
+
+
+def test_alp_shuffled_hand_computed():
+    rng = np.random.default_rng(0)
+    # {0, 0, 1, 1} shuffled: the first half is {0, 0} or {1, 1} (ALP 1) with probability 1/3, else ALP 0
+    got = A.alp_shuffled(np.array([[0.0, 0.0, 1.0, 1.0], [5.0, 7.0, 99.0, 99.0], [3.0] * 4]), [4, 2, 4], rng, 20000)
+    assert got[0] == pytest.approx(1 / 3, abs=0.01)
+    assert got[1] == 2.0  # two entries: |5 - 7| whatever the order; the padding never enters
+    assert got[2] == 0.0
+    with pytest.raises(ValueError, match="n_perm"):
+        A.alp_shuffled(np.zeros((1, 2)), [2], rng, 0)
+
+
+def test_denoised_alp_hand_computed():
+    np.testing.assert_allclose(A.denoised_alp([0.5, 0.1, 0.3], [0.2, 0.2, 0.3]), [0.3, 0.0, 0.0])
+    with pytest.raises(ValueError, match="same shape"):
+        A.denoised_alp([0.5, 0.1], [0.2])

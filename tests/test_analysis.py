@@ -273,3 +273,42 @@ def test_plot_writes_cluster_quality_for_grim_runs(tmp_path) -> None:
     groups = analysis.group_by_method(analysis.find_runs([tmp_path]))
     written = plots.plot_all(groups, tmp_path / "fig", window=1)
     assert tmp_path / "fig" / "cluster_quality.png" in written
+
+
+def test_alp_noise_reads_the_logs_and_recomputes_the_noise_aware_bandit(tmp_path) -> None:
+    """Two clusters over two epochs, hand-set: cluster 0 (TV-on) has an ALP below its noise,
+    cluster 1 one above; the noise-aware bandit then puts (1 - u) + u / 2 on cluster 1."""
+    import json
+
+    from grimgep.suite import alp_noise
+    from grimgep.training import config as config_mod
+
+    run = tmp_path / "run"
+    run.mkdir()
+    config_mod.save(config_mod.tiny(), run / "config.json")
+    lines = []
+    for epoch in (1, 2):
+        lines.append(
+            {
+                "epoch": epoch,
+                "alp_paper": [0.10, 0.30],
+                "alp_noise": [0.20, 0.05],
+                "alp_shuffled": [0.15, 0.10],
+                "probs": [0.5, 0.5],
+                "sizes": [10, 30],
+                "history_lengths": [4, 4],
+                "tv_on_fraction": [0.9, 0.0],
+            }
+        )
+    (run / "clusters.jsonl").write_text("".join(json.dumps(r) + "\n" for r in lines))
+    pts = alp_noise.points(run)
+    assert len(pts) == 4
+    u = config_mod.tiny().grim.uniform_share
+    assert [p["prob_denoised"] for p in pts[:2]] == pytest.approx([u / 2, 1 - u + u / 2])
+    table = alp_noise.summary({"G": [run]})
+    tv_row = next(r for r in table if "| TV-on |" in r)
+    assert "| 0.1000 | 0.2000 | 0.1500 | 0.00 | 0.500 | " in tv_row and tv_row.endswith(f"| {u / 2:.3f} |")
+    other = next(r for r in table if "| other |" in r)
+    assert "| 1.00 |" in other
+    alp_noise.main([f"G={run}", "--out", str(tmp_path / "out")])
+    assert (tmp_path / "out" / "alp_noise.png").exists() and (tmp_path / "out" / "table.md").exists()

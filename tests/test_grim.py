@@ -306,3 +306,50 @@ def test_grim_run_logs_cluster_quality(tmp_path):
     for rooms, cats, size in zip(rec["room_composition"], rec["composition"], rec["sizes"]):
         if size:
             np.testing.assert_allclose(rooms, [cats[0], cats[1], cats[2] + cats[3]], atol=2e-4)
+
+
+@pytest.mark.parametrize("estimator", ["paper", "denoised"])
+def test_alp_estimator_option_and_noise_logging(estimator):
+    """Both estimators log the paper's ALP, its noise estimates and the histories; the bandit uses
+    the paper's ALP or max(ALP - noise, 0)."""
+    from grimgep.grim import alp as A
+    from grimgep.grim.config import AlpEstimator
+
+    cfg = GrimConfig(
+        alp_estimator=estimator,
+        clustering=ClusteringConfig(
+            vae=clustering_vae_config(), vae_batches_per_epoch=1, n_clusters=2, fit_max_states=100
+        ),
+    )
+    space = GoalSpace(40, np.ones(40, bool))
+    g = Grimgep(OnlineRIG(SamplerConfig(), space), cfg, space, image_shape=(48, 48, 3), seed=0)
+    assert g.cfg.alp_estimator is AlpEstimator(estimator)
+    rng = np.random.default_rng(0)
+    imgs = np.concatenate([np.zeros((20, 48, 48, 3), np.uint8), np.full((20, 48, 48, 3), 250, np.uint8)])
+    g.add_states(np.arange(40), imgs)
+    encode = lambda x: x.reshape(len(x), -1)[:, :4].astype(np.float32) / 255  # noqa: E731
+    for epoch in range(6):
+        goals = rng.integers(0, 40, 8)
+        lasts = imgs[rng.integers(0, 40, 8)]
+        g.history.add(imgs[goals], lasts, epoch, None)
+        stats = g.update(imgs, encode, rng)
+    K = stats["n_clusters"]
+    assert len(stats["histories"]) == K and [len(h) for h in stats["histories"]] == stats["history_lengths"]
+    values = np.zeros((K, max(stats["history_lengths"])))
+    for c, h in enumerate(stats["histories"]):
+        values[c, : len(h)] = h
+    np.testing.assert_allclose(stats["alp_paper"], A.alp_from_histories(values, stats["history_lengths"]), atol=1e-4)
+    np.testing.assert_allclose(
+        stats["alp_noise"], A.alp_noise_from_histories(values, stats["history_lengths"]), atol=1e-4
+    )
+    want = (
+        stats["alp_paper"]
+        if estimator == "paper"
+        else np.maximum(np.subtract(stats["alp_paper"], stats["alp_noise"]), 0)
+    )
+    np.testing.assert_allclose(stats["alp"], want, atol=1e-12)
+
+
+def test_alp_estimator_validation():
+    with pytest.raises(ValueError, match="alp_estimator must be one of"):
+        GrimConfig(alp_estimator="lp").validate()

@@ -84,7 +84,11 @@ def space(capacity: int) -> GoalSpace:
 
 
 class FakeVAE:
-    def log_px(self, images, device, generator, k, estimator, decode_dtype=None):
+    def __init__(self):
+        self.decoder_logvars = []  # what each call asked for
+
+    def log_px(self, images, device, generator, k, estimator, decode_dtype=None, decoder_logvar=None):
+        self.decoder_logvars.append(decoder_logvar)
         return images.reshape(len(images), -1)[:, 0].astype(np.float64) * np.log(2.0)
 
 
@@ -98,6 +102,11 @@ def test_skewfit_uniform_before_start_then_skewed():
     np.testing.assert_allclose(normalise(s.priorities(3)), np.ones(3) / 3)
     s.refresh(ctx(2))
     np.testing.assert_allclose(s.priorities(3), np.array([1, 0.5, 0.25]) / 1.75)
+    vae = FakeVAE()  # the density's decoder log-variance comes from the config (rlkit's 1 by default)
+    s.refresh(RefreshContext(3, imgs, vae, torch.device("cpu"), torch.Generator()))
+    s.cfg = SamplerConfig(name="skewfit", start_skew_epoch=2, skew_decoder_logvar=0.0)
+    s.refresh(RefreshContext(4, imgs, vae, torch.device("cpu"), torch.Generator()))
+    assert vae.decoder_logvars == [1.0, 0.0]
 
 
 def test_config_validation():

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Sequence
 from ctypes import POINTER, byref, c_ubyte
 
 import numpy as np
@@ -453,6 +454,35 @@ class Explore3DEnv(mw.MiniWorldEnv):
         """Single-pair version of :meth:`evaluate`."""
         g, f = self.visibility_of_states([goal, final])
         return f1_score(g, f)
+
+    def probe_states(self, n: int, rng: np.random.Generator) -> list[dict]:
+        """``n`` poses spread over the three rooms (the learnability probe's goals,
+        ``grimgep.training.probe``): a room uniformly, a position uniform in it at least 0.4 m
+        from its walls, a direction uniform in ``[0, 2 pi)``, the TV off (as the test goals).
+        Ground truth only: never the algorithm's input."""
+        if n < 0:
+            raise ValueError(f"n must be >= 0, got {n}")
+        rooms = rng.integers(len(self.room_objs), size=n)
+        out = []
+        for r in rooms:
+            room = self.room_objs[r]
+            x = rng.uniform(room.min_x + 0.4, room.max_x - 0.4)
+            z = rng.uniform(room.min_z + 0.4, room.max_z - 0.4)
+            out.append(
+                {
+                    "pos": np.array([x, 0.0, z]),
+                    "dir": float(rng.uniform(0, 2 * np.pi)),
+                    "tv_on": False,
+                    "tv_image": None,
+                }
+            )
+        return out
+
+    def truth_of_states(self, states: Sequence[dict]) -> tuple[np.ndarray, np.ndarray]:
+        """Category indices (n,) and labels (n, len(LABELS)) bool of env states, one render each."""
+        vectors = np.array([[s["pos"][0], s["pos"][2], s["dir"], float(s["tv_on"])] for s in states], np.float64)
+        cats, labels = self._ground_truth_of_vectors(vectors.reshape(-1, 4))
+        return cats.astype(np.int64), labels
 
     def render_state(self, state: dict) -> np.ndarray:
         check_state(state)

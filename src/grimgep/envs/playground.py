@@ -376,6 +376,33 @@ class PlaygroundRGBEnv(gym.Env):
     def evaluate(goals: Sequence[PlaygroundState], finals: Sequence[PlaygroundState]) -> np.ndarray:
         return reached_batch(goals, finals)
 
+    #: Half-width of the square the probe draws Object-room object positions from: the test
+    #: goals' locations (up to 0.55 from the centre) plus the success tolerance.
+    PROBE_OBJECT_RANGE = 0.55 + SUCCESS_TOLERANCE
+
+    def probe_states(self, n: int, rng: np.random.Generator) -> list[PlaygroundState]:
+        """``n`` states spread over the regions the test sets cover (the learnability probe's
+        goals, ``grimgep.training.probe``): each one, with probability 1/2, an Object-room state
+        like the Object-room test goals (gripper open at the centre) with both objects drawn
+        uniformly in ``[-PROBE_OBJECT_RANGE, PROBE_OBJECT_RANGE]^2``, else a Start-room state
+        with the open gripper uniform in ``[-0.9, 0.9]^2`` (the Start-room set's 5x5 grid spans
+        ``[-0.7, 0.7]^2``). Ground truth only: never the algorithm's input."""
+        if n < 0:
+            raise ValueError(f"n must be >= 0, got {n}")
+        in_object = rng.random(n) < 0.5
+        objects = rng.uniform(-self.PROBE_OBJECT_RANGE, self.PROBE_OBJECT_RANGE, (n, 2, 2))
+        grippers = rng.uniform(-0.9, 0.9, (n, 2))
+        return [
+            PlaygroundState(room=OBJECT, objects=objects[i]) if in_object[i] else PlaygroundState(gripper=grippers[i])
+            for i in range(n)
+        ]
+
+    def truth_of_states(self, states: Sequence[PlaygroundState]) -> tuple[np.ndarray, np.ndarray]:
+        """Category indices (n,) and labels (n, len(label_names)) bool of env states (as the
+        loop stores them for a state it reached)."""
+        cats = np.array([self.categories.index(self.category_of_state(s)) for s in states], np.int64)
+        return cats, np.eye(len(self.categories), dtype=bool)[cats]
+
     categories = CATEGORIES
     test_set_names = tuple(TEST_SETS)
     #: Rooms, and the room of each category (what cluster-quality logging asks of an env).

@@ -84,3 +84,62 @@ def alp_from_histories(values: np.ndarray, lengths: np.ndarray) -> np.ndarray:
     a = (values * first).sum(1) / denom
     b = (values * second).sum(1) / denom
     return np.where(m > 0, np.abs(a - b), 0.0)
+
+
+def alp_noise_from_histories(values: np.ndarray, lengths: np.ndarray) -> np.ndarray:
+    """The ALP each history (C, window) would show from noise alone, if its entries were i.i.d.
+
+    With halves of ``m = n // 2`` entries of variance ``s^2`` and no trend, the half-mean
+    difference is ``N(0, 2 s^2 / m)``, so ``E|a - b| = 2 s / sqrt(pi m)``. ``s^2`` is the pooled
+    variance *within* the two halves (``2m - 2`` degrees of freedom), so a real change between
+    the halves does not inflate it; for ``m = 1`` (two entries, no within-half spread) it is the
+    variance of the two entries, ``(h1 - h0)^2 / 2``, which makes the noise ``sqrt(2 / pi) ALP``.
+    Fewer than 2 entries: 0. Returns (C,).
+    """
+    values = np.asarray(values, np.float64)
+    if values.ndim != 2:
+        raise ValueError(f"values must be (C, window), got shape {values.shape}")
+    C, W = values.shape
+    lengths = checks.indices("lengths", lengths, W + 1, length=C)
+    checks.finite("values", values)
+    n = lengths
+    m = n // 2  # (C,)
+    col = np.arange(W)[None, :]
+    first = col < m[:, None]  # (C, W)
+    second = (col >= (n - m)[:, None]) & (col < n[:, None])
+    denom = np.maximum(m, 1)
+    a = (values * first).sum(1) / denom
+    b = (values * second).sum(1) / denom
+    ss = (((values - a[:, None]) ** 2) * first).sum(1) + (((values - b[:, None]) ** 2) * second).sum(1)
+    dof = 2 * m - 2
+    s2 = np.where(dof > 0, ss / np.maximum(dof, 1), (a - b) ** 2 / 2)  # m = 1: the two entries' variance
+    return np.where(m > 0, 2 * np.sqrt(s2) / np.sqrt(np.pi * denom), 0.0)
+
+
+def alp_shuffled(values: np.ndarray, lengths: np.ndarray, rng: np.random.Generator, n_perm: int = 64) -> np.ndarray:
+    """Mean ALP of each history (C, window) with its entries' order shuffled, over ``n_perm``
+    permutations: the ALP the same values give when their epochs carry no order. (C,).
+
+    Batched: one random key per (permutation, cluster, slot), slots past a history's length
+    keyed last, so one ``argsort`` permutes every history's own entries at once.
+    """
+    values = np.asarray(values, np.float64)
+    if values.ndim != 2 or n_perm <= 0:
+        raise ValueError(f"need values (C, window) and n_perm > 0, got shape {values.shape} and {n_perm}")
+    C, W = values.shape
+    lengths = checks.indices("lengths", lengths, W + 1, length=C)
+    keys = rng.random((n_perm, C, W))
+    keys[:, np.arange(W)[None, :] >= lengths[:, None]] = 2.0  # padding stays at the end
+    order = np.argsort(keys, axis=-1)  # (P, C, W)
+    shuffled = np.take_along_axis(np.broadcast_to(values, (n_perm, C, W)), order, axis=-1)
+    alps = alp_from_histories(shuffled.reshape(n_perm * C, W), np.tile(lengths, n_perm))
+    return alps.reshape(n_perm, C).mean(0)
+
+
+def denoised_alp(alp: np.ndarray, noise: np.ndarray) -> np.ndarray:
+    """Noise-aware ALP: ``max(ALP - noise, 0)`` per cluster (C,)."""
+    alp = checks.finite("alp", checks.vector("alp", alp))
+    noise = checks.finite("noise", checks.vector("noise", noise))
+    if alp.shape != noise.shape:
+        raise ValueError(f"alp {alp.shape} and noise {noise.shape} must have the same shape")
+    return np.maximum(alp - noise, 0.0)

@@ -20,6 +20,18 @@ class ClusterSampling(enum.StrEnum):
     """Uniformly over the non-empty clusters (the GRIM-UNI ablation)."""
 
 
+class AlpEstimator(enum.StrEnum):
+    """How a cluster's ALP is estimated from its history (``--grim.alp-estimator`` values)."""
+
+    paper = "paper"
+    """``|mean(first half) - mean(second half)|`` (the paper's equation)."""
+    denoised = "denoised"
+    """The paper's ALP less the ALP the history's noise alone gives, floored at 0:
+    ``max(ALP - 2 s / sqrt(pi m), 0)``, ``s`` the within-half standard deviation and ``m`` the
+    half length (:func:`grimgep.grim.alp.alp_noise_from_histories`). A cluster where nothing is
+    learnt then has ALP 0 instead of a positive one from the noise of its half-means."""
+
+
 #: Embedders of the clustering component, by name (built by ``grimgep.grim.clustering.EMBEDDERS``).
 EMBEDDER_NAMES = ("vae", "pretrained")
 
@@ -87,10 +99,18 @@ class GrimConfig:
     """Share of the bandit's probability spread uniformly over clusters."""
     window: int = 50
     """l: epochs kept in each cluster's performance history."""
+    alp_estimator: AlpEstimator = AlpEstimator.paper
+    """`paper` (|difference of the half-means|) or `denoised` (that less its noise estimate, floored at 0)."""
     clustering: ClusteringConfig = dataclasses.field(default_factory=ClusteringConfig)
     """Embedder and GMM."""
 
     def validate(self) -> None:
+        try:
+            self.alp_estimator = AlpEstimator(self.alp_estimator)  # typed from here on
+        except ValueError:
+            raise ValueError(
+                f"alp_estimator must be one of {[e.value for e in AlpEstimator]}, got {self.alp_estimator!r}"
+            ) from None
         if self.temperature < 0 or not 0 <= self.uniform_share <= 1 or self.window < 2:
             raise ValueError("grim temperature must be >= 0, uniform_share in [0, 1], window >= 2")
         self.clustering.validate()

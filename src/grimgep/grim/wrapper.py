@@ -28,8 +28,11 @@ from grimgep import checks
 from grimgep.grim import alp as alp_math
 from grimgep.grim import bandit
 from grimgep.grim.clustering import EMBEDDERS, estimator_arrays, estimator_from_arrays, fit_gmm
-from grimgep.grim.config import ClusterSampling, GrimConfig
+from grimgep.grim.config import AlpEstimator, ClusterSampling, GrimConfig
 from grimgep.imgep.samplers import EpochReport, categorical_sample
+
+#: Permutations in the shuffled-epochs noise estimate written to ``clusters.jsonl``.
+SHUFFLES = 64
 
 
 class PerformanceHistory:
@@ -112,6 +115,7 @@ class Grimgep:
             raise TypeError(f"mode must be a ClusterSampling (lp or uni), got {mode!r}")
         capacity = space.capacity
         self.inner, self.cfg, self.mode, self.space = inner, cfg, mode, space
+        self.seed = seed
         self.embedder = EMBEDDERS[cfg.clustering.embedder](
             cfg.clustering, capacity, image_shape, torch.device(device), seed + 2
         )
@@ -251,9 +255,17 @@ class Grimgep:
             z_last = reward_encode(h.lasts[: h.n])
             perf = -np.linalg.norm(z_last - z_goal, axis=1)
             values, lengths = alp_math.cluster_histories(perf, goal_clusters, h.epochs[: h.n], K, self.cfg.window)
-            self.alp = alp_math.alp_from_histories(values, lengths)
+            alp_paper = alp_math.alp_from_histories(values, lengths)  # (K,)
+            noise = alp_math.alp_noise_from_histories(values, lengths)  # (K,) ALP from noise alone
+            # the shuffled-epochs estimate, for the logs: its own generator, so the run's draws stay the same
+            shuffled = alp_math.alp_shuffled(values, lengths, np.random.default_rng([self.seed, h.n]), SHUFFLES)
         else:
-            self.alp, lengths = np.zeros(K), np.zeros(K, np.int64)
+            values, lengths = np.zeros((K, 0)), np.zeros(K, np.int64)
+            alp_paper, noise, shuffled = np.zeros(K), np.zeros(K), np.zeros(K)
+        if self.cfg.alp_estimator is AlpEstimator.denoised:
+            self.alp = alp_math.denoised_alp(alp_paper, noise)
+        else:
+            self.alp = alp_paper
         self.probs = bandit.cluster_probabilities(
             self.alp, sizes > 0, self.cfg.temperature, self.cfg.uniform_share, self.mode
         )
@@ -265,6 +277,10 @@ class Grimgep:
             "probs": self.probs.tolist(),
             "sizes": sizes.tolist(),
             "history_lengths": lengths.tolist(),
+            "alp_paper": alp_paper.tolist(),
+            "alp_noise": noise.tolist(),
+            "alp_shuffled": shuffled.tolist(),
+            "histories": [[round(float(v), 5) for v in values[c, : lengths[c]]] for c in range(K)],
             "sampled_all": np.bincount(self.sampled, minlength=K).tolist() if len(self.sampled) else [0] * K,
             "aic": {str(k): v for k, v in aics.items()},
             **{f"embedder_{k}": v for k, v in emb_stats.items()},

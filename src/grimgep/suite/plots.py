@@ -266,6 +266,8 @@ def bandit_figure(run_dir: pathlib.Path, out: pathlib.Path, overwrite: bool = Fa
         area = 4 + 60 * np.sqrt(sizes / max(sizes.sum(), 1))
         c = [colors[categories[k]] for k in major]
         axes[0].scatter(np.full(len(alp), r["epoch"]), alp, s=area, c=c, alpha=0.7, lw=0)
+        if "alp_noise" in r:  # the ALP each cluster's history gives from noise alone
+            axes[0].scatter(np.full(len(alp), r["epoch"]), r["alp_noise"], s=40, c="k", marker="_", lw=0.8)
         axes[1].scatter(np.full(len(probs), r["epoch"]), probs, s=area, c=c, alpha=0.7, lw=0)
     present = [k for k in range(len(categories)) if summed[:, k].any()]
     axes[2].stackplot(
@@ -276,6 +278,8 @@ def bandit_figure(run_dir: pathlib.Path, out: pathlib.Path, overwrite: bool = Fa
         alpha=0.85,
     )
     axes[0].set_ylabel("ALP per cluster")
+    if any("alp_noise" in r for r in records):
+        axes[0].set_title("black dashes: each cluster's ALP from noise alone (within-half spread)", fontsize=8)
     axes[1].set_ylabel("bandit probability")
     axes[2].set_ylabel("probability by majority")
     axes[2].set_ylim(0, 1)

@@ -133,6 +133,11 @@ class TrainConfig:
     """GRIMGEP (`grim-*` samplers): clusters drawn by learning progress (`lp`) or uniformly (`uni`, GRIM-UNI)."""
     grim: GrimConfig = dataclasses.field(default_factory=GrimConfig)
     """GRIMGEP's hyperparameters (used by `grim-*` samplers)."""
+    probe: bool = False
+    """Diagnostic, never a method: the learnability probe. Exploration goals come from the env's ground
+    truth, spread over the regions its test sets cover (`probe_states`), rendered even where the agent has
+    never been; HER and VAE batches still come from `sampler`. It answers what this agent learns at this
+    budget when goal choice is perfect (`grimgep.training.probe`)."""
 
     def validate(self) -> None:
         for name in (
@@ -165,6 +170,11 @@ class TrainConfig:
             self.cluster_sampling = ClusterSampling(self.cluster_sampling)  # typed from here on
         except ValueError:
             raise ValueError(f"cluster_sampling must be 'lp' or 'uni', got {self.cluster_sampling!r}") from None
+        if self.probe and SamplerName.parse(self.sampler.name).grim:
+            raise ValueError(
+                f"--probe replaces the exploration goals, so GRIMGEP ({self.sampler.name}) would learn nothing "
+                "from them; give the probe an underlying sampler (e.g. --sampler.name onlinerig)"
+            )
         self.grim.validate()
         self.vae.validate()
         self.vae_schedule.validate()

@@ -30,6 +30,7 @@ from grimgep.perf import resolve_precision, torch_dtype
 from grimgep.training import config as config_mod
 from grimgep.training import runs
 from grimgep.training.ground_truth import StoredGroundTruth
+from grimgep.training.probe import GroundTruthProbe
 
 #: Stored states whose ground truth feeds the per-cluster composition and quality log.
 COMPOSITION_SAMPLE = 2000
@@ -172,6 +173,9 @@ class Trainer:
             self.device,
         )
         self.sampler_gen = torch.Generator(device=self.device).manual_seed(cfg.seed + 1)
+        self.probe = GroundTruthProbe(self.tool_env) if cfg.probe else None
+        if self.probe is not None:
+            self.say("probe: exploration goals from the ground truth over the test sets' regions (a diagnostic)")
         self.say(f"starting {cfg.goals_per_epoch} + {cfg.eval_parallel} {cfg.env_id} envs (training, evaluation)")
         self.envs = make_envs(cfg, cfg.goals_per_epoch)
         self.eval_envs = make_envs(cfg, cfg.eval_parallel)
@@ -385,9 +389,13 @@ class Trainer:
     def collect(self) -> Collected:
         """Phase 1-2: the epoch's exploration goals from the sampler, one episode each, stored."""
         n = self.envs.num_envs
-        goal_idx = self.sampler.sample_goals(n, self.rng)
-        goal_images = self.buffer.flat_obs()[goal_idx].copy()  # before the buffer may overwrite them
-        goal_cats, goal_labels = self.truth.categories_of(goal_idx), self.truth.labels_of(goal_idx)
+        if self.probe is not None:  # the learnability probe: ground-truth goals, rendered (not buffer states)
+            goal_idx = np.full(n, -1, np.int64)
+            goal_images, goal_cats, goal_labels = self.probe.goals(n, self.rng)
+        else:
+            goal_idx = self.sampler.sample_goals(n, self.rng)
+            goal_images = self.buffer.flat_obs()[goal_idx].copy()  # before the buffer may overwrite them
+            goal_cats, goal_labels = self.truth.categories_of(goal_idx), self.truth.labels_of(goal_idx)
         ep = self.rollout(self.goal_policy(goal_images, deterministic=False), self.seeds(n))
         seconds = self.store(ep, goal_images)
         return Collected(goal_idx, goal_images, goal_cats, goal_labels, ep, seconds)

@@ -1,0 +1,38 @@
+"""The learnability probe: a diagnostic source of exploration goals that knows the ground truth.
+
+It is never a method in a results table. It answers one question: *what can this agent learn at
+this budget when goal choice is perfect?* Each epoch's exploration goals are env states drawn by
+the env's ground truth over the regions its test sets cover (:meth:`probe_states` of the env:
+PlaygroundRGB's Object room with the objects moved and its Start room; Explore3D's three rooms),
+rendered with ``render_state`` even where the agent has never been. Everything else stays the
+run's own: HER replacement goals and the reward VAE's batches come from the run's goal sampler
+(``--sampler.name``), and the episodes are stored as usual.
+
+``grimgep train quick --probe`` (``TrainConfig.probe``) turns it on.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from grimgep.envs.protocol import GroundTruthEnv
+
+
+class GroundTruthProbe:
+    """Exploration goals (images, categories, labels) from an env's :meth:`probe_states`."""
+
+    def __init__(self, env: GroundTruthEnv):
+        missing = [m for m in ("probe_states", "truth_of_states", "render_state") if not hasattr(env, m)]
+        if missing:
+            raise ValueError(
+                f"{type(env).__name__} has no {', '.join(missing)}: the probe needs an env that draws ground-truth "
+                "states over its test sets' regions (both grimgep envs do); drop --probe"
+            )
+        self.env = env
+
+    def goals(self, n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """n goals: images (n, H, W, 3) uint8, category indices (n,), labels (n, len(label_names)) bool."""
+        states = self.env.probe_states(n, rng)
+        images = np.stack([self.env.render_state(s) for s in states])
+        cats, labels = self.env.truth_of_states(states)
+        return images, cats, labels

@@ -1,0 +1,85 @@
+"""The learnability probe: ground-truth goals over the test sets' regions, and a run with them."""
+
+import dataclasses
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from grimgep.envs.playground import OBJECT, START, SUCCESS_TOLERANCE, PlaygroundRGBEnv
+from grimgep.training import config as config_mod
+from grimgep.training import runs
+from grimgep.training.loop import train
+from grimgep.training.probe import GroundTruthProbe
+
+
+def test_playground_probe_states_cover_the_test_regions():
+    env = PlaygroundRGBEnv()
+    states = env.probe_states(400, np.random.default_rng(0))
+    rooms = np.array([s.room for s in states])
+    assert set(rooms.tolist()) == {START, OBJECT}
+    assert 0.4 < np.mean(rooms == OBJECT) < 0.6
+    objects = np.stack([s.objects for s in states if s.room == OBJECT])  # (m, 2, 2)
+    assert np.abs(objects).max() <= 0.55 + SUCCESS_TOLERANCE
+    assert objects.std() > 0.3  # moved, not at their initial places
+    grippers = np.stack([s.gripper for s in states if s.room == START])
+    assert np.abs(grippers).max() <= 0.9 and grippers.std() > 0.4
+    assert all(np.all(s.gripper == 0) for s in states if s.room == OBJECT)  # as the Object-room test goals
+    assert not any(s.tv_on for s in states)
+    # the same generator state gives the same goals
+    again = env.probe_states(400, np.random.default_rng(0))
+    assert all(np.array_equal(a.objects, b.objects) and a.room == b.room for a, b in zip(states, again))
+
+
+def test_probe_goals_are_rendered_with_their_ground_truth():
+    env = gym.make("grimgep/PlaygroundRGB-v1", height=48, width=48).unwrapped
+    images, cats, labels = GroundTruthProbe(env).goals(20, np.random.default_rng(1))
+    assert images.shape == (20, 48, 48, 3) and images.dtype == np.uint8
+    states = env.probe_states(20, np.random.default_rng(1))
+    want = [env.categories.index("object" if s.room == OBJECT else "start") for s in states]
+    np.testing.assert_array_equal(cats, want)
+    np.testing.assert_array_equal(labels, np.eye(len(env.categories), dtype=bool)[want])
+    np.testing.assert_array_equal(images[0], env.render_state(states[0]))
+
+
+def test_probe_needs_an_env_that_draws_probe_states():
+    class Bare:
+        def render_state(self, s):
+            return s
+
+    with pytest.raises(ValueError, match="probe_states, truth_of_states"):
+        GroundTruthProbe(Bare())
+
+
+def test_probe_refuses_grimgep():
+    cfg = dataclasses.replace(config_mod.tiny(), probe=True)
+    cfg.sampler = dataclasses.replace(cfg.sampler, name="grim-countbased")
+    with pytest.raises(ValueError, match="--probe replaces the exploration goals"):
+        cfg.validate()
+
+
+@pytest.mark.integration
+def test_tiny_probe_run_draws_goals_in_both_test_regions(tmp_path):
+    cfg = dataclasses.replace(config_mod.tiny(), probe=True, epochs=3)
+    train(cfg, tmp_path / "run", progress=False)
+    rows = runs.read_metrics(tmp_path / "run" / runs.METRICS)
+    frac = {c: np.mean([float(r[f"goal_frac_{c}"]) for r in rows]) for c in ("start", "object", "tv_on")}
+    assert frac["object"] > 0 and frac["start"] > 0 and frac["tv_on"] == 0
+    assert frac["object"] + frac["start"] == pytest.approx(1.0)
+    assert config_mod.load(tmp_path / "run" / runs.CONFIG).probe is True
+
+
+@pytest.mark.integration
+def test_explore3d_probe_states_spread_over_the_three_rooms():
+    env = gym.make("grimgep/Explore3D-v1", height=48, width=48).unwrapped
+    try:
+        states = env.probe_states(60, np.random.default_rng(0))
+        rooms = {env.room_of(s["pos"]) for s in states}
+        assert rooms == {"tv_room", "gallery", "office"}
+        cats, labels = env.truth_of_states(states[:5])
+        assert cats.shape == (5,) and labels.shape == (5, len(env.label_names))
+        np.testing.assert_array_equal(
+            cats, env.categories_of_vectors(np.array([[s["pos"][0], s["pos"][2], s["dir"], 0.0] for s in states[:5]]))
+        )
+    finally:
+        env.close()
