@@ -19,7 +19,7 @@ resumes the others from their checkpoints; each invocation appends its wall time
 ``report`` reads the run folders only. It writes ``probe.png`` (success against CPU-hours per
 point, mean and standard error over seeds, the targets drawn) and ``table.md`` into ``--docs``.
 The targets (issue 20): 2D Object-room success of at least 0.2; 3D F1 at least 1.5 times
-CountBased's at `repro-3d` (0.154 at epoch 100, ``docs/repro-3d``), i.e. 0.231.
+CountBased's at `repro-3d` (0.167 at epoch 100, ``docs/repro-3d``), i.e. 0.25.
 
 Sizing (one process alone, one thread, this 2-core machine, steady epochs without VAE training):
 the SAC phase of a 2D epoch took 1.9 s at 200 updates of batch 256 ([400, 300]), 13.5 s at 1000
@@ -90,8 +90,8 @@ POINTS: tuple[Point, ...] = (
     Point("3d", 1000, 256, (400, 300), 100),
 )
 
-#: Targets of the probe (issue 20): 2D Object-room success; 3D F1, 1.5 x CountBased at repro-3d (0.154).
-TARGETS = {"test_object": 0.2, "test_objects": 1.5 * 0.154}
+#: Targets of the probe (issue 20): 2D Object-room success; 3D F1, 1.5 x CountBased's 0.167 at repro-3d.
+TARGETS = {"test_object": 0.2, "test_objects": 1.5 * 0.167}
 
 
 def _train(cfg_dict: dict, run_dir: str) -> dict:

@@ -10,6 +10,9 @@ Embedders follow :class:`Embedder` and are built from :data:`EMBEDDERS` by name:
   computed once per state and cached. On a CPU device EfficientNet-Lite0 runs in ONNX Runtime
   (exported once per process, in memory; ``benchmarks/bench_embedder.py`` compares the two
   paths), on CUDA in PyTorch.
+
+The GMM (:func:`fit_gmm`) and the PCA run with BLAS limited to torch's thread count
+(:func:`blas_threads`); AIC comes from the fit's own last E-step (:func:`fit_aic`).
 """
 
 from __future__ import annotations
@@ -25,6 +28,7 @@ import numpy as np
 import torch
 from sklearn.decomposition import PCA
 from sklearn.mixture import GaussianMixture
+from threadpoolctl import ThreadpoolController
 
 from grimgep.extras import require
 from grimgep.grim.config import BACKBONE_RUNTIMES, ClusteringConfig
@@ -53,28 +57,48 @@ class Embedder(Protocol):
     def goal_cache(self, flat_idx: np.ndarray) -> np.ndarray | None:
         """What to keep per attempted goal so it can be embedded later (None: the image suffices)."""
 
+    def drift(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """The affine map ``x_now ~ x_before @ A + b`` from the embedding of the previous
+        :meth:`embed_stored` to the latest one (``(A (d_before, d_now), b (d_now,))``), which
+        carries last epoch's GMM fits into today's space for a warm start; None when unknown."""
+
     def state_dict(self) -> dict: ...
 
     def load_state_dict(self, d: dict) -> None: ...
 
 
 class VAEEmbedder:
-    """The clustering VAE: latent means of a small beta-VAE trained on uniform buffer states."""
+    """The clustering VAE: latent means of a small beta-VAE trained on uniform buffer states.
+
+    Its embedding moves every epoch (the VAE trains on), so :meth:`drift` is fitted by least
+    squares between the latent means of the states embedded at both of the last two
+    :meth:`embed_stored` calls (those not overwritten in between).
+    """
 
     def __init__(self, cfg: ClusteringConfig, capacity: int, image_shape, device: torch.device, seed: int):
         self.cfg = cfg
         self.trainer = VAETrainer(cfg.vae, image_shape, device, seed)
         self.device = device
+        self.prev_x: np.ndarray | None = None  # (N, d) the last embed_stored, for drift
+        self.written = np.zeros(capacity, bool)  # states stored since then
+        self._drift: tuple[np.ndarray, np.ndarray] | None = None
 
     def add_states(self, flat_idx, images) -> None:
-        pass
+        self.written[flat_idx] = True
 
     def train(self, sample_images, candidates: np.ndarray) -> dict[str, float]:
         bs = self.cfg.vae.batch_size
         return self.trainer.train_batches(sample_images(bs) for _ in range(self.cfg.vae_batches_per_epoch))
 
     def embed_stored(self, images, n_states):
-        return self.trainer.model.latent_means(images, self.device)
+        x = self.trainer.model.latent_means(images, self.device)
+        self._drift = None
+        if self.prev_x is not None and self.prev_x.shape[1] == x.shape[1]:
+            same = np.flatnonzero(~self.written[: min(len(x), len(self.prev_x))])  # embedded both times
+            self._drift = affine_map(self.prev_x[same], x[same])
+        self.prev_x = x.copy()
+        self.written[:] = False
+        return x
 
     def embed_new(self, flat_idx, images):
         return self.trainer.model.latent_means(images, self.device)
@@ -85,11 +109,20 @@ class VAEEmbedder:
     def goal_cache(self, flat_idx):
         return None
 
+    def drift(self):
+        return self._drift
+
     def state_dict(self) -> dict:
-        return self.trainer.state_dict()
+        d = self.trainer.state_dict()
+        if self.cfg.gmm_warm_start:  # what the next drift needs (a checkpoint without it: a cold start)
+            d.update(prev_x=self.prev_x, written=np.flatnonzero(self.written))
+        return d
 
     def load_state_dict(self, d: dict) -> None:
         self.trainer.load_state_dict(d)
+        self.prev_x = d.get("prev_x")
+        self.written[:] = False
+        self.written[d.get("written", np.zeros(0, np.int64))] = True
 
 
 #: A frozen feature extractor: float32 (B, 3, H, W) scaled as (x - 127) / 128 -> pooled features (B, F).
@@ -224,6 +257,7 @@ class PretrainedEmbedder:
         self.backbone = load_backbone(cfg.backbone, device, cfg.backbone_runtime)
         self.features: np.ndarray | None = None  # (capacity, F) float32 cache
         self.pca: PCA | None = None
+        self.prev_pca: PCA | None = None  # the PCA before the last refit, for drift
         self.rng = np.random.default_rng(seed)
 
     @torch.no_grad()
@@ -240,21 +274,34 @@ class PretrainedEmbedder:
     def train(self, sample_images, candidates: np.ndarray) -> dict[str, float]:
         n = len(candidates)
         sub = self.features[np.sort(self.rng.choice(candidates, min(n, self.cfg.fit_max_states), replace=False))]
+        self.prev_pca = self.pca
         self.pca = PCA(min(self.cfg.pca_dim, *sub.shape), random_state=int(self.rng.integers(2**31)))
-        self.pca.fit(sub)
+        with blas_threads():
+            self.pca.fit(sub)
         return {"pca_explained": float(self.pca.explained_variance_ratio_.sum())}
 
     def embed_stored(self, images, n_states):
-        return self.pca.transform(self.features[:n_states])
+        with blas_threads():
+            return self.pca.transform(self.features[:n_states])
 
     def embed_new(self, flat_idx, images):
-        return self.pca.transform(self.features[flat_idx])
+        with blas_threads():
+            return self.pca.transform(self.features[flat_idx])
 
     def embed_goals(self, goal_images, goal_cache):
-        return self.pca.transform(goal_cache)
+        with blas_threads():
+            return self.pca.transform(goal_cache)
 
     def goal_cache(self, flat_idx):
         return self.features[flat_idx].copy()
+
+    def drift(self):
+        """Exact on the PCA subspace: the features are fixed, only the projection is refitted."""
+        old, new = self.prev_pca, self.pca
+        if old is None or new is None:
+            return None
+        a = old.components_.astype(np.float64) @ new.components_.T.astype(np.float64)  # (d_old, d_new)
+        return a, (old.mean_.astype(np.float64) - new.mean_) @ new.components_.T.astype(np.float64)
 
     def state_dict(self) -> dict:
         return {"features": self.features, "pca": estimator_arrays(self.pca), "rng": self.rng.bit_generator.state}
@@ -301,25 +348,147 @@ def estimator_from_arrays(cls: type, d: dict | None):
     return est
 
 
-def fit_gmm(x: np.ndarray, cfg: ClusteringConfig, rng: np.random.Generator) -> tuple[GaussianMixture, dict[int, float]]:
+@functools.lru_cache(maxsize=1)
+def _blas() -> ThreadpoolController:
+    return ThreadpoolController()  # numpy's and scipy's OpenBLAS, loaded by the imports above
+
+
+def blas_threads():
+    """A context limiting BLAS (numpy's and scipy's OpenBLAS) to torch's intra-op thread count.
+
+    The GMM's EM and the PCA work on small matrices (2,000 x 25, 10,000 x 3): OpenBLAS's own
+    threads gain nothing there and, with every core busy (a sweep: one torch thread per run),
+    made ``fit_gmm`` 4-40x slower (``benchmarks/bench_grim_share.py``). As many threads as
+    torch has (one per run in a sweep), never more than BLAS had. The same fits, to rounding
+    (OpenBLAS may round differently with another thread count).
+    """
+    n = torch.get_num_threads()
+    blas = [lib for lib in _blas().lib_controllers if lib.user_api == "blas"]
+    return _blas().limit(limits={lib.filepath: min(n, lib.num_threads) for lib in blas})  # never raised
+
+
+class _GaussianMixture(GaussianMixture):
+    """GaussianMixture that keeps the mean log-likelihood of fit's last E-step (with the final
+    parameters, on the fitted data: what ``score(X)`` computes), so AIC needs no extra pass, and
+    that skips the k-means initialisation when it is fully warm-started (its result would be
+    overwritten by ``weights_init``, ``means_init`` and ``precisions_init``)."""
+
+    def _e_step(self, X, xp=None):
+        log_prob_norm, log_resp = super()._e_step(X, xp=xp)
+        self._fit_score = float(log_prob_norm)
+        return log_prob_norm, log_resp
+
+    def _initialize_parameters(self, X, random_state, xp=None):
+        if self.weights_init is None or self.means_init is None or self.precisions_init is None:
+            return super()._initialize_parameters(X, random_state, xp=xp)
+        self._initialize(X, None, xp=xp)
+
+
+def fit_aic(gmm: GaussianMixture, x: np.ndarray) -> float:
+    """``gmm.aic(x)`` for ``x`` the data ``gmm`` was just fitted on, from fit's own last E-step
+    (scikit-learn: ``-2 * score(x) * n + 2 * n_parameters``)."""
+    score = getattr(gmm, "_fit_score", None)
+    if score is None:
+        return float(gmm.aic(x))
+    return float(-2 * score * x.shape[0] + 2 * gmm._n_parameters())
+
+
+def affine_map(before: np.ndarray, after: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """Least-squares ``after ~ before @ A + b`` over paired rows (n, d); None if underdetermined."""
+    n, d = before.shape
+    if n < 4 * (d + 1):
+        return None
+    design = np.concatenate([before.astype(np.float64), np.ones((n, 1))], 1)
+    coef, *_ = np.linalg.lstsq(design, after.astype(np.float64), rcond=None)
+    if not np.all(np.isfinite(coef)):
+        return None
+    return coef[:d], coef[d]
+
+
+def _warm_init(prev: dict, drift: tuple[np.ndarray, np.ndarray], d: int) -> dict | None:
+    """``prev`` (a fit's weights, means, covariances) carried by ``drift`` into today's space
+    (d dims): the ``*_init`` arguments of GaussianMixture, or None if it does not carry over."""
+    a, b = drift
+    if prev["means"].shape[1] != a.shape[0] or a.shape[1] != d:
+        return None
+    means = prev["means"] @ a + b
+    cov = np.einsum("ji,cjk,kl->cil", a, prev["covariances"], a)  # A^T C A per component
+    cov = 0.5 * (cov + cov.transpose(0, 2, 1))
+    try:
+        chol = np.linalg.cholesky(cov)  # positive definite, or no warm start
+    except np.linalg.LinAlgError:
+        return None
+    eye = np.broadcast_to(np.eye(d), cov.shape)
+    inv_chol = np.linalg.solve(chol, eye)  # L^-1
+    precisions = inv_chol.transpose(0, 2, 1) @ inv_chol
+    precisions = 0.5 * (precisions + precisions.transpose(0, 2, 1))
+    weights = prev["weights"] / prev["weights"].sum()
+    if not (np.all(np.isfinite(means)) and np.all(np.isfinite(precisions))):
+        return None
+    return {"weights_init": weights, "means_init": means, "precisions_init": precisions}
+
+
+def fit_gmm(
+    x: np.ndarray,
+    cfg: ClusteringConfig,
+    rng: np.random.Generator,
+    warm: dict[int, dict] | None = None,
+    drift: tuple[np.ndarray, np.ndarray] | None = None,
+) -> tuple[GaussianMixture, dict[int, float]]:
     """Fit the GMM on ``x`` (n, d): fixed k, or the lowest AIC among the candidates.
 
-    Returns the model and the AIC of every candidate tried.
+    ``warm``: the previous epoch's fit per k (weights, means, covariances), updated in place
+    with this epoch's when ``cfg.gmm_warm_start``; each k's EM then starts from its previous
+    fit carried into today's embedding by ``drift`` (:meth:`Embedder.drift`), and from the
+    usual k-means initialisation when there is no previous fit, no drift or another dimension.
+    EM runs to the same ``tol`` and ``gmm_max_iter`` either way, and ``rng`` gives every k its
+    seed as before. Returns the model and the AIC of every candidate tried.
     """
     ks = [cfg.n_clusters] if cfg.n_clusters else list(cfg.aic_candidates)
     ks = [k for k in ks if k <= len(x)] or [1]
-    best, best_aic, aics = None, np.inf, {}
-    for k in ks:
-        gmm = GaussianMixture(
-            k,
-            covariance_type=cfg.gmm_covariance,
-            max_iter=cfg.gmm_max_iter,
-            reg_covar=1e-4,
-            random_state=int(rng.integers(2**31)),
-        )
-        gmm.fit(x)
-        aic = float(gmm.aic(x))
-        aics[k] = aic
-        if aic < best_aic:
-            best, best_aic = gmm, aic
-    return best, aics
+    use_warm = cfg.gmm_warm_start and warm is not None
+    best, best_aic, aics, fits = None, np.inf, {}, {}
+    with blas_threads():
+        for k in ks:
+            seed = int(rng.integers(2**31))
+            init = None
+            if use_warm and drift is not None and k in warm:
+                init = _warm_init(warm[k], drift, x.shape[1])
+            try:
+                gmm = _fit_one(x, k, cfg, seed, init)
+            except ValueError:  # an init scikit-learn refuses (not positive definite at its tolerance)
+                if init is None:
+                    raise
+                gmm = _fit_one(x, k, cfg, seed, None)
+            aic = fit_aic(gmm, x)
+            aics[k] = aic
+            if use_warm and cfg.gmm_covariance == "full":
+                fits[k] = {"weights": gmm.weights_, "means": gmm.means_, "covariances": gmm.covariances_}
+            if aic < best_aic:
+                best, best_aic = gmm, aic
+    if warm is not None:
+        warm.clear()
+        warm.update(fits)
+    return _plain(best), aics
+
+
+def _fit_one(x: np.ndarray, k: int, cfg: ClusteringConfig, seed: int, init: dict | None) -> _GaussianMixture:
+    gmm = _GaussianMixture(
+        k,
+        covariance_type=cfg.gmm_covariance,
+        max_iter=cfg.gmm_max_iter,
+        reg_covar=1e-4,
+        random_state=seed,
+        **(init or {}),
+    )
+    return gmm.fit(x)
+
+
+def _plain(gmm: _GaussianMixture) -> GaussianMixture:
+    """The fitted model as a plain GaussianMixture (no ``*_init`` arrays): what a checkpoint
+    restores, so that a resumed run holds the same object as an uninterrupted one."""
+    out = GaussianMixture(**{k: v for k, v in gmm.get_params().items() if not k.endswith("_init")})
+    for k, v in vars(gmm).items():
+        if k.endswith("_") and not k.startswith("_"):
+            setattr(out, k, v)
+    return out

@@ -52,6 +52,13 @@ class ClusteringConfig:
     """sklearn GaussianMixture covariance_type."""
     gmm_max_iter: int = 100
     """EM iterations per GMM fit."""
+    gmm_warm_start: bool = False
+    """Start each candidate k's EM from the previous epoch's fit with that k, carried into the new
+    embedding by the embedder's drift map (the PCA change; for the clustering VAE, a least-squares
+    affine map between its two latest embeddings); k-means when there is none. Same EM (tol,
+    `gmm_max_iter`) and AIC rule. Off by default: on `repro-2d` / `repro-3d` embeddings the warm fits,
+    chained over epochs, were no faster than k-means starts and ended in worse optima (2D: another k
+    in 4 of 14 fits; 3D: 1.4 nats per state lower on average), ``benchmarks/bench_grim_share.py``."""
     vae: VAEConfig = dataclasses.field(default_factory=clustering_vae_config)
     """The clustering VAE (embedder `vae`)."""
     vae_batches_per_epoch: int = 100

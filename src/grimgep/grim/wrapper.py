@@ -27,7 +27,7 @@ from sklearn.mixture import GaussianMixture
 from grimgep import checks
 from grimgep.grim import alp as alp_math
 from grimgep.grim import bandit
-from grimgep.grim.clustering import EMBEDDERS, estimator_arrays, estimator_from_arrays, fit_gmm
+from grimgep.grim.clustering import EMBEDDERS, blas_threads, estimator_arrays, estimator_from_arrays, fit_gmm
 from grimgep.grim.config import AlpEstimator, ClusterSampling, GrimConfig
 from grimgep.imgep.samplers import EpochReport, categorical_sample
 
@@ -137,6 +137,7 @@ class Grimgep:
         self._goals: tuple[np.ndarray, np.ndarray | None, np.ndarray | None] | None = None  # this epoch's
         # exploration goals: (flat indices, their clusters or None, their embedder cache or None)
         self.time_add_states = 0.0  # seconds in add_states since the last update (embedding new states)
+        self.gmm_warm: dict[int, dict] = {}  # each k's last GMM fit, the next fit's warm start (gmm_warm_start)
 
     @property
     def active(self) -> bool:
@@ -173,7 +174,6 @@ class Grimgep:
             raise ValueError("end_epoch: outcome.goal_idx must be the goals sample_goals drew this epoch")
         _, clusters, cache = self._goals
         self._goals = None
-        t_states = self.time_add_states
         t0 = time.perf_counter()
         self.history.add(outcome.goal_images, outcome.last_images, outcome.epoch, cache)
         stats = self.update(outcome.images, outcome.reward_encode, outcome.rng)
@@ -183,7 +183,8 @@ class Grimgep:
             "grim_alp_max": max(stats["alp"]),
             "grim_active": int(clusters is not None),
         }
-        return EpochReport(metrics, stats, time.perf_counter() - t0 + t_states)
+        # add_states (embedding the epoch's new states) is timed by the loop around the rollout, not here
+        return EpochReport(metrics, stats, time.perf_counter() - t0)
 
     def cluster_labels(self, flat_idx: np.ndarray) -> tuple[np.ndarray, int]:
         return self.labels[flat_idx], len(self.sizes)
@@ -238,10 +239,11 @@ class Grimgep:
         x = self.embedder.embed_stored(images, n)  # (N, d)
         lap("embed_stored")
         fit = x[cand[np.sort(rng.choice(len(cand), min(len(cand), self.cfg.clustering.fit_max_states), replace=False))]]
-        self.gmm, aics = fit_gmm(fit, self.cfg.clustering, rng)
+        self.gmm, aics = fit_gmm(fit, self.cfg.clustering, rng, self.gmm_warm, self.embedder.drift())
         lap("gmm_fit")
         self.labels[:] = -1
-        self.labels[cand] = self.gmm.predict(x[cand])
+        with blas_threads():
+            self.labels[cand] = self.gmm.predict(x[cand])
         lap("predict")
         K = self.gmm.n_components
         self.sizes = sizes = np.bincount(self.labels[cand], minlength=K)
@@ -321,7 +323,7 @@ class Grimgep:
             "gmm": estimator_arrays(self.gmm),
             "sampled": self.sampled,
             "n_stored": self.n_stored,
-        }
+        } | ({"gmm_warm": {str(k): v for k, v in self.gmm_warm.items()}} if self.gmm_warm else {})
 
     def load_state_dict(self, d: dict) -> None:
         self.inner.load_state_dict(d["inner"])
@@ -330,4 +332,5 @@ class Grimgep:
         self.labels, self.sizes, self.fitted = d["labels"], d["sizes"], bool(d["fitted"])
         self.probs, self.alp, self.sampled = d["probs"], d["alp"], d["sampled"]
         self.gmm = estimator_from_arrays(GaussianMixture, d["gmm"])
+        self.gmm_warm = {int(k): v for k, v in d.get("gmm_warm", {}).items()}
         self.n_stored = int(d.get("n_stored", int(self.sizes.sum())))

@@ -96,7 +96,8 @@ class EpochReport:
     record: dict[str, Any] | None = None
     """One line of ``clusters.jsonl`` (None: nothing to write)."""
     seconds: float = 0.0
-    """Seconds of the sampler's own work this epoch (embedding new states, refitting)."""
+    """Seconds of :meth:`GoalSampler.end_epoch`'s own work (e.g. refitting); the loop times
+    :meth:`GoalSampler.add_states` itself and adds it to the ``time_sampler`` column."""
 
 
 class GoalSampler(Protocol):
