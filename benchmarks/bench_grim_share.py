@@ -13,10 +13,9 @@ too), then this checkout's code (*after*). Each run is warmed up, moved to epoch
 fit), waits for the other, and then times ``--epochs`` epochs; a run that is done keeps running
 untimed epochs until the other is done too, so both cores stay busy. GRIMGEP's share: the sum of
 ``time_sampler`` over the sum of ``time_rollout + time_vae + time_sac + time_sampler`` (evaluation
-and logging excluded), and the same with `add_states` counted once: ``time_sampler`` holds it twice
-(``Grimgep.end_epoch`` adds ``time_add_states`` to its seconds and ``Trainer.run_epoch`` adds the
-``add_states`` call it timed itself), which matters in 3D only (the ONNX backbone on the ~510 new
-states of an epoch).
+and logging excluded). (Up to ``issue20-v1``'s parent, ``time_sampler`` held `add_states` twice:
+``Grimgep.end_epoch`` added it to its seconds and ``Trainer.run_epoch`` added the call it timed
+itself; it is counted once since, which matters in 3D: the ONNX backbone on the ~510 new states.)
 
 **(a) fit_gmm alone**, on realistic embeddings: the fit inputs (subsample, rng state, the
 embedder's drift map) the *after* runs of (b) recorded epoch by epoch, refitted by the code before,
@@ -268,9 +267,9 @@ def report(share, replay, args, load) -> None:
         "of both runs; seconds per epoch (mean); share: both runs' epochs summed (each run's in brackets).\n"
     )
     print(
-        "| preset | code | phases | GRIMGEP | share | share, add_states once | "
+        "| preset | code | phases | GRIMGEP | share | "
         + " | ".join(PARTS)
-        + " | buffer | k |\n|---|---|---:|---:|---|---:|"
+        + " | buffer | k |\n|---|---|---:|---:|---|"
         + "---:|" * len(PARTS)
         + "---:|---|"
     )
@@ -281,7 +280,6 @@ def report(share, replay, args, load) -> None:
             rows = [row for r in runs for row in r["rows"]]
             tot = sum(sum(row[k] for k in PHASES) for row in rows)
             grim = sum(row["time_sampler"] for row in rows)
-            once = grim - sum(row["add_states"] for row in rows)
             each = [
                 sum(row["time_sampler"] for row in r["rows"]) / sum(sum(row[k] for k in PHASES) for row in r["rows"])
                 for r in runs
@@ -291,7 +289,7 @@ def report(share, replay, args, load) -> None:
             ks = sorted({row["k"] for row in rows})
             print(
                 f"| {preset} | {code} | {tot / n:.2f} | {grim / n:.2f} | {grim / tot:.1%} "
-                f"({', '.join(f'{e:.1%}' for e in each)}) | {once / (tot - grim + once):.1%} | "
+                f"({', '.join(f'{e:.1%}' for e in each)}) | "
                 + " | ".join(f"{np.mean([row[k] for row in rows]):.3f}" for k in PARTS)
                 + f" | {'/'.join(str(r['n_states']) for r in runs)} | {','.join(map(str, ks))} |"
             )
