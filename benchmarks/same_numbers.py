@@ -11,7 +11,8 @@ A change that must not alter any result (a refactor) passes when every value is 
 commit: ``--src /tmp/old/src``) instead of this checkout's. The reference in
 ``benchmarks/same_numbers_ref`` was recorded on the 2-core CPU machine described in the README
 (torch 2.13.0+cpu, numpy 2.4.6, scikit-learn 1.9.1; recorded again on 2026-12-15 with the code of
-``54122af`` after the earlier reference stopped matching its own code in this environment);
+``54122af`` after the earlier reference stopped matching its own code in this environment, and
+again at ``e94d23a`` for rlkit's Skew-Fit density and the ALP noise fields of ``clusters.jsonl``);
 floating-point results are only comparable on the same platform, package versions, torch build
 and thread count.
 """

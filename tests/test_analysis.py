@@ -307,8 +307,8 @@ def test_alp_noise_reads_the_logs_and_recomputes_the_noise_aware_bandit(tmp_path
     assert [p["prob_denoised"] for p in pts[:2]] == pytest.approx([u / 2, 1 - u + u / 2])
     table = alp_noise.summary({"G": [run]})
     tv_row = next(r for r in table if "| TV-on |" in r)
-    assert "| 0.1000 | 0.2000 | 0.1500 | 0.00 | 0.500 | " in tv_row and tv_row.endswith(f"| {u / 2:.3f} |")
-    other = next(r for r in table if "| other |" in r)
-    assert "| 1.00 |" in other
+    assert "| 0.1000 | 0.2000 | 0.1500 | 0.00 (2) | 0.500 | " in tv_row and tv_row.endswith(f"| {u / 2:.3f} |")
+    other = next(r for r in table if "| other, ? |" in r)
+    assert "| 1.00 (2) |" in other
     alp_noise.main([f"G={run}", "--out", str(tmp_path / "out")])
     assert (tmp_path / "out" / "alp_noise.png").exists() and (tmp_path / "out" / "table.md").exists()

@@ -9,8 +9,9 @@ epochs shuffled (``alp_shuffled``), the bandit's probability, the cluster's size
 TV-on states (``tv_on_fraction``, ground truth, logging only). From these this module computes,
 reading the logs only:
 
-* per cluster kind (TV-on clusters: at least 50% TV-on states; the others), the mean ALP, the
-  mean noise, the share of (cluster, epoch) points whose ALP exceeds its noise estimate;
+* per cluster kind (TV-on clusters: at least 50% TV-on states; the others by their majority
+  room), the mean ALP, the mean noise, the share of (cluster, epoch) points with histories of at
+  least 4 entries whose ALP exceeds its noise estimate;
 * the bandit's mass on TV-on clusters as the run had it (the paper's ALP) and as the
   noise-aware ALP (``max(ALP - noise, 0)``) would have set it from the same logged values
   (a counterfactual of one epoch's bandit, not a run with the option);
@@ -33,6 +34,9 @@ from grimgep.training import runs
 
 #: A cluster is a TV-on cluster when at least this share of its logged states shows the active TV.
 TV_CLUSTER = 0.5
+#: Histories this long or longer (halves of 2+ entries) have a within-half spread; shorter ones
+#: (2 or 3 entries) get a noise of sqrt(2 / pi) ALP by construction, always below their ALP.
+LONG = 4
 
 
 def points(run_dir: pathlib.Path) -> list[dict]:
@@ -54,12 +58,18 @@ def points(run_dir: pathlib.Path) -> list[dict]:
         alp, noise = np.asarray(r["alp_paper"]), np.asarray(r["alp_noise"])
         sizes = np.asarray(r["sizes"])
         den = bandit.cluster_probabilities(alp_math.denoised_alp(alp, noise), sizes > 0, T, u, mode)
+        rooms = r.get("rooms")
         for c in range(len(alp)):
             if r["history_lengths"][c] < 2:
                 continue
+            room = "?"
+            if rooms and "room_composition" in r and sum(r["room_composition"][c]) > 0:
+                room = rooms[int(np.argmax(r["room_composition"][c]))]
             out.append(
                 {
                     "epoch": r["epoch"],
+                    "length": int(r["history_lengths"][c]),
+                    "room": room,
                     "alp": alp[c],
                     "noise": noise[c],
                     "shuffled": r["alp_shuffled"][c],
@@ -76,14 +86,18 @@ def summary(groups: dict[str, list[pathlib.Path]]) -> list[str]:
     """Markdown table lines: per group of runs and cluster kind."""
     lines = [
         "| runs | clusters | (cluster, epoch) points | mean ALP | mean noise (within halves) "
-        "| mean ALP, epochs shuffled | share with ALP > noise | mean bandit mass, paper ALP "
-        "| mean bandit mass, noise-aware ALP |",
+        f"| mean ALP, epochs shuffled | share with ALP > noise, histories of >= {LONG} entries (points) "
+        "| mean bandit mass per epoch, paper ALP "
+        "| mean bandit mass per epoch, noise-aware ALP |",
         "|---|---|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for name, dirs in groups.items():
         pts = [p for d in dirs for p in points(d)]
         n_epochs = {(str(d), p["epoch"]) for d in dirs for p in points(d)}
-        for kind, keep in (("TV-on", lambda p: p["tv"] >= TV_CLUSTER), ("other", lambda p: p["tv"] < TV_CLUSTER)):
+        rooms = sorted({p["room"] for p in pts if p["tv"] < TV_CLUSTER})
+        kinds = [("TV-on", lambda p: p["tv"] >= TV_CLUSTER)]
+        kinds += [(f"other, {room}", lambda p, room=room: p["tv"] < TV_CLUSTER and p["room"] == room) for room in rooms]
+        for kind, keep in kinds:
             sel = [p for p in pts if keep(p)]
             if not sel:
                 continue
@@ -92,9 +106,11 @@ def summary(groups: dict[str, list[pathlib.Path]]) -> list[str]:
             sh = np.array([p["shuffled"] for p in sel])
             mass = sum(p["prob"] for p in sel) / len(n_epochs)
             mass_d = sum(p["prob_denoised"] for p in sel) / len(n_epochs)
+            long = np.array([p["length"] >= LONG for p in sel])
+            above = f"{np.mean(a[long] > nz[long]):.2f} ({long.sum()})" if long.any() else "-"
             lines.append(
                 f"| {name} ({len(dirs)} runs) | {kind} | {len(sel)} | {a.mean():.4f} | {nz.mean():.4f} "
-                f"| {sh.mean():.4f} | {np.mean(a > nz):.2f} | {mass:.3f} | {mass_d:.3f} |"
+                f"| {sh.mean():.4f} | {above} | {mass:.3f} | {mass_d:.3f} |"
             )
     return lines
 
@@ -105,7 +121,7 @@ def figure(groups: dict[str, list[pathlib.Path]], out: pathlib.Path) -> pathlib.
     plt = _pyplot()
     fig, axes = plt.subplots(2, len(groups), figsize=(4.8 * len(groups), 7.0), squeeze=False)
     for j, (name, dirs) in enumerate(groups.items()):
-        pts = [p for d in dirs for p in points(d)]
+        pts = [p for d in dirs for p in points(d) if p["length"] >= LONG]
         a = np.array([p["alp"] for p in pts])
         nz = np.array([p["noise"] for p in pts])
         tv = np.array([p["tv"] for p in pts])
@@ -115,7 +131,7 @@ def figure(groups: dict[str, list[pathlib.Path]], out: pathlib.Path) -> pathlib.
         ax.plot([0, top], [0, top], "k--", lw=0.8, label="ALP = noise")
         ax.set_xlabel("ALP from noise alone (within-half spread)")
         ax.set_ylabel("ALP (paper)")
-        ax.set_title(name, fontsize=9)
+        ax.set_title(f"{name}: (cluster, epoch) points, histories of >= {LONG} entries", fontsize=9)
         ax.legend(fontsize=7)
         fig.colorbar(sc, ax=ax, label="share of TV-on states")
         ax = axes[1, j]
