@@ -146,6 +146,9 @@ def test_table_numbers_match_scipy(sweep_dir) -> None:
     line = next(x for x in md.splitlines() if x.startswith("| GRIM-Skew-Fit"))
     assert f"{tv[grim].mean():.3f} ± {tv[grim].std(ddof=1):.3f}" in line
     assert f"{perf[grim].mean():.3f} ± {perf[grim].std(ddof=1):.3f}" in line
+    assert rows[grim].iqm_perf == pytest.approx(stats.trim_mean(perf[grim], 0.25))
+    assert rows[grim].iqm_ci[0] <= rows[grim].iqm_perf <= rows[grim].iqm_ci[1]
+    assert f"{rows[grim].iqm_perf:.3f} [{rows[grim].iqm_ci[0]:.3f}, {rows[grim].iqm_ci[1]:.3f}]" in line
     tex = analysis.to_latex(list(rows.values()), 20)
     assert r"GRIM-Skew-Fit ($\alpha$=-0.25)" in tex and r"\pm" in tex
     with pytest.raises(ValueError, match="no test performance at epoch 7"):
@@ -312,3 +315,26 @@ def test_alp_noise_reads_the_logs_and_recomputes_the_noise_aware_bandit(tmp_path
     assert "| 1.00 (2) |" in other
     alp_noise.main([f"G={run}", "--out", str(tmp_path / "out")])
     assert (tmp_path / "out" / "alp_noise.png").exists() and (tmp_path / "out" / "table.md").exists()
+
+
+def test_iqm_hand_computed_and_batched() -> None:
+    assert analysis.iqm(np.array([8, 1, 7, 2, 6, 3, 5, 4.0])) == pytest.approx(4.5)  # mean of 3, 4, 5, 6
+    assert analysis.iqm(np.array([0.0, 0.0, 0.0, 10.0])) == 0.0  # one cut from each end
+    assert analysis.iqm(np.array([0.2, 0.4, 0.9])) == pytest.approx(0.5)  # n = 3: nothing cut
+    x = np.random.default_rng(0).random((50, 11))
+    np.testing.assert_allclose(analysis.iqm(x), [stats.trim_mean(row, 0.25) for row in x])
+
+
+def test_stratified_bootstrap_resamples_within_each_task() -> None:
+    """Task 0 holds only 0s and task 1 only 1s: any stratified resample keeps 50% ones, so the
+    mean's interval is the single point 0.5 (a plain bootstrap over all 8 scores would spread)."""
+    scores = np.array([[0.0, 1.0]] * 4)  # (runs 4, tasks 2)
+    lo, hi = analysis.stratified_bootstrap_ci(scores, np.random.default_rng(0), 500, statistic=lambda v: v.mean(-1))
+    assert lo == hi == 0.5
+    one = np.array([0.0, 0.0, 1.0, 1.0, 1.0])
+    lo, hi = analysis.stratified_bootstrap_ci(one, np.random.default_rng(1), 4000, statistic=lambda v: v.mean(-1))
+    assert lo == pytest.approx(0.2) and hi == pytest.approx(1.0)  # 2.5% / 97.5% of Binomial(5, 0.6) / 5
+    a = analysis.stratified_bootstrap_ci(one, np.random.default_rng(2))
+    assert a == analysis.stratified_bootstrap_ci(one, np.random.default_rng(2))  # seeded
+    with pytest.raises(ValueError, match="reps > 0"):
+        analysis.stratified_bootstrap_ci(one, np.random.default_rng(0), 0)

@@ -1,4 +1,4 @@
-"""Results from run folders only: loading, smoothing, Welch tests, the paper's table.
+"""Results from run folders only: loading, smoothing, Welch tests, IQM intervals, the paper's table.
 
 Every function below reads what a run wrote (``config.json``, ``metrics.csv``) and
 nothing else; methods and their references come from :func:`grimgep.suite.experiments.method_of`.
@@ -148,6 +148,41 @@ def welch_p(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 # --------------------------------------------------------------------------- table
 
 
+def iqm(scores: np.ndarray) -> np.ndarray:
+    """Interquartile mean over the last axis (rliable's IQM: ``scipy.stats.trim_mean(x, 0.25)``,
+    ``floor(n / 4)`` entries cut from each end), batched over the leading axes. (..., n) -> (...)."""
+    x = np.sort(np.asarray(scores, np.float64), axis=-1)
+    n = x.shape[-1]
+    if n == 0:
+        raise ValueError("iqm of no scores")
+    k = int(0.25 * n)
+    return x[..., k : n - k].mean(-1)
+
+
+def stratified_bootstrap_ci(
+    scores: np.ndarray,  # (runs, tasks): each task's runs are resampled among themselves
+    rng: np.random.Generator,
+    reps: int = 2000,
+    level: float = 0.95,
+    statistic=iqm,
+) -> tuple[float, float]:
+    """Percentile interval of ``statistic`` (of the flattened runs x tasks scores) under the
+    stratified bootstrap: each repetition draws, for every task, as many runs as it has, with
+    replacement among that task's runs (rliable's ``StratifiedBootstrap``). Batched: one index
+    array (reps, runs, tasks)."""
+    scores = np.asarray(scores, np.float64)
+    if scores.ndim == 1:
+        scores = scores[:, None]
+    if scores.ndim != 2 or scores.shape[0] == 0 or reps <= 0 or not 0 < level < 1:
+        raise ValueError(f"need scores (runs, tasks), reps > 0, level in (0, 1); got {scores.shape}, {reps}, {level}")
+    R, T = scores.shape
+    idx = rng.integers(0, R, (reps, R, T))  # run drawn for (rep, slot, task)
+    resampled = scores[idx, np.arange(T)[None, None, :]]  # (reps, R, T)
+    values = statistic(resampled.reshape(reps, R * T))  # (reps,)
+    lo, hi = np.quantile(values, [(1 - level) / 2, (1 + level) / 2])
+    return float(lo), float(hi)
+
+
 @dataclasses.dataclass
 class TableRow:
     method: experiments.Method
@@ -157,6 +192,10 @@ class TableRow:
     reference: experiments.Method | None
     p_perf: float
     p_tv: float
+    iqm_perf: float = math.nan
+    """Interquartile mean of ``perf`` over seeds."""
+    iqm_ci: tuple[float, float] = (math.nan, math.nan)
+    """Its 95% stratified-bootstrap interval (2,000 repetitions, generator seeded 0)."""
 
 
 #: Share of goals showing the active TV: every goal in which the TV is on and visible
@@ -230,7 +269,8 @@ def table_rows(
         if ref is not None:
             p_perf = float(welch_p(perf[:, None], values[ref][0][:, None])[0])
             p_tv = float(welch_p(tv[:, None], values[ref][1][:, None])[0])
-        rows.append(TableRow(m, len(perf), perf, tv, ref, p_perf, p_tv))
+        ci = stratified_bootstrap_ci(perf, np.random.default_rng(0))
+        rows.append(TableRow(m, len(perf), perf, tv, ref, p_perf, p_tv, float(iqm(perf)), ci))
     return rows
 
 
@@ -247,21 +287,24 @@ def _p(p: float) -> str:
 def to_markdown(rows: list[TableRow], epoch: int, alpha: float = 0.05, test_set: str | None = None) -> str:
     where = f" ({test_set})" if test_set else ""
     lines = [
-        f"| Approach | seeds | Performance{where} at epoch {epoch} | Goals with the active TV | vs "
+        f"| Approach | seeds | Performance{where} at epoch {epoch} | IQM [95% CI] | Goals with the active TV | vs "
         "| p (perf) | p (TV) |",
-        "|---|---:|---:|---:|---|---:|---:|",
+        "|---|---:|---:|---:|---:|---|---:|---:|",
     ]
     for r in rows:
         (pm, ps), (tm, ts) = _pm(r.perf), _pm(r.tv)
         star = lambda p: " *" if not math.isnan(p) and p < alpha else ""  # noqa: E731
         lines.append(
-            f"| {r.method.label} | {r.seeds} | {pm} ± {ps} | {tm} ± {ts} | "
+            f"| {r.method.label} | {r.seeds} | {pm} ± {ps} | {r.iqm_perf:.3f} [{r.iqm_ci[0]:.3f}, {r.iqm_ci[1]:.3f}] "
+            f"| {tm} ± {ts} | "
             f"{r.reference.label if r.reference else ''} | {_p(r.p_perf)}{star(r.p_perf)} | "
             f"{_p(r.p_tv)}{star(r.p_tv)} |"
         )
     lines += [
         "",
-        f"mean ± std over seeds (ddof=1); p: two-sided Welch t-test against the method in `vs`; "
+        "mean ± std over seeds (ddof=1); IQM: interquartile mean over seeds with its 95% stratified-bootstrap "
+        "interval (rliable's convention; 2,000 repetitions); "
+        f"p: two-sided Welch t-test against the method in `vs`; "
         f"* p < {alpha}. TV column: fraction of all goals sampled in epochs 1..{epoch} that show the active TV.",
     ]
     return "\n".join(lines) + "\n"
