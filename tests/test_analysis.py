@@ -107,6 +107,14 @@ def test_method_labels_keys_and_references() -> None:
     assert uni.label == "GRIM-UNI-CountBased (α=-1)" and uni.key == "grim-uni-countbased-a1"
     assert uni.reference == Method("grim-countbased", -1.0, "lp")
     assert Method("onlinerig").label == "OnlineRIG" and Method("onlinerig").reference is None
+    den = Method("grim-countbased", -1.0, "lp", "denoised")
+    assert den.label == "GRIM-CountBased (α=-1), noise-aware ALP" and den.key == "grim-countbased-a1-denoised"
+    assert den.reference == Method("countbased", -1.0) and den != Method("grim-countbased", -1.0)
+    cfg = den.apply(config.tiny())
+    assert cfg.grim.alp_estimator == "denoised" and experiments.method_of(cfg) == den
+    assert experiments.method_of(Method("grim-countbased", -1.0).apply(cfg)) == Method("grim-countbased", -1.0)
+    with pytest.raises(ValueError, match="needs a GRIM-LP method"):
+        Method("countbased", -1.0, "lp", "denoised")
 
 
 @pytest.mark.parametrize("name", sorted(experiments.EXPERIMENTS))

@@ -71,7 +71,7 @@ def method_order(m: experiments.Method) -> tuple:
     """Sort key: each underlying method, then its GRIM-LP and GRIM-UNI versions next to it."""
     names = list(experiments.SAMPLER_NAMES)
     rank = names.index(m.underlying) if m.underlying in names else len(names)
-    return (rank, m.underlying, -m.alpha, m.grim, m.cluster_sampling is ClusterSampling.uni)
+    return (rank, m.underlying, -m.alpha, m.grim, m.cluster_sampling is ClusterSampling.uni, m.alp_estimator != "paper")
 
 
 def group_by_method(data: list[RunData]) -> dict[experiments.Method, list[RunData]]:

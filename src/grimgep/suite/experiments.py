@@ -12,7 +12,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable
 
-from grimgep.grim.config import ClusteringConfig, ClusterSampling, GrimConfig
+from grimgep.grim.config import AlpEstimator, ClusteringConfig, ClusterSampling, GrimConfig
 from grimgep.training import config as config_mod
 from grimgep.training.config import GRIM_PREFIX, SamplerName, TrainConfig
 
@@ -30,12 +30,19 @@ class Method:
     """Exponent of Skew-Fit / CountBased (ignored by OnlineRIG)."""
     cluster_sampling: ClusterSampling = ClusterSampling.lp
     """GRIMGEP's cluster bandit: `lp` (ALP) or `uni` (GRIM-UNI ablation)."""
+    alp_estimator: AlpEstimator = AlpEstimator.paper
+    """GRIMGEP's ALP: the paper's, or `denoised` (less its noise estimate, floored at 0)."""
     name: SamplerName = dataclasses.field(init=False, compare=False, repr=False)
     """``sampler`` parsed once, at construction."""
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "name", SamplerName.parse(self.sampler))
         object.__setattr__(self, "cluster_sampling", ClusterSampling(self.cluster_sampling))
+        object.__setattr__(self, "alp_estimator", AlpEstimator(self.alp_estimator))
+        if self.alp_estimator is not AlpEstimator.paper and not (
+            self.grim and self.cluster_sampling is ClusterSampling.lp
+        ):
+            raise ValueError(f"alp_estimator {self.alp_estimator} needs a GRIM-LP method, not {self.sampler!r}")
 
     @property
     def grim(self) -> bool:
@@ -53,6 +60,8 @@ class Method:
             name = ("GRIM-UNI-" if self.cluster_sampling is ClusterSampling.uni else "GRIM-") + name
         if self.underlying != "onlinerig":
             name += f" (α={self.alpha:g})"
+        if self.alp_estimator is AlpEstimator.denoised:
+            name += ", noise-aware ALP"
         return name
 
     @property
@@ -65,6 +74,8 @@ class Method:
         )
         if self.underlying != "onlinerig":
             key += f"-a{abs(self.alpha):g}"
+        if self.alp_estimator is AlpEstimator.denoised:
+            key += "-denoised"
         return key
 
     @property
@@ -78,7 +89,8 @@ class Method:
 
     def apply(self, cfg: TrainConfig) -> TrainConfig:
         sampler = dataclasses.replace(cfg.sampler, name=self.sampler, alpha=self.alpha)
-        return dataclasses.replace(cfg, sampler=sampler, cluster_sampling=self.cluster_sampling)
+        grim = dataclasses.replace(cfg.grim, alp_estimator=self.alp_estimator)
+        return dataclasses.replace(cfg, sampler=sampler, cluster_sampling=self.cluster_sampling, grim=grim)
 
 
 def method_of(cfg: TrainConfig) -> Method:
@@ -86,7 +98,8 @@ def method_of(cfg: TrainConfig) -> Method:
     name = SamplerName.parse(cfg.sampler.name)
     alpha = -1.0 if name.underlying == "onlinerig" else float(cfg.sampler.alpha)
     mode = ClusterSampling(cfg.cluster_sampling) if name.grim else ClusterSampling.lp
-    return Method(cfg.sampler.name, alpha, mode)
+    estimator = AlpEstimator(cfg.grim.alp_estimator) if name.grim and mode is ClusterSampling.lp else AlpEstimator.paper
+    return Method(cfg.sampler.name, alpha, mode, estimator)
 
 
 @dataclasses.dataclass(frozen=True)
