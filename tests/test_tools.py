@@ -110,3 +110,21 @@ def test_eval_matches_the_logged_test_metric(grim_run: pathlib.Path, tmp_path: p
         assert img.size[0] > 5 * 2 * 48  # 5 (goal | final) pairs per row
     bad = subprocess.run([*CLI, "eval", str(tmp_path / "nope")], capture_output=True, text=True)
     assert bad.returncode != 0 and "holds no config.json" in bad.stderr
+
+
+def test_version_is_the_distributions() -> None:
+    import tomllib
+
+    import grimgep
+
+    root = pathlib.Path(__file__).resolve().parents[1]
+    assert grimgep.__version__ == tomllib.loads((root / "pyproject.toml").read_text())["project"]["version"]
+
+
+def test_figure_titles_name_runs_without_machine_paths(tmp_path) -> None:
+    from grimgep.suite.plots import run_label
+
+    run = tmp_path / "sweeps" / "repro-2d" / "grim-countbased-a1" / "seed0"
+    assert run_label(run) == "repro-2d/grim-countbased-a1/seed0"
+    assert not run_label(run).startswith("/") and str(tmp_path) not in run_label(run)
+    assert run_label("run") == "/".join(pathlib.Path("run").resolve().parts[-3:])

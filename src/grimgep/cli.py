@@ -259,7 +259,7 @@ class GalleryCommand:
 
 
 def gallery_main(argv: list[str]) -> None:
-    from grimgep.suite import gallery
+    from grimgep.suite import gallery, plots
 
     cmd = tyro.cli(GalleryCommand, args=argv, prog="grimgep gallery")
     if cmd.per_cluster <= 0:
@@ -271,7 +271,9 @@ def gallery_main(argv: list[str]) -> None:
     out = cmd.out or cmd.run_dir / f"gallery-epoch{epoch}.png"
     _check_out([out], cmd.overwrite)
     out.parent.mkdir(parents=True, exist_ok=True)
-    gallery.draw(rows, epoch, out, cmd.per_cluster, title=f"{cmd.run_dir}: GMM clusters at epoch {epoch}")
+    gallery.draw(
+        rows, epoch, out, cmd.per_cluster, title=f"{plots.run_label(cmd.run_dir)}: GMM clusters at epoch {epoch}"
+    )
     print(f"{len(rows)} clusters at epoch {epoch}; wrote {out}")
 
 

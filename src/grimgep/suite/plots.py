@@ -243,6 +243,13 @@ def majority(composition, n_categories: int) -> np.ndarray:
     return np.where(comp.sum(1) > 0, comp.argmax(1), n_categories)
 
 
+def run_label(run_dir: pathlib.Path | str) -> str:
+    """A run folder as a figure names it: its last three path parts (``sweep/method/seed0``),
+    never the absolute path of the machine that made the figure."""
+    parts = pathlib.Path(run_dir).resolve().parts[1:]
+    return "/".join(parts[-3:])
+
+
 def bandit_figure(run_dir: pathlib.Path, out: pathlib.Path, overwrite: bool = False) -> list[pathlib.Path]:
     """``bandit.{png,pdf}`` of one GRIMGEP run, from its ``clusters.jsonl``: per epoch, every cluster's
     ALP and bandit probability (a dot each, area by cluster size, colour by the cluster's majority
@@ -296,7 +303,8 @@ def bandit_figure(run_dir: pathlib.Path, out: pathlib.Path, overwrite: bool = Fa
         bbox_to_anchor=(0.5, 0.0),
     )
     fig.suptitle(
-        f"{run_dir}: GRIMGEP's clusters per epoch (dot area: cluster size; colour: majority ground-truth category)",
+        f"{run_label(run_dir)}: GRIMGEP's clusters per epoch "
+        "(dot area: cluster size; colour: majority ground-truth category)",
         fontsize=8,
     )
     fig.tight_layout()
