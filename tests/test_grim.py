@@ -353,3 +353,15 @@ def test_alp_estimator_option_and_noise_logging(estimator):
 def test_alp_estimator_validation():
     with pytest.raises(ValueError, match="alp_estimator must be one of"):
         GrimConfig(alp_estimator="lp").validate()
+
+
+def test_grim_config_and_bandit_accept_the_same_temperatures():
+    from grimgep.grim import bandit
+
+    for t in (0.0, -1.0):
+        with pytest.raises(ValueError, match="temperature must be > 0"):
+            GrimConfig(temperature=t).validate()
+        with pytest.raises(ValueError, match="temperature > 0"):
+            bandit.cluster_probabilities(np.array([0.1, 0.2]), np.ones(2, bool), t)
+    GrimConfig(temperature=0.5).validate()
+    assert bandit.cluster_probabilities(np.array([0.1, 0.2]), np.ones(2, bool), 0.5).sum() == pytest.approx(1)

@@ -118,6 +118,8 @@ class GrimConfig:
             raise ValueError(
                 f"alp_estimator must be one of {[e.value for e in AlpEstimator]}, got {self.alp_estimator!r}"
             ) from None
-        if self.temperature < 0 or not 0 <= self.uniform_share <= 1 or self.window < 2:
-            raise ValueError("grim temperature must be >= 0, uniform_share in [0, 1], window >= 2")
+        if self.temperature <= 0 or not 0 <= self.uniform_share <= 1 or self.window < 2:
+            raise ValueError(
+                "grim temperature must be > 0 (the bandit raises ALP to it), uniform_share in [0, 1], window >= 2"
+            )
         self.clustering.validate()
