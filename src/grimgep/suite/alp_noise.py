@@ -131,7 +131,7 @@ def figure(groups: dict[str, list[pathlib.Path]], out: pathlib.Path) -> pathlib.
         ax.plot([0, top], [0, top], "k--", lw=0.8, label="ALP = noise")
         ax.set_xlabel("ALP from noise alone (within-half spread)")
         ax.set_ylabel("ALP (paper)")
-        ax.set_title(f"{name}: (cluster, epoch) points, histories of >= {LONG} entries", fontsize=9)
+        ax.set_title(f"{name}\n(cluster, epoch) points, histories of >= {LONG} entries", fontsize=8)
         ax.legend(fontsize=7)
         fig.colorbar(sc, ax=ax, label="share of TV-on states")
         ax = axes[1, j]
