@@ -365,3 +365,46 @@ def test_grim_config_and_bandit_accept_the_same_temperatures():
             bandit.cluster_probabilities(np.array([0.1, 0.2]), np.ones(2, bool), t)
     GrimConfig(temperature=0.5).validate()
     assert bandit.cluster_probabilities(np.array([0.1, 0.2]), np.ones(2, bool), 0.5).sum() == pytest.approx(1)
+
+
+def test_grimgep_needs_the_inner_distribution_and_forwards_end_epoch():
+    """A sampler without goal_probs is refused when wrapped (not when GRIMGEP first samples); the
+    wrapped sampler's end_epoch sees every epoch's outcome and its report is merged."""
+    from grimgep.imgep.samplers import EpochOutcome, EpochReport
+
+    space = GoalSpace(40, np.ones(40, bool))
+    cfg = GrimConfig(
+        clustering=ClusteringConfig(
+            vae=clustering_vae_config(), vae_batches_per_epoch=1, n_clusters=2, fit_max_states=100
+        )
+    )
+
+    class NoDistribution:
+        def sample(self, n, rng):
+            return rng.integers(0, 40, n)
+
+    with pytest.raises(TypeError, match="has no goal_probs"):
+        Grimgep(NoDistribution(), cfg, space, image_shape=(48, 48, 3))
+
+    class Learning(OnlineRIG):
+        def __init__(self, *a):
+            super().__init__(*a)
+            self.outcomes = []
+
+        def end_epoch(self, outcome):
+            self.outcomes.append(outcome.epoch)
+            return EpochReport({"inner_seen": float(len(self.outcomes))}, {"mine": 1}, 0.5)
+
+    inner = Learning(SamplerConfig(), space)
+    g = Grimgep(inner, cfg, space, image_shape=(48, 48, 3), seed=0)
+    rng = np.random.default_rng(0)
+    imgs = np.concatenate([np.zeros((20, 48, 48, 3), np.uint8), np.full((20, 48, 48, 3), 250, np.uint8)])
+    g.add_states(np.arange(40), imgs)
+    encode = lambda x: x.reshape(len(x), -1)[:, :4].astype(np.float32) / 255  # noqa: E731
+    for epoch in range(3):
+        g.begin_epoch(epoch)
+        idx = g.sample_goals(4, rng)
+        report = g.end_epoch(EpochOutcome(epoch, idx, imgs[idx], imgs[idx], imgs, encode, rng))
+        assert report.metrics["inner_seen"] == epoch + 1 and "grim_n_clusters" in report.metrics
+        assert report.record["inner"] == {"mine": 1} and report.seconds >= 0.5
+    assert inner.outcomes == [0, 1, 2]

@@ -111,6 +111,12 @@ class Grimgep:
         candidates, exploration start); states outside the candidates (reset frames) belong to
         no cluster and are never sampled. ``mode``: the bandit's :class:`ClusterSampling`."""
         cfg.validate()
+        if not callable(getattr(inner, "goal_probs", None)):
+            raise TypeError(
+                f"GRIMGEP masks the wrapped sampler's distribution over the stored states, but {type(inner).__name__} "
+                "has no goal_probs(): give it one (grimgep.imgep.samplers.DistributionSampler), e.g. by subclassing "
+                "PrioritySampler"
+            )
         if not isinstance(mode, ClusterSampling):
             raise TypeError(f"mode must be a ClusterSampling (lp or uni), got {mode!r}")
         capacity = space.capacity
@@ -183,8 +189,12 @@ class Grimgep:
             "grim_alp_max": max(stats["alp"]),
             "grim_active": int(clusters is not None),
         }
+        seconds = time.perf_counter() - t0
+        inner = self.inner.end_epoch(outcome)  # the wrapped sampler learns from the same outcome
+        if inner.record is not None:
+            stats["inner"] = inner.record
         # add_states (embedding the epoch's new states) is timed by the loop around the rollout, not here
-        return EpochReport(metrics, stats, time.perf_counter() - t0)
+        return EpochReport({**inner.metrics, **metrics}, stats, seconds + inner.seconds)
 
     def cluster_labels(self, flat_idx: np.ndarray) -> tuple[np.ndarray, int]:
         return self.labels[flat_idx], len(self.sizes)

@@ -134,6 +134,15 @@ class GoalSampler(Protocol):
     def load_state_dict(self, d: dict) -> None: ...
 
 
+class DistributionSampler(GoalSampler, Protocol):
+    """A :class:`GoalSampler` that exposes the distribution it samples from: what GRIMGEP needs of
+    the sampler it wraps (it masks this distribution to the bandit's cluster)."""
+
+    def goal_probs(self) -> np.ndarray:
+        """``p_imgep`` (n_stored,) over the stored states, the distribution :meth:`sample` draws
+        from; the same array object until the distribution changes (GRIMGEP caches on identity)."""
+
+
 # ----------------------------------------------------------------------------- pure math
 
 
