@@ -68,8 +68,11 @@ def cluster_histories(
     return values, lengths
 
 
-def alp_from_histories(values: np.ndarray, lengths: np.ndarray) -> np.ndarray:
-    """Batched :func:`alp_of_history` over histories ``values[c, :lengths[c]]`` -> (C,)."""
+def _halves(values: np.ndarray, lengths: np.ndarray):
+    """Checked histories ``values (C, window)`` and their halves: ``(values, m (C,), first (C, W),
+    second (C, W), a (C,), b (C,))``, ``m = lengths // 2`` entries per half, ``first`` / ``second``
+    the masks of ``values[c, :m]`` and ``values[c, n - m : n]``, ``a`` / ``b`` their means (0 where m = 0).
+    Example: n = 5, m = 2: first covers slots 0-1, second slots 3-4, slot 2 neither."""
     values = np.asarray(values, np.float64)
     if values.ndim != 2:
         raise ValueError(f"values must be (C, window), got shape {values.shape}")
@@ -83,6 +86,12 @@ def alp_from_histories(values: np.ndarray, lengths: np.ndarray) -> np.ndarray:
     denom = np.maximum(m, 1)
     a = (values * first).sum(1) / denom
     b = (values * second).sum(1) / denom
+    return values, m, first, second, a, b
+
+
+def alp_from_histories(values: np.ndarray, lengths: np.ndarray) -> np.ndarray:
+    """Batched :func:`alp_of_history` over histories ``values[c, :lengths[c]]`` -> (C,)."""
+    _, m, _, _, a, b = _halves(values, lengths)
     return np.where(m > 0, np.abs(a - b), 0.0)
 
 
@@ -96,24 +105,11 @@ def alp_noise_from_histories(values: np.ndarray, lengths: np.ndarray) -> np.ndar
     variance of the two entries, ``(h1 - h0)^2 / 2``, which makes the noise ``sqrt(2 / pi) ALP``.
     Fewer than 2 entries: 0. Returns (C,).
     """
-    values = np.asarray(values, np.float64)
-    if values.ndim != 2:
-        raise ValueError(f"values must be (C, window), got shape {values.shape}")
-    C, W = values.shape
-    lengths = checks.indices("lengths", lengths, W + 1, length=C)
-    checks.finite("values", values)
-    n = lengths
-    m = n // 2  # (C,)
-    col = np.arange(W)[None, :]
-    first = col < m[:, None]  # (C, W)
-    second = (col >= (n - m)[:, None]) & (col < n[:, None])
-    denom = np.maximum(m, 1)
-    a = (values * first).sum(1) / denom
-    b = (values * second).sum(1) / denom
+    values, m, first, second, a, b = _halves(values, lengths)
     ss = (((values - a[:, None]) ** 2) * first).sum(1) + (((values - b[:, None]) ** 2) * second).sum(1)
     dof = 2 * m - 2
     s2 = np.where(dof > 0, ss / np.maximum(dof, 1), (a - b) ** 2 / 2)  # m = 1: the two entries' variance
-    return np.where(m > 0, 2 * np.sqrt(s2) / np.sqrt(np.pi * denom), 0.0)
+    return np.where(m > 0, 2 * np.sqrt(s2) / np.sqrt(np.pi * np.maximum(m, 1)), 0.0)
 
 
 def alp_shuffled(values: np.ndarray, lengths: np.ndarray, rng: np.random.Generator, n_perm: int = 64) -> np.ndarray:

@@ -92,8 +92,9 @@ def summary(groups: dict[str, list[pathlib.Path]]) -> list[str]:
         "|---|---|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for name, dirs in groups.items():
-        pts = [p for d in dirs for p in points(d)]
-        n_epochs = {(str(d), p["epoch"]) for d in dirs for p in points(d)}
+        per_run = {d: points(d) for d in dirs}  # each run's log read once
+        pts = [p for ps in per_run.values() for p in ps]
+        n_epochs = {(str(d), p["epoch"]) for d, ps in per_run.items() for p in ps}
         rooms = sorted({p["room"] for p in pts if p["tv"] < TV_CLUSTER})
         kinds = [("TV-on", lambda p: p["tv"] >= TV_CLUSTER)]
         kinds += [(f"other, {room}", lambda p, room=room: p["tv"] < TV_CLUSTER and p["room"] == room) for room in rooms]
@@ -121,7 +122,8 @@ def figure(groups: dict[str, list[pathlib.Path]], out: pathlib.Path) -> pathlib.
     plt = _pyplot()
     fig, axes = plt.subplots(2, len(groups), figsize=(4.8 * len(groups), 7.0), squeeze=False)
     for j, (name, dirs) in enumerate(groups.items()):
-        pts = [p for d in dirs for p in points(d) if p["length"] >= LONG]
+        per_run = [points(d) for d in dirs]  # each run's log read once
+        pts = [p for ps in per_run for p in ps if p["length"] >= LONG]
         a = np.array([p["alp"] for p in pts])
         nz = np.array([p["noise"] for p in pts])
         tv = np.array([p["tv"] for p in pts])
@@ -137,14 +139,14 @@ def figure(groups: dict[str, list[pathlib.Path]], out: pathlib.Path) -> pathlib.
         ax = axes[1, j]
         epochs = sorted({p["epoch"] for p in pts})
         for key, label, style in (("prob", "paper ALP (as run)", "-"), ("prob_denoised", "noise-aware ALP", "--")):
-            per_run = []
-            for d in dirs:
+            mass = []
+            for ps in per_run:
                 by = {}
-                for p in points(d):
+                for p in ps:
                     if p["tv"] >= TV_CLUSTER:
                         by[p["epoch"]] = by.get(p["epoch"], 0.0) + p[key]
-                per_run.append([by.get(e, 0.0) for e in epochs])
-            ax.plot(epochs, np.mean(per_run, 0), style, label=label)
+                mass.append([by.get(e, 0.0) for e in epochs])
+            ax.plot(epochs, np.mean(mass, 0), style, label=label)
         ax.set_xlabel("epoch")
         ax.set_ylabel(f"bandit mass on TV-on clusters (>= {TV_CLUSTER:.0%} TV-on)")
         ax.set_ylim(0, 1)
