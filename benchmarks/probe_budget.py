@@ -46,7 +46,7 @@ import numpy as np
 class Point:
     """One budget: a base experiment and the SAC budget that replaces its own."""
 
-    env: str  # "2d" (repro-2d's base) or "3d" (repro-3d's)
+    env: str  # "2d" (repro-2d's base), "2dv2" (the same on PlaygroundRGB-v2) or "3d" (repro-3d's)
     updates: int  # SAC updates per epoch
     batch: int  # SAC batch size
     widths: tuple[int, ...]  # hidden sizes of every SAC network
@@ -60,9 +60,10 @@ class Point:
     def config(self, seed: int):
         from grimgep.suite import experiments
 
-        base = experiments.get("repro-2d" if self.env == "2d" else "repro-3d").base()
+        base = experiments.get("repro-3d" if self.env == "3d" else "repro-2d").base()
         cfg = dataclasses.replace(
             base,
+            env_id=ENV_IDS[self.env],
             probe=True,
             seed=seed,
             epochs=self.epochs,
@@ -79,7 +80,8 @@ class Point:
 
 #: Buffer of every probe run: long runs keep more of their history than `repro-2d`'s 10,000 states
 #: (50,000 states: the last 100 epochs of 10 episodes of 51 frames; 345 MB of images).
-PROBE_BUFFER = {"2d": 50_000, "3d": 50_000}
+PROBE_BUFFER = {"2d": 50_000, "2dv2": 50_000, "3d": 50_000}
+ENV_IDS = {"2d": "grimgep/PlaygroundRGB-v1", "2dv2": "grimgep/PlaygroundRGB-v2", "3d": "grimgep/Explore3D-v1"}
 
 POINTS: tuple[Point, ...] = (
     Point("2d", 200, 256, (400, 300), 600),  # repro-2d's budget per epoch, 600 epochs
@@ -88,6 +90,9 @@ POINTS: tuple[Point, ...] = (
     Point("2d", 1000, 256, (256, 256), 200),  # smaller networks
     Point("3d", 200, 256, (400, 300), 300),
     Point("3d", 1000, 256, (400, 300), 100),
+    # PlaygroundRGB-v2 (the Object room's floor far from the Start room's, docs/probe): the paper's
+    # updates per epoch, for the epochs of 2 runs in the 40 minutes a session had left
+    Point("2dv2", 1000, 256, (400, 300), 80),
 )
 
 #: Targets of the probe (issue 20): 2D Object-room success; 3D F1, 1.5 x CountBased's 0.167 at repro-3d.
@@ -168,7 +173,7 @@ def report(args: argparse.Namespace) -> None:
         "|---|---|---|---|---:|---:|---:|---|---:|---:|---:|",
     ]
     for ax, (env, col, title) in zip(axes, panels, strict=True):
-        for p in (p for p in POINTS if p.env == env):
+        for p in (p for p in POINTS if p.env.startswith(env)):
             dirs = sorted(d for d in (out / p.name).glob("seed*") if (d / "metrics.csv").exists())
             if not dirs:
                 continue
@@ -178,14 +183,16 @@ def report(args: argparse.Namespace) -> None:
             m = vals.mean(0)
             se = vals.std(0, ddof=1) / np.sqrt(len(vals)) if len(vals) > 1 else np.zeros_like(m)
             h = hours.mean(0)
-            ax.plot(h, m, label=f"{p.updates}x{p.batch}, {'-'.join(map(str, p.widths))} ({len(vals)} seeds)")
+            version = ENV_IDS[p.env].rsplit("-", 1)[1] + ", " if env == "2d" else ""
+            ax.plot(h, m, label=f"{version}{p.updates}x{p.batch}, {'-'.join(map(str, p.widths))} ({len(vals)} seeds)")
             ax.fill_between(h, m - se, m + se, alpha=0.2)
             target = TARGETS.get(col)
             hit = np.flatnonzero(m >= target) if target is not None else []
             first = f"{h[hit[0]]:.2f} (epoch {epochs[hit[0]]})" if len(hit) else "not reached"
             done = [len(runs.read_metrics(d / runs.METRICS)) for d in dirs]
             lines.append(
-                f"| {p.name} | {env} | {p.updates} x {p.batch} | {'-'.join(map(str, p.widths))} | "
+                f"| {p.name} | {ENV_IDS[p.env].split('/')[1]} | {p.updates} x {p.batch} | "
+                f"{'-'.join(map(str, p.widths))} | "
                 f"{min(done)}/{p.epochs} | {len(vals)} | {h[-1]:.2f} | {col} | {vals[:, -1].mean():.3f} ± "
                 f"{vals[:, -1].std(ddof=1) if len(vals) > 1 else 0:.3f} | {m.max():.3f} | "
                 f"{first if target is not None else '-'} |"

@@ -268,7 +268,34 @@ def test_set_state_roundtrip_renders_same_image():
     np.testing.assert_array_equal(other.render_state(s), obs)
 
 
+def test_v2_differs_from_v1_only_in_the_object_room_floor():
+    v1, v2 = gym.make("grimgep/PlaygroundRGB-v1").unwrapped, gym.make("grimgep/PlaygroundRGB-v2").unwrapped
+    assert v2.object_floor == pg.OBJECT_FLOOR_V2 and v1.object_floor == pg.FLOOR[pg.OBJECT]
+    assert (v2.tv_trigger, v2.tv_on_needs_visible) == (v1.tv_trigger, v1.tv_on_needs_visible)
+    # the same actions give the same states; images differ exactly where the Object room's floor shows
+    rng = np.random.default_rng(0)
+    v1.reset(seed=0), v2.reset(seed=0)
+    v1.set_state(PlaygroundState(gripper=np.array([0.7, 0.0])))
+    v2.set_state(PlaygroundState(gripper=np.array([0.7, 0.0])))
+    actions = [np.array([1.0, 0.0, -1.0])] * 3 + list(rng.uniform(-1, 1, (40, 3)))
+    object_steps = 0
+    for a in actions:
+        o1, *_, i1 = v1.step(a)
+        o2, *_, i2 = v2.step(a)
+        assert i1["room"] == i2["room"] and np.array_equal(i1["objects"], i2["objects"])
+        differs = np.any(o1 != o2, axis=-1)  # (H, W)
+        if i1["room"] == "object":
+            object_steps += 1
+            floor = np.all(o1 == pg.FLOOR[pg.OBJECT], axis=-1)
+            assert np.array_equal(differs, floor) and np.all(o2[floor] == pg.OBJECT_FLOOR_V2)
+        else:
+            assert not differs.any()
+    assert object_steps > 0  # the walk went through the door
+
+
 def test_bad_arguments():
+    with pytest.raises(ValueError, match="object_floor"):
+        PlaygroundRGBEnv(object_floor=(0, 300, 0))
     with pytest.raises(ValueError, match="too small"):
         PlaygroundRGBEnv(height=4)
     with pytest.raises(ValueError, match="max_step"):

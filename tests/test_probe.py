@@ -83,3 +83,51 @@ def test_explore3d_probe_states_spread_over_the_three_rooms():
         )
     finally:
         env.close()
+
+
+def _landscape():
+    import importlib.util
+    import pathlib
+
+    path = pathlib.Path(__file__).parents[1] / "benchmarks" / "reward_landscape.py"
+    spec = importlib.util.spec_from_file_location("reward_landscape", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_landscape_pixel_distance_matches_a_naive_loop():
+    rng = np.random.default_rng(0)
+    a, b = rng.integers(0, 256, (4, 6, 5, 3), np.uint8), rng.integers(0, 256, (3, 6, 5, 3), np.uint8)
+    want = [[np.sqrt(np.sum((ai.astype(float) / 255 - bj.astype(float) / 255) ** 2)) for bj in b] for ai in a]
+    np.testing.assert_allclose(_landscape().pixel_distance(a, b), want, rtol=1e-9)
+
+
+def test_landscape_walk_is_the_path_the_env_takes_east_through_the_door():
+    lm = _landscape()
+    states, x, first_object = lm.walk_states(0.15)
+    env = PlaygroundRGBEnv()
+    env.reset(seed=0)
+    for s in states[:first_object]:  # stepping east at full speed visits the walk's Start-room points
+        assert env.get_state().room == START and env.get_state().gripper[0] == pytest.approx(s.gripper[0])
+        env.step(np.array([1.0, 0.0, -1.0]))
+    assert env.get_state().room == OBJECT  # the next step is through the door, at the walk's entry point
+    assert env.get_state().gripper[0] == pytest.approx(states[first_object].gripper[0])
+    assert np.all(np.diff(x) > 0) and states[-1].room == OBJECT and states[-1].gripper[0] == 0
+
+
+def test_landscape_v1_goals_are_nearer_the_start_room_and_v2_goals_the_object_room():
+    lm = _landscape()
+    v1, v2 = lm.pixel_landscape("grimgep/PlaygroundRGB-v1"), lm.pixel_landscape("grimgep/PlaygroundRGB-v2")
+    assert v1["goals_nearer_object_room"] == 0 and v1["best_pixel_start_room"] > v1["best_pixel_object_room"]
+    assert v2["goals_nearer_object_room"] == 25 and v2["best_pixel_object_room"] > v2["best_pixel_start_room"]
+
+
+@pytest.mark.integration
+def test_landscape_reads_a_run(tmp_path):
+    train(dataclasses.replace(config_mod.tiny(), epochs=2), tmp_path / "run", progress=False)
+    res = _landscape().measure(tmp_path / "run")
+    P = len(res["x"])
+    assert res["epoch"] == 2 and all(len(res[k]) == P for k in ("reward_mean", "q_mean", "action_x_mean"))
+    assert all(lo <= m <= hi for lo, m, hi in zip(res["reward_min"], res["reward_mean"], res["reward_max"]))
+    assert sum(res["buffer_room_share"].values()) == pytest.approx(1.0)

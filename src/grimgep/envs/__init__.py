@@ -8,13 +8,19 @@ import numpy as np
 from grimgep.envs.protocol import GroundTruthEnv  # noqa: F401  (what the loop and analysis ask of an env)
 
 #: Registered ids -> (entry point, kwargs). ``-v1`` are the paper's readings (the defaults of
-#: the env classes); ``-v0`` keep the first release's rules, for old runs:
+#: the env classes); PlaygroundRGB-v2 is v1 with a dark Object-room floor, so that the room an
+#: image shows weighs more in image distance than where its objects lie (``docs/probe``);
+#: ``-v0`` keep the first release's rules, for old runs:
 #: PlaygroundRGB-v0 turns the TV on only by closing over it and counts an active TV as a TV goal
 #: even when hidden; Explore3D-v0 toggles the TV only within 3 m and 40 degrees of it and
 #: needs 4 pixels for an object to be visible.
 REGISTRY: dict[str, tuple[str, dict]] = {
     "grimgep/PlaygroundRGB-v1": ("grimgep.envs.playground:PlaygroundRGBEnv", {}),
     "grimgep/Explore3D-v1": ("grimgep.envs.explore3d:Explore3DEnv", {}),
+    "grimgep/PlaygroundRGB-v2": (
+        "grimgep.envs.playground:PlaygroundRGBEnv",
+        {"object_floor": (0, 250, 250)},  # playground.OBJECT_FLOOR_V2 (that module loads lazily)
+    ),
     "grimgep/PlaygroundRGB-v0": (
         "grimgep.envs.playground:PlaygroundRGBEnv",
         {"tv_trigger": "over", "tv_on_needs_visible": False},

@@ -54,6 +54,14 @@ TV_TRIGGERS = ("room", "over")
 
 # Colours (RGB uint8).
 FLOOR = {START: (200, 200, 200), OBJECT: (222, 205, 160), TV: (120, 110, 150)}
+#: The Object room's floor in `PlaygroundRGB-v2`: cyan. With v1's sand, 0.18 from the Start room's
+#: grey (RGB in [0, 1], Euclidean), every Object-room test goal is nearer in pixels to the Start
+#: room with the gripper in place than to any Object-room state with the objects where reset puts
+#: them (``benchmarks/reward_landscape.py --pixels``, ``docs/probe``). The rule that chose it: of
+#: the colours at least 0.7 from the Start floor (a 10-step RGB grid), the one whose smallest
+#: distance to everything drawn on it (gripper, objects, walls) and to the TV room's floors is
+#: largest: 0.83 from the Start floor, at least 0.78 from the gripper, objects and walls.
+OBJECT_FLOOR_V2 = (0, 250, 250)
 #: Background colours the TV room takes at random while the TV is on.
 TV_ON_BACKGROUNDS = ((230, 60, 60), (60, 200, 80), (60, 90, 230), (240, 220, 40), (230, 120, 220))
 WALL_COLOUR = (40, 40, 40)
@@ -191,11 +199,11 @@ TEST_SETS = {"object": object_test_states, "start": start_test_states}
 class _Renderer:
     """Vectorised numpy renderer: precomputed room backgrounds, entities drawn by slicing."""
 
-    def __init__(self, height: int, width: int):
+    def __init__(self, height: int, width: int, floors: dict[int, tuple[int, int, int]] = FLOOR):
         self.h, self.w = height, width
         self.backgrounds: dict[tuple[int, int], np.ndarray] = {}
         for room in (START, OBJECT, TV):
-            self.backgrounds[(room, -1)] = self._background(room, FLOOR[room])
+            self.backgrounds[(room, -1)] = self._background(room, floors[room])
         for k, colour in enumerate(TV_ON_BACKGROUNDS):
             self.backgrounds[(TV, k)] = self._background(TV, colour)
 
@@ -312,8 +320,13 @@ class PlaygroundRGBEnv(gym.Env):
     restore a :class:`PlaygroundState`; `render_state(state)` draws one without changing the env.
 
     ## Versions
-    `grimgep/PlaygroundRGB-v1`: the defaults above. `grimgep/PlaygroundRGB-v0`: `tv_trigger="over"`,
-    `tv_on_needs_visible=False` (the first release's rules).
+    `grimgep/PlaygroundRGB-v2`: the defaults above except the Object room's floor, cyan
+    (`object_floor=OBJECT_FLOOR_V2`) instead of sand: with sand, every Object-room goal is nearer
+    in pixels (and in the reward VAE's latents) to the Start room than to the Object room as reset
+    leaves it, so an image-distance reward leads away from the door (`docs/probe`). Dynamics, goals
+    and success are v1's. `grimgep/PlaygroundRGB-v1`: the defaults above.
+    `grimgep/PlaygroundRGB-v0`: `tv_trigger="over"`, `tv_on_needs_visible=False` (the first
+    release's rules).
 
     ## Test sets
     `test_states("object")`: the paper's 25 Object-room goals; `test_states("start")`: 25
@@ -329,6 +342,7 @@ class PlaygroundRGBEnv(gym.Env):
         max_step: float = 0.15,
         tv_trigger: str = "room",
         tv_on_needs_visible: bool = True,
+        object_floor: tuple[int, int, int] = FLOOR[OBJECT],
         render_mode: str | None = None,
     ):
         if height < 8 or width < 8:
@@ -342,12 +356,16 @@ class PlaygroundRGBEnv(gym.Env):
                 f"tv_trigger must be one of {TV_TRIGGERS} ('room': closing anywhere in the TV room, "
                 f"the paper; 'over': closing over the TV), got {tv_trigger!r}"
             )
+        floor = tuple(int(c) for c in np.asarray(object_floor).reshape(-1))
+        if len(floor) != 3 or not all(0 <= c <= 255 for c in floor):
+            raise ValueError(f"object_floor must be an RGB colour, 3 integers in [0, 255], got {object_floor!r}")
         self.tv_trigger, self.tv_on_needs_visible = tv_trigger, bool(tv_on_needs_visible)
+        self.object_floor = floor
         self.height, self.width, self.max_step = height, width, max_step
         self.render_mode = render_mode
         self.action_space = spaces.Box(-1.0, 1.0, (3,), np.float32)
         self.observation_space = spaces.Box(0, 255, (height, width, 3), np.uint8)
-        self._renderer = _Renderer(height, width)
+        self._renderer = _Renderer(height, width, {**FLOOR, OBJECT: floor})
         self._state = PlaygroundState()
         self._obs = self._renderer.render(self._state)
 
