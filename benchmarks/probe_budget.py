@@ -1,6 +1,6 @@
 """The learnability probe against the budget: what the agent learns when goal choice is perfect.
 
-    python benchmarks/probe_budget.py run OUT [--seeds 2] [--jobs 2] [--only NAME ...]
+    python benchmarks/probe_budget.py run OUT [--seeds 2 | --seed K ...] [--jobs 2] [--only NAME ...]
     python benchmarks/probe_budget.py report OUT [--docs docs/probe]
 
 Every point is a `repro-2d` or `repro-3d` base config with ``probe=True`` (exploration goals
@@ -91,8 +91,8 @@ POINTS: tuple[Point, ...] = (
     Point("3d", 200, 256, (400, 300), 300),
     Point("3d", 1000, 256, (400, 300), 100),
     # PlaygroundRGB-v2 (the Object room's floor far from the Start room's, docs/probe): the paper's
-    # updates per epoch, for the epochs of 2 runs in the 40 minutes a session had left
-    Point("2dv2", 1000, 256, (400, 300), 80),
+    # updates per epoch, as long as 3D's point at the same budget
+    Point("2dv2", 1000, 256, (400, 300), 100),
 )
 
 #: Targets of the probe (issue 20): 2D Object-room success; 3D F1, 1.5 x CountBased's 0.167 at repro-3d.
@@ -116,7 +116,7 @@ def run(args: argparse.Namespace) -> None:
     if args.only and len(points) != len(args.only):
         raise SystemExit(f"--only: unknown points; choose from {[p.name for p in POINTS]}")
     jobs = []
-    for seed in range(args.seeds):  # seed-major: a stopped sweep holds the same seeds of every point
+    for seed in args.seed or range(args.seeds):  # seed-major: a stopped sweep holds the same seeds of every point
         for p in points:
             d = out / p.name / f"seed{seed}"
             if (d / runs.DONE).exists():
@@ -219,7 +219,8 @@ def main() -> None:
     sub = p.add_subparsers(dest="cmd", required=True)
     r = sub.add_parser("run")
     r.add_argument("out")
-    r.add_argument("--seeds", type=int, default=2)
+    r.add_argument("--seeds", type=int, default=2, help="seeds 0 .. N-1")
+    r.add_argument("--seed", type=int, action="append", default=[], help="these seeds instead (repeatable)")
     r.add_argument("--jobs", type=int, default=2)
     r.add_argument("--only", nargs="*", default=[], help="point names (default: all)")
     rep = sub.add_parser("report")

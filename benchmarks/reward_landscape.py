@@ -39,8 +39,10 @@ import torch
 
 def walk_states(step: float) -> tuple[list, np.ndarray, int]:
     """The Start-room centre east to the door, then the Object room's west edge to its centre,
-    at ``step`` per point (the positions a gripper stepping east at full speed takes). Returns ``(states, x (P,), index of the first Object-room point)``;
-    ``x`` is the gripper's position in the frame of the Start room (the Object room is 2 east)."""
+    at ``step`` per point (the positions a gripper stepping east at full speed takes).
+
+    Returns ``(states, x (P,), index of the first Object-room point)``; ``x`` is the gripper's
+    position in the frame of the Start room (the Object room is 2 east)."""
     from grimgep.envs import playground as pg
 
     edge = pg.INNER - pg.GRIPPER_HALF * 0.5  # the gripper's reach inside a room (0.795)
