@@ -36,6 +36,7 @@ import json
 import multiprocessing
 import os
 import pathlib
+import socket
 import sys
 import time
 
@@ -99,11 +100,11 @@ POINTS: tuple[Point, ...] = (
 TARGETS = {"test_object": 0.2, "test_objects": 1.5 * 0.167}
 
 
-def _train(cfg_dict: dict, run_dir: str) -> dict:
+def _train(cfg_dict: dict, run_dir: str, driver: tuple[str, int]) -> dict:
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     from grimgep.suite.sweep import train_one
 
-    return train_one(cfg_dict, run_dir)
+    return train_one(cfg_dict, run_dir, driver)  # the worker ends with the driver, as in `grimgep sweep`
 
 
 def run(args: argparse.Namespace) -> None:
@@ -127,7 +128,8 @@ def run(args: argparse.Namespace) -> None:
     failed = []
     ctx = multiprocessing.get_context("spawn")
     with cf.ProcessPoolExecutor(args.jobs, mp_context=ctx, max_tasks_per_child=1) as pool:
-        futures = {pool.submit(_train, cfg, d): (name, seed) for name, seed, cfg, d in jobs}
+        driver = (socket.gethostname(), os.getpid())
+        futures = {pool.submit(_train, cfg, d, driver): (name, seed) for name, seed, cfg, d in jobs}
         for fut in cf.as_completed(futures):
             name, seed = futures[fut]
             try:
