@@ -363,7 +363,33 @@ def upgrade_main(argv: list[str]) -> None:
         raise SystemExit(f"grimgep upgrade: error: {e}") from None
 
 
+@dataclasses.dataclass
+class ArchiveCommand:
+    """Copy a sweep's finished runs without their checkpoints (config, metrics, cluster logs, DONE)
+    and its sweep.json into DEST, where they outlive the machine; with --restore, copy an archive
+    back into a sweep folder, whose command then skips those runs. Never overwrites a differing run file."""
+
+    source: Annotated[pathlib.Path, tyro.conf.Positional]
+    """The sweep folder (with --restore: the archive)."""
+    dest: Annotated[pathlib.Path, tyro.conf.Positional]
+    """The archive folder (with --restore: the sweep folder)."""
+    restore: bool = False
+    """Copy the archive SOURCE back into the sweep folder DEST."""
+
+
+def archive_main(argv: list[str]) -> None:
+    from grimgep.suite import archive
+
+    cmd = tyro.cli(ArchiveCommand, args=argv, prog="grimgep archive")
+    try:
+        rep = (archive.restore if cmd.restore else archive.archive)(cmd.source, cmd.dest)
+    except user_errors() as e:
+        raise SystemExit(f"grimgep archive: error: {e}") from None
+    print(rep.summary())
+
+
 SUBCOMMANDS = {
+    "archive": archive_main,
     "upgrade": upgrade_main,
     "sweep": sweep_main,
     "plot": plot_main,
@@ -386,6 +412,7 @@ def main(argv: list[str] | None = None) -> None:
         "eval": "evaluate a checkpoint on the test goals; final frames next to goals (PNG)",
         "rollout": "random-policy rollout: PNG strip and goal-category counts",
         "upgrade": "rewrite the checkpoints of run folders from before grimgep 0.2 (--trust)",
+        "archive": "a sweep's finished runs without checkpoints, to keep elsewhere; --restore brings them back",
     }
     if argv and argv[0] == "train":
         return train_main(argv[1:])
