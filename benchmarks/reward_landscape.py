@@ -17,6 +17,9 @@ that could hold it there:
   heads east, towards the Object room);
 - **the pixels**: the same walk and grids scored by ``-||x(s) - x(g)||_2 / 255`` on the raw images,
   which tells a property of the rendering apart from one of the VAE;
+- **the test episodes**: the deterministic policy on the 25 Object-room test goals (the run's
+  evaluation), scored finer than success: the share of episodes ending in the Object room, with
+  an object moved off its reset place, and the share of objects within 0.2 of their goal place;
 - **the data**: the share of the buffer's states in each room and the share of its episodes
   that ever enter the Object room (what HER and the reward VAE learn from).
 
@@ -112,7 +115,7 @@ def measure(run_dir: pathlib.Path, step: float = 0.15) -> dict:
     cfg = config_mod.load(run_dir / runs.CONFIG)
     if "PlaygroundRGB" not in cfg.env_id:
         raise ValueError(f"{run_dir} is a run of {cfg.env_id}; this diagnostic reads PlaygroundRGB runs only")
-    cfg = dataclasses.replace(cfg, device="cpu", goals_per_epoch=1, eval_parallel=1)
+    cfg = dataclasses.replace(cfg, device="cpu", goals_per_epoch=1)
     checkpoint = runs.load_checkpoint(run_dir, "cpu")
     trainer = Trainer(cfg, run_dir)
     try:
@@ -141,6 +144,18 @@ def measure(run_dir: pathlib.Path, step: float = 0.15) -> dict:
             rr = latent_reward(np.repeat(z, G, 0), np.tile(z_goal, (len(z), 1))).reshape(len(z), G)
             best[name] = float(rr.max(0).mean())  # the best position per goal, mean over goals
             best_pix[name] = float((-pixel_distance(images, x_goal)).max(0).mean())
+        finals = []
+        n = trainer.eval_envs.num_envs
+        for i in range(0, G, n):  # as Trainer.evaluate_set, keeping the final states
+            chunk = goals[i : i + n]
+            images = render(chunk + [chunk[-1]] * (n - len(chunk)))
+            ep = trainer.rollout(trainer.goal_policy(images, True), seeds=np.arange(n) + 10_000, envs=trainer.eval_envs)
+            finals += ep["final_states"][: len(chunk)]
+        f_obj = np.stack([f.objects for f in finals])  # (G, 2, 2)
+        g_obj = np.stack([g.objects for g in goals])  # (G, 2, 2)
+        in_room = np.array([f.room == pg.OBJECT for f in finals])  # (G,)
+        moved = np.any(np.abs(f_obj - pg.INITIAL_OBJECTS).max(-1) > pg.SUCCESS_TOLERANCE, axis=1)  # (G,)
+        placed = (np.abs(f_obj - g_obj).max(-1) <= pg.SUCCESS_TOLERANCE) & in_room[:, None]  # (G, 2)
         cats = trainer.buffer.flat_categories()  # (N,)
         per_episode = trainer.buffer.categories[: trainer.buffer.n_episodes]  # (E, T+1)
         entered = np.any(per_episode == pg.CATEGORIES.index("object"), axis=1)  # (E,)
@@ -159,6 +174,10 @@ def measure(run_dir: pathlib.Path, step: float = 0.15) -> dict:
             "best_pixel_object_room": best_pix["object"],
             "best_reward_start_room": best["start"],
             "best_reward_object_room": best["object"],
+            "test_end_in_object_room": float(in_room.mean()),
+            "test_object_moved": float(moved.mean()),
+            "test_objects_in_place": float(placed.mean()),
+            "test_success": float(np.mean(env.evaluate(goals, finals))),
             "buffer_room_share": {c: float(np.mean(cats == i)) for i, c in enumerate(pg.CATEGORIES)},
             "buffer_episodes_entering_object_room": float(entered.mean()),
             "buffer_episodes": int(trainer.buffer.n_episodes),
@@ -190,7 +209,7 @@ def figure(results: list[dict], path: pathlib.Path) -> None:
         axes[3, j].plot(x, res["action_x_mean"], "o-", ms=3)
         axes[3, j].axhline(0, color="k", lw=0.5)
         axes[3, j].set_ylabel("pi(s,g) x-action, mean")
-        axes[3, j].set_xlabel("gripper x (Start-room centre 0, door ~0.8-1.2, Object-room centre 1.84)")
+        axes[3, j].set_xlabel("gripper x: Start centre 0, door shaded,\nObject centre 1.84")
         for ax in axes[:, j]:
             ax.axvspan(x[res["first_object_point"] - 1], door, color="grey", alpha=0.2)
         axes[0, j].legend(fontsize=7)
@@ -205,8 +224,9 @@ def table(results: list[dict]) -> str:
         "| run | epoch | reward at Start-room centre | best in Start room | at Object-room entry | "
         "at Object-room centre | best in Object room | Q at Start centre | Q at Object centre | "
         "x-action at Start centre | pixels: best in Start room | pixels: best in Object room | "
-        "buffer states in Object room | episodes entering it |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "buffer states in Object room | episodes entering it | test episodes ending in the Object room | "
+        "an object moved | objects in place | success |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for res in results:
         k = res["first_object_point"]
@@ -216,7 +236,9 @@ def table(results: list[dict]) -> str:
             f"| {res['reward_mean'][-1]:.2f} | {res['best_reward_object_room']:.2f} | {res['q_mean'][0]:.2f} "
             f"| {res['q_mean'][-1]:.2f} | {res['action_x_mean'][0]:+.2f} "
             f"| {res['best_pixel_start_room']:.2f} | {res['best_pixel_object_room']:.2f} "
-            f"| {res['buffer_room_share']['object']:.3f} | {res['buffer_episodes_entering_object_room']:.3f} |"
+            f"| {res['buffer_room_share']['object']:.3f} | {res['buffer_episodes_entering_object_room']:.3f} "
+            f"| {res['test_end_in_object_room']:.2f} | {res['test_object_moved']:.2f} "
+            f"| {res['test_objects_in_place']:.2f} | {res['test_success']:.2f} |"
         )
     return "\n".join(rows)
 

@@ -131,3 +131,6 @@ def test_landscape_reads_a_run(tmp_path):
     assert res["epoch"] == 2 and all(len(res[k]) == P for k in ("reward_mean", "q_mean", "action_x_mean"))
     assert all(lo <= m <= hi for lo, m, hi in zip(res["reward_min"], res["reward_mean"], res["reward_max"]))
     assert sum(res["buffer_room_share"].values()) == pytest.approx(1.0)
+    # finer scores of the same 25 test episodes: success needs both objects in place, in the room
+    assert res["test_objects_in_place"] <= res["test_end_in_object_room"]
+    assert res["test_success"] <= res["test_objects_in_place"]
