@@ -217,6 +217,37 @@ def explore3d_repro_3d() -> TrainConfig:
 REPRO_3D_EPOCHS = 100
 
 
+def _perf(base: TrainConfig, env_id: str, epochs: int) -> TrainConfig:
+    """A `repro-*` base at the learnability probe's budget (``docs/probe``): 1000 SAC updates of
+    batch 256 per epoch ([400, 300] networks), a 50,000-state buffer, evaluation every 10 epochs."""
+    return dataclasses.replace(
+        base, env_id=env_id, epochs=epochs, sac_updates_per_epoch=1000, buffer_capacity=50_000, eval_every=10
+    )
+
+
+def playground_perf_2d() -> TrainConfig:
+    """`repro-2d` on PlaygroundRGB-v2 at the probe's budget for :data:`PERF_2D_EPOCHS` epochs.
+
+    v2, not v1: with v1's colours every Object-room test goal is nearer to the Start room than to
+    the Object room as reset leaves it, in pixels and in the reward VAE's latents, and the probe
+    never left the Start room (``docs/probe``)."""
+    return _perf(playground_repro_2d(), "grimgep/PlaygroundRGB-v2", PERF_2D_EPOCHS)
+
+
+def explore3d_perf_3d() -> TrainConfig:
+    """`repro-3d` at the probe's budget for :data:`PERF_3D_EPOCHS` epochs: there the probe's test
+    F1 passed 1.5 x CountBased's at `repro-3d` (``docs/probe``)."""
+    return _perf(explore3d_repro_3d(), "grimgep/Explore3D-v1", PERF_3D_EPOCHS)
+
+
+#: Epochs of `perf-2d` and `perf-3d`. The probe (``docs/probe``) passed the 3D target by epoch 30
+#: at this budget and kept rising to 100; in 2D no budget that fits learnt an Object-room goal, so
+#: the 2D sweep gets fewer epochs (its Start-room success passed 0.9 by epoch 60 on v2). One run
+#: takes about 25 to 28 s an epoch two at a time: 15 runs of each, about 9 hours of 2-core wall time.
+PERF_2D_EPOCHS = 60
+PERF_3D_EPOCHS = 100
+
+
 def playground_smoke() -> TrainConfig:
     """Seconds per run: for tests of the sweep machinery (learns nothing)."""
     return dataclasses.replace(config_mod.tiny(), torch_threads=1)
@@ -290,6 +321,30 @@ EXPERIMENTS: dict[str, Experiment] = {
             "5 seeds",
             explore3d_repro_3d,
             _pairs(Method("countbased", -1.0)),
+            seeds=5,
+        ),
+        Experiment(
+            "perf-2d",
+            "does GRIMGEP raise test performance where learning happens? CountBased, GRIM-CountBased and "
+            "GRIM-CountBased with the noise-aware ALP on PlaygroundRGB-v2 at the probe's budget, 5 seeds",
+            playground_perf_2d,
+            (
+                Method("countbased", -1.0),
+                Method("grim-countbased", -1.0),
+                Method("grim-countbased", -1.0, alp_estimator=AlpEstimator.denoised),
+            ),
+            seeds=5,
+        ),
+        Experiment(
+            "perf-3d",
+            "does GRIMGEP raise test performance where learning happens? CountBased, GRIM-CountBased and "
+            "GRIM-CountBased with the noise-aware ALP on Explore3D-v1 at the probe's budget, 5 seeds",
+            explore3d_perf_3d,
+            (
+                Method("countbased", -1.0),
+                Method("grim-countbased", -1.0),
+                Method("grim-countbased", -1.0, alp_estimator=AlpEstimator.denoised),
+            ),
             seeds=5,
         ),
         Experiment(
