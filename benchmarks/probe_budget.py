@@ -211,7 +211,11 @@ def report(args: argparse.Namespace) -> None:
     wall = out / "wall.jsonl"
     if wall.exists():
         secs = [json.loads(line)["seconds"] for line in wall.read_text().splitlines() if line.strip()]
-        lines += ["", f"Wall time of the probe sweep: {sum(secs):.0f} s in {len(secs)} stretch(es)."]
+        lines += [
+            "",
+            f"Driver time: {sum(secs):.0f} s over {len(secs)} invocation(s) of `run` (drivers that ran side by "
+            "side add up: this is not the sweep's wall time).",
+        ]
     (docs / "table.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 

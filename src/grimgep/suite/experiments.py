@@ -264,6 +264,13 @@ def _pairs(*methods: Method) -> tuple[Method, ...]:
 #: paper-2d's methods (and quick-2d's): each underlying IMGEP with and without GRIMGEP.
 PAPER_2D_METHODS = _pairs(Method("skewfit", -1.0), Method("countbased", -1.0), Method("onlinerig"))
 
+#: perf-2d's and perf-3d's methods: CountBased, wrapped by GRIMGEP with the paper's ALP and with the noise-aware one.
+PERF_METHODS = (
+    Method("countbased", -1.0),
+    Method("grim-countbased", -1.0),
+    Method("grim-countbased", -1.0, alp_estimator=AlpEstimator.denoised),
+)
+
 EXPERIMENTS: dict[str, Experiment] = {
     e.name: e
     for e in (
@@ -328,11 +335,7 @@ EXPERIMENTS: dict[str, Experiment] = {
             "does GRIMGEP raise test performance where learning happens? CountBased, GRIM-CountBased and "
             "GRIM-CountBased with the noise-aware ALP on PlaygroundRGB-v2 at the probe's budget, 5 seeds",
             playground_perf_2d,
-            (
-                Method("countbased", -1.0),
-                Method("grim-countbased", -1.0),
-                Method("grim-countbased", -1.0, alp_estimator=AlpEstimator.denoised),
-            ),
+            PERF_METHODS,
             seeds=5,
         ),
         Experiment(
@@ -340,11 +343,7 @@ EXPERIMENTS: dict[str, Experiment] = {
             "does GRIMGEP raise test performance where learning happens? CountBased, GRIM-CountBased and "
             "GRIM-CountBased with the noise-aware ALP on Explore3D-v1 at the probe's budget, 5 seeds",
             explore3d_perf_3d,
-            (
-                Method("countbased", -1.0),
-                Method("grim-countbased", -1.0),
-                Method("grim-countbased", -1.0, alp_estimator=AlpEstimator.denoised),
-            ),
+            PERF_METHODS,
             seeds=5,
         ),
         Experiment(
