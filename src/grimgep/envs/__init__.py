@@ -8,7 +8,7 @@ import numpy as np
 from grimgep.envs.protocol import GroundTruthEnv  # noqa: F401  (what the loop and analysis ask of an env)
 
 #: Registered ids -> (entry point, kwargs). ``-v1`` are the paper's readings (the defaults of
-#: the env classes); PlaygroundRGB-v2 is v1 with a dark Object-room floor, so that the room an
+#: the env classes); PlaygroundRGB-v2 is v1 with a cyan Object-room floor, so that the room an
 #: image shows weighs more in image distance than where its objects lie (``docs/probe``);
 #: ``-v0`` keep the first release's rules, for old runs:
 #: PlaygroundRGB-v0 turns the TV on only by closing over it and counts an active TV as a TV goal
