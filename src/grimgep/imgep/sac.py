@@ -129,9 +129,11 @@ def add_relu_(x: torch.Tensor, other: torch.Tensor) -> torch.Tensor:
 
 def _fused_linear_pointwise():
     """oneDNN's fused ``linear + bias + activation`` (``torch.ops.mkldnn._linear_pointwise``,
-    the kernel torch's inductor uses on CPU), or None where this torch build lacks it."""
+    the kernel torch's inductor uses on CPU), or None where this torch build lacks it or this
+    CPU cannot run oneDNN's bfloat16 kernels (no AVX-512: an AVX2-only CPU fails to create the
+    primitive; ``addmm`` then computes in bfloat16 without oneDNN)."""
     try:
-        if torch.backends.mkldnn.is_available():
+        if torch.backends.mkldnn.is_available() and torch.ops.mkldnn._is_mkldnn_bf16_supported():
             return torch.ops.mkldnn._linear_pointwise
     except (AttributeError, RuntimeError):
         pass
