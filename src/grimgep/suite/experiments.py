@@ -242,8 +242,9 @@ def explore3d_perf_3d() -> TrainConfig:
 
 #: Epochs of `perf-2d` and `perf-3d`. The probe (``docs/probe``) passed the 3D target by epoch 30
 #: at this budget and kept rising to 100; in 2D no budget that fits learnt an Object-room goal, so
-#: the 2D sweep gets fewer epochs (its Start-room success passed 0.9 by epoch 60 on v2). One run
-#: takes about 25 to 28 s an epoch two at a time: 15 runs of each, about 9 hours of 2-core wall time.
+#: the 2D sweep gets fewer epochs (its Start-room success passed 0.9 by epoch 60 on v2). One probe run
+#: took 25 to 27 s an epoch two at a time (float32 on an AVX2 CPU): 15 runs of each, about 9 hours
+#: of 2-core wall time there.
 PERF_2D_EPOCHS = 60
 PERF_3D_EPOCHS = 100
 
