@@ -28,7 +28,7 @@ REGISTRY: dict[str, tuple[str, dict]] = {
     "grimgep/Explore3D-v0": ("grimgep.envs.explore3d:Explore3DEnv", {"tv_toggle": "reach", "min_pixels": 4}),
 }
 ENV_IDS: tuple[str, ...] = tuple(REGISTRY)
-#: The current version of each env, used by every preset.
+#: The paper-reading version of each env, used by every preset but `perf-2d` (PlaygroundRGB-v2).
 PLAYGROUND_ID = "grimgep/PlaygroundRGB-v1"
 EXPLORE3D_ID = "grimgep/Explore3D-v1"
 
