@@ -84,15 +84,12 @@ def pixel_landscape(env_id: str, step: float = 0.15) -> dict:
     x_goal = render(env.test_states("object"))  # (G, H, W, 3)
     walk, x, first_object = walk_states(step)
     pix = -pixel_distance(render(walk), x_goal)  # (P, G)
-    best = {
-        n: float((-pixel_distance(render(grid_states(r)), x_goal)).max(0).mean())
-        for n, r in (("start", pg.START), ("object", pg.OBJECT))
-    }
-    # per goal: is some Object-room position (objects as reset leaves them) nearer than every Start-room one?
+    # per goal (G,): the best pixel score over each room's gripper grid (objects as reset leaves them)
     per_goal = {
         n: (-pixel_distance(render(grid_states(r)), x_goal)).max(0)
         for n, r in (("start", pg.START), ("object", pg.OBJECT))
     }
+    best = {n: float(v.mean()) for n, v in per_goal.items()}
     return {
         "env_id": env_id,
         "object_floor": list(env.object_floor),
