@@ -29,10 +29,10 @@ from grimgep.training.loop import Trainer
 
 
 def fill(tr: Trainer, n_states: int) -> None:
-    n = tr.envs.num_envs
+    n = tr.collector.n
     while tr.buffer.n_states < n_states:
-        ep = tr.rollout(None, tr.seeds(n))
-        tr.store(ep, goal_images=ep["obs"][:, -1])
+        ep = tr.collector.run(None, tr.seeds(n), tr.rng)
+        tr.store(ep, goal_images=ep.last_obs)
 
 
 def main() -> None:

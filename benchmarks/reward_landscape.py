@@ -142,19 +142,20 @@ def measure(run_dir: pathlib.Path, step: float = 0.15) -> dict:
             best[name] = float(rr.max(0).mean())  # the best position per goal, mean over goals
             best_pix[name] = float((-pixel_distance(images, x_goal)).max(0).mean())
         finals = []
-        n = trainer.eval_envs.num_envs
+        rollouts = trainer.evaluation.rollouts
+        n = rollouts.n
         for i in range(0, G, n):  # as Trainer.evaluate_set, keeping the final states
             chunk = goals[i : i + n]
             images = render(chunk + [chunk[-1]] * (n - len(chunk)))
-            ep = trainer.rollout(trainer.goal_policy(images, True), seeds=np.arange(n) + 10_000, envs=trainer.eval_envs)
-            finals += ep["final_states"][: len(chunk)]
+            ep = rollouts.run(trainer.goal_policy(images, True), np.arange(n) + 10_000)
+            finals += ep.final_states[: len(chunk)]
         f_obj = np.stack([f.objects for f in finals])  # (G, 2, 2)
         g_obj = np.stack([g.objects for g in goals])  # (G, 2, 2)
         in_room = np.array([f.room == pg.OBJECT for f in finals])  # (G,)
         moved = np.any(np.abs(f_obj - pg.INITIAL_OBJECTS).max(-1) > pg.SUCCESS_TOLERANCE, axis=1)  # (G,)
         placed = (np.abs(f_obj - g_obj).max(-1) <= pg.SUCCESS_TOLERANCE) & in_room[:, None]  # (G, 2)
-        cats = trainer.buffer.flat_categories()  # (N,)
-        per_episode = trainer.buffer.categories[: trainer.buffer.n_episodes]  # (E, T+1)
+        cats = trainer.truth.all_categories()  # (N,)
+        per_episode = cats.reshape(trainer.buffer.n_episodes, -1)  # (E, T+1)
         entered = np.any(per_episode == pg.CATEGORIES.index("object"), axis=1)  # (E,)
         return {
             "run": str(run_dir),
@@ -180,8 +181,7 @@ def measure(run_dir: pathlib.Path, step: float = 0.15) -> dict:
             "buffer_episodes": int(trainer.buffer.n_episodes),
         }
     finally:
-        trainer.envs.close()
-        trainer.eval_envs.close()
+        trainer.close()
 
 
 def figure(results: list[dict], path: pathlib.Path) -> None:

@@ -69,12 +69,20 @@ TIME_COLUMNS = ("wall_time",)
 TIME_PREFIX = "time_"
 
 
-def record_one(name: str, out: pathlib.Path, src: pathlib.Path | None) -> tuple[str, float]:
+#: ``--legacy-log-rng``: the training loop's logger draws its state sample from the run's generator,
+#: as before 0.3. With it the code of 0.3 must reproduce a reference of 0.2 exactly: the logger's own
+#: generator is then shown to be the only change to what a run trains.
+LEGACY_LOG_RNG = (
+    "import sys; from grimgep.training import loop; loop.Trainer.log_rng = lambda self, epoch: self.rng; "
+    "from grimgep.cli import main; main(sys.argv[1:])"
+)
+
+
+def record_one(name: str, out: pathlib.Path, src: pathlib.Path | None, legacy: bool = False) -> tuple[str, float]:
     run_dir = out / name
     cmd = [
         sys.executable,
-        "-m",
-        "grimgep.cli",
+        *(["-c", LEGACY_LOG_RNG] if legacy else ["-m", "grimgep.cli"]),
         "train",
         "tiny",
         "--precision",  # the reference is float32 (tiny's default, auto, is bf16 on AMX CPUs)
@@ -97,7 +105,9 @@ def record_one(name: str, out: pathlib.Path, src: pathlib.Path | None) -> tuple[
     return name, time.perf_counter() - t0
 
 
-def record(out: pathlib.Path, src: pathlib.Path | None, jobs: int, only: list[str] | None) -> None:
+def record(
+    out: pathlib.Path, src: pathlib.Path | None, jobs: int, only: list[str] | None, legacy: bool = False
+) -> None:
     names = only or list(RUNS)
     existing = [n for n in names if (out / n).exists()]
     if existing:
@@ -113,7 +123,7 @@ def record(out: pathlib.Path, src: pathlib.Path | None, jobs: int, only: list[st
         )
         print(f"recording with {probe.stdout.strip()}")
     with concurrent.futures.ThreadPoolExecutor(jobs) as pool:
-        for name, secs in pool.map(lambda n: record_one(n, out, src), names):
+        for name, secs in pool.map(lambda n: record_one(n, out, src, legacy), names):
             print(f"  {name}: {secs:.0f} s", flush=True)
     (out / "runs.json").write_text(json.dumps({n: RUNS[n] for n in names}, indent=1) + "\n")
 
@@ -227,14 +237,15 @@ def main() -> None:
         p.add_argument("--src", type=pathlib.Path, default=None, help="package sources to record with")
         p.add_argument("--jobs", type=int, default=2, help="runs at once")
         p.add_argument("--only", nargs="*", choices=sorted(RUNS), help="a subset of the runs")
+        p.add_argument("--legacy-log-rng", action="store_true", help="the logger draws from the run's generator (0.2)")
     a = ap.parse_args()
     if a.cmd == "record":
-        record(a.out, a.src, a.jobs, a.only)
+        record(a.out, a.src, a.jobs, a.only, a.legacy_log_rng)
     elif a.cmd == "compare":
         report(compare(a.ref, a.new))
     else:
         with tempfile.TemporaryDirectory() as tmp:
-            record(pathlib.Path(tmp), a.src, a.jobs, a.only)
+            record(pathlib.Path(tmp), a.src, a.jobs, a.only, a.legacy_log_rng)
             report(
                 compare(a.ref, pathlib.Path(tmp))
                 if not a.only

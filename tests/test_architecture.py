@@ -48,11 +48,12 @@ def modules() -> list[tuple[str, pathlib.Path]]:
     return out
 
 
-def test_imports_go_one_way():
+def violations(tree: dict[str, list[str]]) -> list[str]:
+    """``{module: the grimgep modules it imports}`` -> every import against the layering."""
     bad = []
-    for name, path in modules():
+    for name, imports in tree.items():
         mine = layer_of(name)
-        for imp in grimgep_imports(path):
+        for imp in imports:
             theirs = layer_of(imp)
             if imp == "grimgep":  # the package itself (registers the envs)
                 continue
@@ -60,15 +61,34 @@ def test_imports_go_one_way():
                 bad.append(f"{name} -> {imp} (envs and imgep are independent)")
             elif LAYERS[theirs] > LAYERS[mine]:
                 bad.append(f"{name} -> {imp}")
+    return bad
+
+
+def test_imports_go_one_way():
+    bad = violations({name: grimgep_imports(path) for name, path in modules()})
     assert not bad, "imports against the layering:\n" + "\n".join(bad)
 
 
 def test_the_rule_catches_an_upward_import(tmp_path):
-    """The checker itself: a grim module importing the suite is reported."""
-    f = tmp_path / "x.py"
-    f.write_text("from grimgep.suite import plots\nimport grimgep.training.loop\n")
-    assert grimgep_imports(f) == ["grimgep.suite", "grimgep.training.loop"]
-    assert LAYERS[layer_of("grimgep.suite")] > LAYERS[layer_of("grimgep.grim.wrapper")]
+    """The checker itself, on a small tree written here: the upward and the sideways imports are
+    reported, the downward and same-layer ones are not (inverting a comparison fails this)."""
+    files = {
+        "grimgep.grim.x": (
+            "from grimgep.suite import plots\nimport grimgep.imgep.samplers\nfrom grimgep.grim import alp\n"
+        ),
+        "grimgep.imgep.y": "def f():\n    from grimgep.envs import adapters\n",  # at any depth of the file
+        "grimgep.training.z": "import grimgep.training.loop\nfrom grimgep import checks\n",
+    }
+    tree = {}
+    for name, text in files.items():
+        f = tmp_path / f"{name}.py"
+        f.write_text(text)
+        tree[name] = grimgep_imports(f)
+    assert tree["grimgep.grim.x"] == ["grimgep.suite", "grimgep.imgep.samplers", "grimgep.grim"]
+    assert violations(tree) == [
+        "grimgep.grim.x -> grimgep.suite",
+        "grimgep.imgep.y -> grimgep.envs (envs and imgep are independent)",
+    ]
 
 
 def test_config_and_cli_import_without_torch():
@@ -89,21 +109,38 @@ def test_missing_extra_names_it(monkeypatch):
 
 
 def test_readme_plug_in_example_runs(tmp_path):
-    """The README's example: a user's sampler, wrapped in GRIMGEP in three lines, samples goals."""
+    """The README's example: a user's sampler, wrapped in GRIMGEP in three lines, through a full
+    cycle: stored states, an epoch's goals and their outcome (GRIMGEP fits, computes ALPs, sets its
+    bandit), then goals drawn by cluster from the user's distribution masked to it."""
     readme = (SRC.parents[1] / "README.md").read_text()
     block = readme.split("<!-- plug-in example -->")[1].split("```python")[1].split("```")[0]
     ns: dict = {}
     exec(compile(block, "README.md", "exec"), ns)  # noqa: S102
     sampler, rng = ns["sampler"], np.random.default_rng(0)
     from grimgep.grim.wrapper import Grimgep
+    from grimgep.imgep.samplers import EpochOutcome
 
     assert isinstance(sampler, Grimgep) and type(sampler.inner).__name__ == "Newest"
-    space = sampler.space
-    images = rng.integers(0, 255, (space.capacity, 48, 48, 3), dtype=np.uint8)
-    sampler.add_states(np.arange(space.capacity), images)
-    sampler.begin_epoch(0)
+    space, n = sampler.space, sampler.space.capacity
+    images = np.zeros((n, 48, 48, 3), np.uint8)
+    images[: n // 2, :, :24] = 250  # two kinds of state for the clustering to find
+    sampler.add_states(np.arange(n // 2), images[: n // 2])
+    sampler.add_states(np.arange(n // 2, n), images[n // 2 :])  # newer: twice the priority
+    sampler.begin_epoch(1)
     goals = sampler.sample_goals(4, rng)
-    assert goals.shape == (4,) and space.candidates[goals].all()
+    encode = lambda x: x.reshape(len(x), -1)[:, :3].astype(np.float32) / 255  # noqa: E731
+    sampler.end_epoch(EpochOutcome(1, goals, images[goals], images[goals], images, encode, rng))
+    sampler.begin_epoch(2)
+    assert sampler.active and len(sampler.probs) >= 1  # fitted, ALPs and bandit set, exploring
+    goals = sampler.sample_goals(4000, rng)
+    assert space.candidates[goals].all()
+    # the draws follow GRIMGEP's distribution: the bandit's cluster times Newest's masked priorities
+    p = sampler.goal_probs()
+    assert p[~space.candidates[: len(p)]].sum() == 0 and p.sum() == pytest.approx(1)
+    freq = np.bincount(goals, minlength=len(p)) / len(goals)
+    halves = [slice(0, n // 2), slice(n // 2, n)]
+    for h in halves:
+        assert abs(freq[h].sum() - p[h].sum()) < 0.03
 
 
 GROUND_TRUTH_API = (

@@ -27,7 +27,7 @@ from grimgep.grim import alp, bandit
 from grimgep.imgep import samplers
 from grimgep.training import config as config_mod
 from grimgep.training import runs
-from grimgep.training.loop import train
+from grimgep.training.lifecycle import train
 
 TINY = ["train", "tiny", "--torch-threads", "1"]
 
@@ -116,6 +116,25 @@ CLI_CASES = [
     # -- options of a new run: refused before any folder is made
     ("unknown-env", None, [*TINY, "--env-id", "grimgep/Nope-v0", "--run-dir", "{root}/new"], "unknown env id"),
     (
+        "env-not-pixels",
+        None,
+        [*TINY, "--env-id", "CartPole-v1", "--run-dir", "{root}/new"],
+        "not uint8 images (H, W, 3)",
+    ),
+    (
+        "env-no-limit",
+        None,
+        [*TINY, "--env-id", "MiniWorld-OneRoom-v0", "--run-dir", "{root}/new"],
+        "no episode limit",
+    ),
+    ("imports-missing", None, [*TINY, "--imports", "no_such_module", "--run-dir", "{root}/new"], "cannot import it"),
+    (
+        "options-of-a-builtin",
+        None,
+        [*TINY, "--sampler.name", "countbased", "--sampler.options", "power", "3", "--run-dir", "{root}/new"],
+        "has no settings of its own",
+    ),
+    (
         "unknown-test-set",
         None,
         [*TINY, "--test-sets", "kitchen", "--run-dir", "{root}/new"],
@@ -177,7 +196,12 @@ CLI_CASES = [
         "invalid choice 'best'",
     ),
     ("negative-warmup", None, [*TINY, "--warmup-steps", "-5", "--run-dir", "{root}/new"], "warmup_steps must be >= 0"),
-    ("no-test-sets", None, [*TINY, "--test-sets", "--run-dir", "{root}/new"], "test_sets must name"),
+    (
+        "negative-episode-steps",
+        None,
+        [*TINY, "--max-episode-steps", "-1", "--run-dir", "{root}/new"],
+        "max_episode_steps must be >= 0",
+    ),
     (
         "resume-and-overwrite",
         None,
@@ -324,7 +348,8 @@ CLI_CASES = [
     # -- the other subcommands
     ("eval-empty-checkpoint", write(runs.CHECKPOINT, b""), ["eval", "{run}"], "checkpoint.pt: is empty"),
     ("eval-unknown-test-set", None, ["eval", "{run}", "--test-sets", "kitchen"], "unknown test set 'kitchen'"),
-    ("eval-not-a-run", None, ["eval", "{root}/nowhere"], "holds no config.json"),
+    ("eval-missing-path", None, ["eval", "{root}/nowhere"], "nowhere does not exist"),
+    ("eval-not-a-run", None, ["eval", "{root}"], "holds no config.json"),
     ("eval-cuda", None, ["eval", "{run}", "--device", "cuda"], "CUDA is not available"),
     ("eval-config-not-json", write(runs.CONFIG, "nope"), ["eval", "{run}"], "is not valid JSON"),
     (
@@ -368,6 +393,13 @@ CLI_CASES = [
 ]
 
 
+def check_refused(name: str, code: int, text: str, expected: str) -> None:
+    """What every refused command must show: a non-zero exit, the expected words, no traceback."""
+    assert code != 0, f"{name}: accepted: {text[-2000:]}"
+    assert expected in text, f"{name}: message does not name the problem: {text[-2000:]}"
+    assert "Traceback" not in text, text
+
+
 @pytest.mark.integration
 @pytest.mark.parametrize("case", CLI_CASES, ids=[c[0] for c in CLI_CASES])
 def test_cli_bad_input(case, base_run, tmp_path, capsys):
@@ -386,9 +418,7 @@ def test_cli_bad_input(case, base_run, tmp_path, capsys):
     finally:
         if holder is not None:
             holder.release()
-    assert code != 0, f"{name}: accepted: {text[-2000:]}"
-    assert expected in text, f"{name}: message does not name the problem: {text[-2000:]}"
-    assert "Traceback" not in text, text
+    check_refused(name, code, text, expected)
     assert snapshot(tmp_path) == before, f"{name}: the refused command changed files"
 
 
@@ -543,7 +573,7 @@ API_CASES = [
     (
         "bandit-temperature",
         lambda: bandit.cluster_probabilities(np.ones(2), np.ones(2, bool), temperature=0.0),
-        "temperature > 0",
+        "temperature must be a finite number > 0",
     ),
     (
         "histories-lengths",
@@ -619,14 +649,29 @@ API_CASES = [
 ]
 
 
+def check_api_case(call, expected: str) -> None:
+    """``call()`` must raise ``ValueError`` whose message holds ``expected``."""
+    with pytest.raises(ValueError) as err:
+        call()
+    assert expected in str(err.value), f"message does not name the problem: {err.value}"
+
+
 @pytest.mark.parametrize("case", API_CASES, ids=[c[0] for c in API_CASES])
 def test_api_bad_input(case):
     _, call, expected = case
-    with pytest.raises(ValueError) as err:
-        call()
-    assert expected in str(err.value)
+    check_api_case(call, expected)
 
 
-def test_the_table_has_forty_cases():
-    assert len(CLI_CASES) + len(ENV_CASES) + len(API_CASES) >= 40
+def test_the_checkers_fail_on_good_input_and_on_vague_messages(capsys):
+    """The table's two checkers are able to fail: a call that is accepted, a message that does not
+    name the problem, and a command that succeeds are each reported."""
+    with pytest.raises(pytest.fail.Exception, match="DID NOT RAISE"):
+        check_api_case(lambda: samplers.normalise([1.0, 2.0]), "goal priorities")
+    with pytest.raises(AssertionError, match="does not name the problem"):
+        check_api_case(lambda: samplers.normalise([1.0, -1.0]), "something else")
+    code, text = run_cli(["--help"], capsys)
+    with pytest.raises(AssertionError, match="accepted"):
+        check_refused("help", code, text, "usage")
+    with pytest.raises(AssertionError, match="does not name the problem"):
+        check_refused("vague", 2, "error: no", "unknown env id")
     assert len({c[0] for c in CLI_CASES + ENV_CASES + API_CASES}) == len(CLI_CASES + ENV_CASES + API_CASES)

@@ -100,7 +100,7 @@ def test_a_pre_02_checkpoint_is_refused_then_upgraded_and_resumed(tmp_path, caps
     from grimgep import cli
     from grimgep.training import config as config_mod
     from grimgep.training import upgrade
-    from grimgep.training.loop import train
+    from grimgep.training.lifecycle import train
 
     cfg = config_mod.tiny()
     cfg.sampler.name = "grim-countbased"

@@ -19,7 +19,8 @@ from grimgep.imgep.samplers import GoalSpace, OnlineRIG, SamplerConfig
 from grimgep.imgep.vae import clustering_vae_config
 from grimgep.training import config as config_mod
 from grimgep.training import runs
-from grimgep.training.loop import Trainer, train
+from grimgep.training.lifecycle import train
+from grimgep.training.loop import Trainer
 
 CENTRES = np.array([[0, 0, 0], [10, 0, 0], [0, 10, 0], [0, 0, 10], [10, 10, 10]], float)
 CANDIDATES = (1, 3, 5, 7, 9)

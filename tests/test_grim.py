@@ -13,7 +13,8 @@ from grimgep.imgep.samplers import GoalSpace, OnlineRIG
 from grimgep.imgep.vae import clustering_vae_config
 from grimgep.training import config as config_mod
 from grimgep.training import runs
-from grimgep.training.loop import Trainer, train
+from grimgep.training.lifecycle import train
+from grimgep.training.loop import Trainer
 
 
 @pytest.mark.integration
@@ -143,7 +144,7 @@ def test_aic_selection_finds_separated_blobs():
 def test_grim_names_and_validation():
     cfg = config_mod.tiny()
     cfg.sampler.name = "grim-nope"
-    with pytest.raises(ValueError, match="grim-countbased"):
+    with pytest.raises(ValueError, match="unknown goal sampler 'nope'.*countbased"):
         cfg.validate()
     cfg = config_mod.tiny()
     cfg.cluster_sampling = "bandit"
@@ -358,12 +359,21 @@ def test_alp_estimator_validation():
 def test_grim_config_and_bandit_accept_the_same_temperatures():
     from grimgep.grim import bandit
 
-    for t in (0.0, -1.0):
-        with pytest.raises(ValueError, match="temperature must be > 0"):
-            GrimConfig(temperature=t).validate()
-        with pytest.raises(ValueError, match="temperature > 0"):
-            bandit.cluster_probabilities(np.array([0.1, 0.2]), np.ones(2, bool), t)
-    GrimConfig(temperature=0.5).validate()
+    def accepts(call) -> bool:
+        try:
+            call()
+            return True
+        except ValueError as e:
+            assert "temperature must be a finite number > 0" in str(e)
+            return False
+
+    verdicts = {}
+    for t in (0.0, -1.0, -0.0, float("nan"), float("inf"), -float("inf"), 1e-9, 0.5, 5, 1e6):
+        by_config = accepts(lambda t=t: GrimConfig(temperature=t).validate())
+        by_bandit = accepts(lambda t=t: bandit.cluster_probabilities(np.array([0.1, 0.2]), np.ones(2, bool), t))
+        assert by_config == by_bandit, f"temperature {t}: config {by_config}, bandit {by_bandit}"
+        verdicts[t] = by_config
+    assert [t for t, ok in verdicts.items() if ok] == [1e-9, 0.5, 5, 1e6]
     assert bandit.cluster_probabilities(np.array([0.1, 0.2]), np.ones(2, bool), 0.5).sum() == pytest.approx(1)
 
 
@@ -383,7 +393,7 @@ def test_grimgep_needs_the_inner_distribution_and_forwards_end_epoch():
         def sample(self, n, rng):
             return rng.integers(0, 40, n)
 
-    with pytest.raises(TypeError, match="has no goal_probs"):
+    with pytest.raises(TypeError, match=r"lacks begin_epoch\(\).*goal_probs\(\)"):
         Grimgep(NoDistribution(), cfg, space, image_shape=(48, 48, 3))
 
     class Learning(OnlineRIG):
@@ -401,10 +411,10 @@ def test_grimgep_needs_the_inner_distribution_and_forwards_end_epoch():
     imgs = np.concatenate([np.zeros((20, 48, 48, 3), np.uint8), np.full((20, 48, 48, 3), 250, np.uint8)])
     g.add_states(np.arange(40), imgs)
     encode = lambda x: x.reshape(len(x), -1)[:, :4].astype(np.float32) / 255  # noqa: E731
-    for epoch in range(3):
+    for epoch in (1, 2, 3):
         g.begin_epoch(epoch)
         idx = g.sample_goals(4, rng)
         report = g.end_epoch(EpochOutcome(epoch, idx, imgs[idx], imgs[idx], imgs, encode, rng))
-        assert report.metrics["inner_seen"] == epoch + 1 and "grim_n_clusters" in report.metrics
+        assert report.metrics["inner_seen"] == epoch and "grim_n_clusters" in report.metrics
         assert report.record["inner"] == {"mine": 1} and report.seconds >= 0.5
-    assert inner.outcomes == [0, 1, 2]
+    assert inner.outcomes == [1, 2, 3]

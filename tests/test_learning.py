@@ -6,7 +6,7 @@ import pytest
 
 from grimgep.training import config as config_mod
 from grimgep.training import runs
-from grimgep.training.loop import train
+from grimgep.training.lifecycle import train
 
 
 @pytest.mark.slow

@@ -9,7 +9,7 @@ import pytest
 from grimgep.envs.playground import OBJECT, START, SUCCESS_TOLERANCE, PlaygroundRGBEnv
 from grimgep.training import config as config_mod
 from grimgep.training import runs
-from grimgep.training.loop import train
+from grimgep.training.lifecycle import train
 from grimgep.training.probe import GroundTruthProbe
 
 

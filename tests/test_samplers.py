@@ -98,14 +98,14 @@ def test_skewfit_uniform_before_start_then_skewed():
     imgs[:, 0, 0, 0] = [0, 1, 2]  # log p = 0, log 2, log 4
     s.add_states(np.arange(3), imgs)
     ctx = lambda ep: RefreshContext(ep, imgs, FakeVAE(), torch.device("cpu"), torch.Generator())  # noqa: E731
-    s.refresh(ctx(1))
+    s.refresh(ctx(2))  # epochs 1 and 2 (start_skew_epoch = 2) are uniform
     np.testing.assert_allclose(normalise(s.priorities(3)), np.ones(3) / 3)
-    s.refresh(ctx(2))
+    s.refresh(ctx(3))
     np.testing.assert_allclose(s.priorities(3), np.array([1, 0.5, 0.25]) / 1.75)
     vae = FakeVAE()  # the density's decoder log-variance comes from the config (rlkit's 1 by default)
-    s.refresh(RefreshContext(3, imgs, vae, torch.device("cpu"), torch.Generator()))
-    s.cfg = SamplerConfig(name="skewfit", start_skew_epoch=2, skew_decoder_logvar=0.0)
     s.refresh(RefreshContext(4, imgs, vae, torch.device("cpu"), torch.Generator()))
+    s.cfg = SamplerConfig(name="skewfit", start_skew_epoch=2, skew_decoder_logvar=0.0)
+    s.refresh(RefreshContext(5, imgs, vae, torch.device("cpu"), torch.Generator()))
     assert vae.decoder_logvars == [1.0, 0.0]
 
 
@@ -116,7 +116,7 @@ def test_config_validation():
         make_sampler("novelty", SamplerConfig(), space(3))
     cfg = config_mod.tiny()
     cfg.sampler.name = "grim-novelty"
-    with pytest.raises(ValueError, match="unknown goal sampler 'grim-novelty'"):
+    with pytest.raises(ValueError, match="unknown goal sampler 'novelty'.*register_sampler"):
         cfg.validate()
 
 
@@ -126,9 +126,9 @@ def test_priority_sampler_uniform_before_exploration_never_on_reset_frames():
     s = CountBased(SamplerConfig(alpha=-1.0), GoalSpace(6, cand, start_exploration=1))
     a, b = np.zeros((3, 3, 3), np.uint8), np.full((3, 3, 3), 255, np.uint8)
     s.add_states(np.arange(6), np.stack([a, a, a, a, a, b]))
-    s.begin_epoch(0)
+    s.begin_epoch(1)  # epoch 1 of start_exploration = 1: uniform
     np.testing.assert_allclose(s.goal_probs(), [0, 0.25, 0.25, 0, 0.25, 0.25])
-    s.begin_epoch(1)  # counts: a x5 -> 1/5, b x1 -> 1; over candidates 1, 2, 4, 5
+    s.begin_epoch(2)  # counts: a x5 -> 1/5, b x1 -> 1; over candidates 1, 2, 4, 5
     np.testing.assert_allclose(s.goal_probs(), np.array([0, 0.2, 0.2, 0, 0.2, 1.0]) / 1.6)
     assert s.goal_probs() is s.goal_probs()  # cached until the distribution changes
     drawn = s.sample(10_000, np.random.default_rng(0))
@@ -154,17 +154,17 @@ def test_user_sampler_plugs_in_by_name():
         def load_state(self, d):
             self.age = d["age"]
 
-    samplers.SAMPLERS["newest"] = Newest
+    samplers.register_sampler("newest", Newest)
     try:
         s = make_sampler("newest", SamplerConfig(name="newest"), space(4))
         s.add_states(np.array([0, 1]), np.zeros((2, 3, 3, 3), np.uint8))
         s.add_states(np.array([2]), np.zeros((1, 3, 3, 3), np.uint8))
         np.testing.assert_array_equal(s.priorities(3), [1, 1, 2])
-        s.begin_epoch(0)
+        s.begin_epoch(1)
         np.testing.assert_allclose(s.goal_probs(), [0.25, 0.25, 0.5])
         restored = Newest(SamplerConfig(), space(4))
         restored.load_state_dict(s.state_dict())
-        restored.begin_epoch(0)
+        restored.begin_epoch(1)
         np.testing.assert_allclose(restored.goal_probs(), s.goal_probs())
     finally:
         del samplers.SAMPLERS["newest"]

@@ -14,7 +14,8 @@ from PIL import Image
 
 from grimgep.suite import evaluation, gallery
 from grimgep.training import config, runs
-from grimgep.training.loop import Trainer, train
+from grimgep.training.lifecycle import train
+from grimgep.training.loop import Trainer
 
 pytestmark = pytest.mark.integration  # trainings, subprocesses, MiniWorld or sweeps
 
@@ -109,6 +110,9 @@ def test_eval_matches_the_logged_test_metric(grim_run: pathlib.Path, tmp_path: p
         img = Image.open(tmp_path / f"eval-epoch3-{name}.png")
         assert img.size[0] > 5 * 2 * 48  # 5 (goal | final) pairs per row
     bad = subprocess.run([*CLI, "eval", str(tmp_path / "nope")], capture_output=True, text=True)
+    assert bad.returncode != 0 and "nope does not exist" in bad.stderr
+    (tmp_path / "empty").mkdir()
+    bad = subprocess.run([*CLI, "eval", str(tmp_path / "empty")], capture_output=True, text=True)
     assert bad.returncode != 0 and "holds no config.json" in bad.stderr
 
 

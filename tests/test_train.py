@@ -6,7 +6,8 @@ from grimgep.cli import main as cli_main
 from grimgep.perf import Precision, resolve_precision
 from grimgep.training import config as config_mod
 from grimgep.training import runs
-from grimgep.training.loop import Trainer, train
+from grimgep.training.lifecycle import train
+from grimgep.training.loop import Trainer
 
 
 def tiny(**kw):
@@ -130,7 +131,7 @@ def test_presets_validate_and_paper_values():
         1e-3,
     )
     assert (p.vae.latent_dim, p.vae.beta, p.vae.batch_size) == (16, 20.0, 128)
-    assert [p.vae_schedule.batches(e) for e in (0, 9, 10, 299, 300, 301, 303)] == [1000, 1000, 200, 200, 200, 0, 200]
+    assert [p.vae_schedule.batches(e) for e in (1, 10, 11, 300, 301, 302, 304)] == [1000, 1000, 200, 200, 200, 0, 200]
     assert (p.her.rollout, p.her.buffer, p.her.future) == (0.2, 0.5, 0.3)
 
 

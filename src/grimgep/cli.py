@@ -16,8 +16,6 @@ import tyro
 from grimgep.suite import experiments, rollout
 from grimgep.training import config as config_mod
 
-ExperimentName = Literal[tuple(experiments.EXPERIMENTS)]  # type: ignore[valid-type]
-
 
 @dataclasses.dataclass
 class TrainCommand:
@@ -69,7 +67,7 @@ def train_main(argv: list[str]) -> None:
     )
     from grimgep.perf import tune_malloc
     from grimgep.training import runs
-    from grimgep.training.loop import train
+    from grimgep.training.lifecycle import train
 
     tune_malloc()  # process-wide allocator settings of the training process (grimgep.perf)
     try:
@@ -81,7 +79,7 @@ def train_main(argv: list[str]) -> None:
         result = train(cfg, run_dir, resume=cmd.resume, overwrite=cmd.overwrite)
     except user_errors() as e:
         raise SystemExit(f"grimgep train: error: {e}") from None
-    tests = ", ".join(f"{k} {v:.3f}" for k, v in result.last_test.items())
+    tests = ", ".join(f"{k} {v:.3f}" for k, v in result.last_test.items()) or "not evaluated"
     print(
         f"done: {result.epochs_done} epochs in {result.wall_time:.0f} s; test success: {tests}; run folder: {run_dir}"
     )
@@ -91,8 +89,11 @@ def train_main(argv: list[str]) -> None:
 class SweepCommand:
     """Run every (method, seed) of an experiment, one run folder each; re-run to resume."""
 
-    experiment: Annotated[ExperimentName, tyro.conf.Positional]
-    """Experiment preset."""
+    experiment: Annotated[str, tyro.conf.Positional]
+    """Experiment preset (the built-in ones below, or one registered by a module of --imports)."""
+    imports: tuple[str, ...] = ()
+    """Python modules imported first, by this command and by every run's worker: they register experiments
+    (`grimgep.suite.experiments.register_experiment`), goal samplers and envs."""
     out: pathlib.Path | None = None
     """Sweep folder (default sweeps/<experiment>); re-running skips finished runs and resumes the others."""
     seeds: int | None = None
@@ -121,7 +122,13 @@ def sweep_main(argv: list[str]) -> None:
     from grimgep.suite import sweep
 
     cmd = tyro.cli(SweepCommand, args=argv, prog="grimgep sweep")
-    exp = experiments.get(cmd.experiment)
+    try:
+        from grimgep.envs import import_modules
+
+        import_modules(cmd.imports)
+        exp = experiments.get(cmd.experiment)
+    except ValueError as e:
+        raise SystemExit(f"grimgep sweep: error: {e}") from None
     out = cmd.out or pathlib.Path("sweeps") / exp.name
     try:
         result = sweep.run_sweep(
@@ -133,6 +140,7 @@ def sweep_main(argv: list[str]) -> None:
             address=cmd.address,
             jobs=cmd.jobs,
             retries=cmd.retries,
+            imports=cmd.imports,
         )
     except user_errors(FileExistsError) as e:
         raise SystemExit(f"grimgep sweep: error: {e}") from None

@@ -71,9 +71,13 @@ def check_action(action, shape: tuple[int, ...]) -> np.ndarray:
     return a
 
 
-def one_per_process(env_id: str) -> bool:
-    """Envs whose class says ``metadata["one_per_process"]`` (MiniWorld's shared display list)."""
-    return bool(env_class(env_id).metadata.get("one_per_process", False))
+def one_per_process(env) -> bool:
+    """Envs that need a process each (MiniWorld's shared display list): a registered id whose class
+    says ``metadata["one_per_process"]``, or a built env of that kind or of the ``miniworld`` package."""
+    if isinstance(env, str):
+        return bool(env_class(env).metadata.get("one_per_process", False))
+    inner = env.unwrapped
+    return bool(inner.metadata.get("one_per_process", False)) or type(inner).__module__.startswith("miniworld")
 
 
 def _exit_with_parent(period: float = 1.0) -> None:
@@ -93,19 +97,76 @@ def _exit_with_parent(period: float = 1.0) -> None:
     threading.Thread(target=watch, name="grimgep-parent-watch", daemon=True).start()
 
 
-def _make(env_id: str, kwargs: dict, own_process: bool = False):
+#: Module that sets pyglet headless and imports MiniWorld (its envs register on import).
+MINIWORLD_MODULE = "grimgep.envs.explore3d"
+
+
+def import_modules(modules: tuple[str, ...]) -> None:
+    """Import ``modules`` (a run's ``--imports``: they register envs and samplers); ``ValueError`` naming
+    one that cannot be imported."""
+    import importlib
+
+    for m in modules:
+        try:
+            importlib.import_module(m)
+        except ImportError as e:
+            raise ValueError(f"--imports {m}: cannot import it ({e}); install it or fix the module name") from None
+
+
+def make_by_id(env_id: str, kwargs: dict, imports: tuple[str, ...] = ()) -> gym.Env:
+    """``gym.make(env_id, **kwargs)`` after importing what registers it: grimgep's envs, ``imports``,
+    and for ``MiniWorld-*`` ids MiniWorld itself, headless (:data:`MINIWORLD_MODULE`)."""
     import grimgep  # noqa: F401  (registers the envs in a spawned process)
 
-    if own_process:
-        _exit_with_parent()
-    return gym.make(env_id, **kwargs)
+    import_modules(imports)
+    if env_id.split(":")[-1].startswith("MiniWorld-") and env_id not in gym.registry:
+        import_modules((MINIWORLD_MODULE,))
+    try:
+        if env_id in REGISTRY:  # v1 is the paper's reading, not an outdated v2: no gymnasium "out of date" warning
+            import warnings
+
+            with warnings.catch_warnings():
+                warnings.filterwarnings("ignore", message=".*is out of date.*")
+                return gym.make(env_id, **kwargs)
+        return gym.make(env_id, **kwargs)
+    except (gym.error.NameNotFound, gym.error.VersionNotFound, gym.error.NamespaceNotFound) as e:
+        raise ValueError(
+            f"unknown env id {env_id!r} ({e}). grimgep's ids are {', '.join(ENV_IDS)}; another package's env "
+            "needs its module imported first: --imports MODULE, or the id as MODULE:ID (--env-id)"
+        ) from None
+    except gym.error.Error as e:
+        raise ValueError(f"cannot make env {env_id!r}: {type(e).__name__}: {e}") from None
 
 
-def make_vector_env(env_id: str, n: int, **kwargs) -> gym.vector.VectorEnv:
-    """n envs stepped together: in this process, or one ``spawn`` subprocess each for MiniWorld envs."""
+def env_source(env_id: str, image_size: int, max_episode_steps: int = 0, imports: tuple[str, ...] = (), factory=None):
+    """The :class:`~grimgep.envs.adapters.EnvSource` of a run: ``factory`` when given (a Python user's
+    env), else ``env_id`` (grimgep's ids are built at ``image_size`` directly; others are resized)."""
     import functools
 
-    if one_per_process(env_id):
-        fns = [functools.partial(_make, env_id, kwargs, True) for _ in range(n)]
+    from grimgep.envs.adapters import EnvSource
+
+    if factory is not None:
+        name = getattr(factory, "__qualname__", type(factory).__name__)
+        return EnvSource(factory, f"{env_id} (from {name})", image_size, max_episode_steps)
+    kwargs = {"height": image_size, "width": image_size} if env_id in REGISTRY else {}
+    return EnvSource(
+        functools.partial(make_by_id, env_id, kwargs, tuple(imports)), env_id, image_size, max_episode_steps
+    )
+
+
+def _make_in_worker(make, own_process: bool):
+    if own_process:
+        _exit_with_parent()
+    return make()
+
+
+def make_vector_env(make, n: int, own_process: bool = False) -> gym.vector.VectorEnv:
+    """n envs built by ``make()`` stepped together: in this process, or one ``spawn`` subprocess each
+    (``own_process``, MiniWorld envs). Autoreset is gymnasium's default (next step): the loop reads
+    each env only up to the end of its episode."""
+    import functools
+
+    fns = [functools.partial(_make_in_worker, make, own_process) for _ in range(n)]
+    if own_process:
         return gym.vector.AsyncVectorEnv(fns, context="spawn", shared_memory=False)
-    return gym.vector.SyncVectorEnv([functools.partial(_make, env_id, kwargs) for _ in range(n)])
+    return gym.vector.SyncVectorEnv(fns)

@@ -164,6 +164,7 @@ class Explore3DEnv(mw.MiniWorldEnv):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10, "one_per_process": True}
     categories = CATEGORIES
     label_names = LABELS
+    distractor_label = "tv_on"  # cluster quality: how well clusters isolate the states showing the active TV
     test_set_names = ("objects",)
 
     def __init__(

@@ -428,6 +428,8 @@ class PlaygroundRGBEnv(gym.Env):
     room_of_category = {"start": START, "object": OBJECT, "tv_off": TV, "tv_on": TV}
     #: One label per state, its category (:class:`grimgep.envs.protocol.GroundTruthEnv`).
     label_names = CATEGORIES
+    #: The label of the distractor's states (cluster quality: how well clusters isolate them).
+    distractor_label = "tv_on"
     #: The category arrives in every step's info: no ground-truth vectors are stored.
     gt_dim = 0
 

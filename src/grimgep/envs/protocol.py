@@ -1,28 +1,61 @@
-"""What the training loop and the analysis may ask of an env beyond the Gymnasium API.
+"""What the training loop may ask of an env beyond the Gymnasium API: nothing it needs, two things it uses.
 
-The algorithm (``imgep/``, ``grim/``) sees only pixels; this ground truth is for test goals,
-evaluation and logs (goal categories, cluster composition and quality).
+The contract is pixels: any Gymnasium env whose observations are ``uint8`` images (H, W, 3)
+trains (:mod:`grimgep.envs.adapters` resizes images and adapts ``Discrete`` actions). The
+algorithm (``imgep/``, ``grim/``) sees only those pixels. An env may also offer ground truth,
+for test goals, evaluation and logs, through two optional protocols, checked on the unwrapped env:
+
+* :class:`Evaluator`: fixed test goals (env states, rendered as images) and a score of a final
+  state against its goal. With it, the loop evaluates the policy every ``eval_every`` epochs
+  and logs ``test_*`` columns; without it, no evaluation runs.
+* :class:`Annotator`: per-state labels (one exclusive category, several labels such as
+  ``tv_on``, a room). With it, the loop logs the share of goals per category and label and
+  the composition and quality of GRIMGEP's clusters; without it, those columns are absent.
+
+Both grimgep envs offer both. :class:`GroundTruthEnv` is the two together.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any, ClassVar, Protocol
+from typing import Any, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 
 
-class GroundTruthEnv(Protocol):
-    """An env with goal categories, test goals and a restorable state (both grimgep envs)."""
+@runtime_checkable
+class Evaluator(Protocol):
+    """An env with named sets of fixed test goals and a score of how well a final state reaches its goal."""
+
+    test_set_names: ClassVar[tuple[str, ...]]
+    """Names :meth:`test_states` accepts."""
+
+    def test_states(self, name: str) -> list[Any]:
+        """The fixed goals of test set ``name`` (env states)."""
+
+    def evaluate(self, goals: Sequence[Any], finals: Sequence[Any]) -> np.ndarray:
+        """Score (n,) of each final state against its goal state (1.0: reached)."""
+
+    def render_state(self, state: Any) -> np.ndarray:
+        """The observation (H, W, 3) uint8 of ``state``, leaving the env's own state as it was."""
+
+    def get_state(self) -> Any:
+        """The env's current state, in the form :meth:`evaluate` scores."""
+
+
+@runtime_checkable
+class Annotator(Protocol):
+    """An env that labels its states: ground truth the loop's logger compares goals and clusters with."""
 
     categories: ClassVar[tuple[str, ...]]
     """Exclusive goal categories: every state has exactly one."""
     label_names: ClassVar[tuple[str, ...]]
     """Goal labels, several per state (what an image shows); the categories for envs with one per state."""
     room_names: ClassVar[tuple[str, ...]]
-    """Rooms a state can lie in (cluster-quality logging)."""
-    test_set_names: ClassVar[tuple[str, ...]]
-    """Names :meth:`test_states` accepts."""
+    """Rooms a state can lie in (cluster-quality logging; may be empty)."""
+    distractor_label: ClassVar[str | None]
+    """The label marking a distractor state (``"tv_on"`` in both grimgep envs): cluster quality
+    measures how well the clusters isolate it. None: no distractor, no quality columns."""
     gt_dim: ClassVar[int]
     """0: each step's ``info["category"]`` gives the category; > 0: ``info`` gives ground-truth
     vectors (:meth:`state_vectors`) and :meth:`ground_truth` computes categories later, for the
@@ -35,15 +68,20 @@ class GroundTruthEnv(Protocol):
         """Stored states' ``categories`` (n,) int (-1: not computed) and ``vectors`` (n, gt_dim) ->
         category indices (n,), labels (n, len(label_names)) bool and room indices (n,)."""
 
-    def test_states(self, name: str) -> list[Any]:
-        """The fixed goals of test set ``name`` (env states)."""
 
-    def evaluate(self, goals: Sequence[Any], finals: Sequence[Any]) -> np.ndarray:
-        """Score (n,) of each final state against its goal state."""
-
-    def render_state(self, state: Any) -> np.ndarray:
-        """The observation (H, W, 3) uint8 of ``state``, leaving the env's own state as it was."""
-
-    def get_state(self) -> Any: ...
+class GroundTruthEnv(Evaluator, Annotator, Protocol):
+    """Both protocols and a restorable state: what both grimgep envs offer (and the probe needs)."""
 
     def set_state(self, state: Any) -> np.ndarray: ...
+
+
+def evaluator_of(env: Any) -> Evaluator | None:
+    """``env.unwrapped`` when it offers :class:`Evaluator`, else None."""
+    inner = getattr(env, "unwrapped", env)
+    return inner if isinstance(inner, Evaluator) else None
+
+
+def annotator_of(env: Any) -> Annotator | None:
+    """``env.unwrapped`` when it offers :class:`Annotator`, else None."""
+    inner = getattr(env, "unwrapped", env)
+    return inner if isinstance(inner, Annotator) else None

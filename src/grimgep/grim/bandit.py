@@ -12,7 +12,7 @@ import dataclasses
 import numpy as np
 
 from grimgep import checks
-from grimgep.grim.config import ClusterSampling
+from grimgep.grim.config import ClusterSampling, check_bandit
 
 
 def cluster_probabilities(
@@ -33,8 +33,7 @@ def cluster_probabilities(
         raise TypeError(f"mode must be a ClusterSampling (lp or uni), got {mode!r}")
     available = checks.vector("available", available, dtype=bool)
     alp = checks.weights("alp", alp, length=len(available))
-    if temperature <= 0 or not 0 <= uniform_share <= 1:
-        raise ValueError(f"need temperature > 0 and uniform_share in [0, 1], got {temperature} and {uniform_share}")
+    check_bandit(temperature, uniform_share)
     C = int(available.sum())
     if C == 0:
         raise ValueError("no cluster holds a stored state: nothing to sample from")

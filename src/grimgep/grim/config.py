@@ -118,8 +118,20 @@ class GrimConfig:
             raise ValueError(
                 f"alp_estimator must be one of {[e.value for e in AlpEstimator]}, got {self.alp_estimator!r}"
             ) from None
-        if self.temperature <= 0 or not 0 <= self.uniform_share <= 1 or self.window < 2:
-            raise ValueError(
-                "grim temperature must be > 0 (the bandit raises ALP to it), uniform_share in [0, 1], window >= 2"
-            )
+        check_bandit(self.temperature, self.uniform_share)
+        if self.window < 2:
+            raise ValueError(f"grim window must be >= 2 (ALP compares two halves of it), got {self.window}")
         self.clustering.validate()
+
+
+def check_bandit(temperature: float, uniform_share: float) -> None:
+    """The cluster bandit's parameters, as :class:`GrimConfig` and :func:`grimgep.grim.bandit.cluster_probabilities`
+    both accept them: ``temperature`` finite and > 0, ``uniform_share`` in [0, 1]."""
+    import math
+
+    if not (isinstance(temperature, (int, float)) and math.isfinite(temperature) and temperature > 0):
+        raise ValueError(
+            f"grim temperature must be a finite number > 0 (the bandit raises ALP to it), got {temperature}"
+        )
+    if not (isinstance(uniform_share, (int, float)) and 0 <= uniform_share <= 1):
+        raise ValueError(f"grim uniform_share must be in [0, 1], got {uniform_share}")

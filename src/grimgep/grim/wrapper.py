@@ -29,7 +29,7 @@ from grimgep.grim import alp as alp_math
 from grimgep.grim import bandit
 from grimgep.grim.clustering import EMBEDDERS, blas_threads, estimator_arrays, estimator_from_arrays, fit_gmm
 from grimgep.grim.config import AlpEstimator, ClusterSampling, GrimConfig
-from grimgep.imgep.samplers import EpochReport, categorical_sample
+from grimgep.imgep.samplers import EpochReport, GoalSampler, categorical_sample, check_sampler
 
 #: Permutations in the shuffled-epochs noise estimate written to ``clusters.jsonl``.
 SHUFFLES = 64
@@ -86,11 +86,13 @@ def _grow(a: np.ndarray, cap: int) -> np.ndarray:
 class Grimgep:
     """GRIMGEP around any goal sampler: itself a :class:`~grimgep.imgep.samplers.GoalSampler`.
 
-    ``inner`` gives ``p_imgep`` (its ``goal_probs()``, e.g. any
-    :class:`~grimgep.imgep.samplers.PrioritySampler`). Once the clustering is fitted and the
-    exploration phase has begun, every goal (all three uses) is a cluster from the ALP bandit,
-    then a state from ``p_imgep`` masked to it; before that, ``inner`` samples alone. The
-    epoch's update (clustering, ALP, bandit) is :meth:`end_epoch`. Wrapping a sampler::
+    ``inner`` is any :class:`~grimgep.imgep.samplers.GoalSampler`; its ``goal_probs()`` is
+    ``p_imgep``. Once the clustering is fitted and the exploration phase has begun, every goal
+    (all three uses) is a cluster from the ALP bandit, then a state from ``p_imgep`` masked to
+    it; before that, ``inner`` samples alone. Every call the loop makes is forwarded to ``inner``
+    (``begin_epoch``, ``add_states``, ``refresh``, ``end_epoch`` with the epoch's outcome, whose
+    goals are the ones GRIMGEP drew), and the reports are merged. The epoch's update
+    (clustering, ALP, bandit) is :meth:`end_epoch`. Wrapping a sampler::
 
         inner = samplers.make_sampler("countbased", SamplerConfig(), space)
         sampler = Grimgep(inner, GrimConfig(), space, image_shape=(48, 48, 3))
@@ -99,7 +101,7 @@ class Grimgep:
 
     def __init__(
         self,
-        inner,
+        inner: GoalSampler,
         cfg: GrimConfig,
         space,
         image_shape=(48, 48, 3),
@@ -111,12 +113,7 @@ class Grimgep:
         candidates, exploration start); states outside the candidates (reset frames) belong to
         no cluster and are never sampled. ``mode``: the bandit's :class:`ClusterSampling`."""
         cfg.validate()
-        if not callable(getattr(inner, "goal_probs", None)):
-            raise TypeError(
-                f"GRIMGEP masks the wrapped sampler's distribution over the stored states, but {type(inner).__name__} "
-                "has no goal_probs(): give it one (grimgep.imgep.samplers.DistributionSampler), e.g. by subclassing "
-                "PrioritySampler"
-            )
+        check_sampler(inner, "the sampler GRIMGEP wraps")
         if not isinstance(mode, ClusterSampling):
             raise TypeError(f"mode must be a ClusterSampling (lp or uni), got {mode!r}")
         capacity = space.capacity
@@ -133,7 +130,7 @@ class Grimgep:
         self.n_stored = 0  # stored states are the flat indices 0 .. n_stored - 1
         self.sizes = np.zeros(0, np.int64)  # (K,) stored states per cluster
         self.fitted = False
-        self.exploring = False  # epoch >= space.start_exploration
+        self.exploring = False  # epoch > space.start_exploration
         self.probs: np.ndarray | None = None  # (K,) bandit probabilities
         self.alp: np.ndarray | None = None  # (K,)
         self.gmm = None
@@ -153,7 +150,7 @@ class Grimgep:
     # -- GoalSampler ---------------------------------------------------------------------
     def begin_epoch(self, epoch: int) -> None:
         self.inner.begin_epoch(epoch)
-        self.exploring = epoch >= self.space.start_exploration
+        self.exploring = epoch > self.space.start_exploration
 
     def refresh(self, ctx) -> None:
         self.inner.refresh(ctx)
@@ -195,6 +192,24 @@ class Grimgep:
             stats["inner"] = inner.record
         # add_states (embedding the epoch's new states) is timed by the loop around the rollout, not here
         return EpochReport({**inner.metrics, **metrics}, stats, seconds + inner.seconds)
+
+    def goal_probs(self) -> np.ndarray:
+        """The distribution (n_stored,) :meth:`sample` draws from: once active, the bandit's
+        probability of each state's cluster times ``p_imgep`` normalised within that cluster
+        (``p(i) = P(c_i) p_imgep(i) / sum_{j in c_i} p_imgep(j)``; uniform within a cluster where
+        ``p_imgep`` has no mass, as :func:`~grimgep.grim.bandit.sample_from_cluster_cdf` draws);
+        before, ``inner``'s."""
+        if not self.active:
+            return self.inner.goal_probs()
+        p = np.asarray(self.inner.goal_probs(), np.float64)  # (N,)
+        K = len(self.sizes)
+        labels = self.labels[: len(p)]
+        inside = labels >= 0
+        c = np.where(inside, labels, 0)
+        mass = np.bincount(labels[inside], weights=p[inside], minlength=K)  # (K,) p_imgep's mass per cluster
+        count = np.bincount(labels[inside], minlength=K)  # (K,) states per cluster
+        share = np.where(mass[c] > 0, p / np.where(mass[c] > 0, mass[c], 1.0), 1.0 / np.maximum(count[c], 1))
+        return np.where(inside, self.probs[c] * share, 0.0)
 
     def cluster_labels(self, flat_idx: np.ndarray) -> tuple[np.ndarray, int]:
         return self.labels[flat_idx], len(self.sizes)

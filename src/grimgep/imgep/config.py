@@ -136,7 +136,7 @@ class HERConfig:
             raise ValueError(f"HER fractions rollout/buffer/future must be >= 0 and sum to 1, got {fr}")
 
 
-#: The underlying samplers grimgep ships (``grimgep.imgep.samplers.SAMPLERS`` may hold more).
+#: The underlying samplers grimgep ships (:func:`grimgep.imgep.samplers.register_sampler` adds more).
 BUILTIN_SAMPLERS = ("onlinerig", "skewfit", "countbased")
 
 
@@ -145,8 +145,12 @@ class SamplerConfig:
     """Which goal sampler, and its parameters."""
 
     name: str = "onlinerig"
-    """`onlinerig` (uniform), `skewfit`, `countbased`, or a name added to
-    `grimgep.imgep.samplers.SAMPLERS`; prefix `grim-` (e.g. `grim-countbased`) wraps it in GRIMGEP."""
+    """`onlinerig` (uniform), `skewfit`, `countbased`, or a name registered with
+    `grimgep.imgep.samplers.register_sampler` (by a module of `--imports` or an entry point of the
+    `grimgep.samplers` group); prefix `grim-` (e.g. `grim-countbased`) wraps it in GRIMGEP."""
+    options: dict[str, str] = dataclasses.field(default_factory=dict)
+    """Settings of a registered sampler with a settings class of its own, as `--sampler.options NAME VALUE ...`
+    (each converted to the type of that class's field); the built-in samplers read the fields below."""
     alpha: float = -1.0
     """Exponent in [-1, 0] of Skew-Fit's density or CountBased's count (0 = uniform)."""
     start_skew_epoch: int = 10

@@ -3,28 +3,38 @@
 One goal distribution serves three uses (Skew-Fit / RIG): exploration goals, HER replacement
 goals and the reward VAE's training batches. The loop holds one :class:`GoalSampler` and calls
 the same methods whether or not GRIMGEP wraps it (:class:`grimgep.grim.wrapper.Grimgep` is a
-goal sampler around another). The underlying IMGEPs' samplers are :class:`PrioritySampler`
-subclasses: a priority over the stored states, built from :data:`SAMPLERS` by name. To add your
-own, subclass it, give ``priorities`` (and ``stored`` / ``update`` / ``state`` / ``load_state``
-if it keeps state), and register it::
+goal sampler around another, and needs of it exactly this protocol). The underlying IMGEPs'
+samplers are :class:`PrioritySampler` subclasses: a priority over the stored states.
 
+A sampler of your own is any class with the protocol's methods (or a :class:`PrioritySampler`
+subclass), built by a factory ``(settings, space) -> sampler``; :func:`register_sampler` gives it
+a name for ``--sampler.name`` (and ``grim-NAME``), with a settings dataclass of its own filled from
+``--sampler.options``. Register it in a module that ``--imports`` names (imported in every worker
+process) or as an entry point of the ``grimgep.samplers`` group of an installed package::
+
+    import dataclasses
     from grimgep.imgep import samplers
 
+    @dataclasses.dataclass
+    class NewestSettings:
+        power: float = 2.0
+
     class NewestFirst(samplers.PrioritySampler):
-        def __init__(self, cfg, space):
-            super().__init__(cfg, space)
+        def __init__(self, settings, space):
+            super().__init__(settings, space)
             self.age, self.t = np.zeros(space.capacity), 0
         def stored(self, flat_idx, images):
             self.t += 1
             self.age[flat_idx] = self.t
         def priorities(self, n_states):
-            return self.age[:n_states] ** 2
+            return self.age[:n_states] ** self.cfg.power
         def state(self):
             return {"age": self.age, "t": self.t}
         def load_state(self, d):
             self.age, self.t = d["age"], d["t"]
 
-    samplers.SAMPLERS["newest"] = NewestFirst   # then --sampler.name newest (or grim-newest)
+    samplers.register_sampler("newest", NewestFirst, settings=NewestSettings)
+    # grimgep train quick --imports mymodule --sampler.name grim-newest --sampler.options power 3
 
 The math lives in pure, batched numpy functions below, tested against hand-computed values.
 """
@@ -32,6 +42,7 @@ The math lives in pure, batched numpy functions below, tested against hand-compu
 from __future__ import annotations
 
 import dataclasses
+import typing
 from collections.abc import Callable
 from typing import Any, Protocol
 
@@ -51,14 +62,18 @@ class GoalSpace:
     candidates: np.ndarray
     """(capacity,) bool: the slots that may be goals (every state but the episodes' reset frames)."""
     start_exploration: int = 0
-    """Epochs of uniform goals (over the candidates) before the sampler's own distribution is used."""
+    """Epochs of uniform goals (over the candidates) before the sampler's own distribution is used:
+    epochs are numbered from 1, and the sampler explores in epoch k when ``k > start_exploration``."""
+    valid: np.ndarray | None = None
+    """(capacity,) bool: the slots holding a state of their episode (False: padding past an episode
+    that ended early); None: every slot. Like ``candidates``, a live view the buffer updates."""
 
 
 @dataclasses.dataclass
 class RefreshContext:
     """What a sampler may use when it recomputes its priorities (after VAE training)."""
 
-    epoch: int
+    epoch: int  # the epoch running (1-based; the warm-up's refresh is epoch 1's)
     images: np.ndarray  # (N, H, W, 3) uint8 view of the stored states
     vae: Any  # grimgep.imgep.vae.ConvVAE, the reward VAE
     device: torch.device
@@ -72,7 +87,7 @@ class EpochOutcome:
     """What the loop tells its goal sampler at the end of an epoch (:meth:`GoalSampler.end_epoch`)."""
 
     epoch: int
-    """The epoch that ran (0-based)."""
+    """The epoch that ran (1-based, as in the logs)."""
     goal_idx: np.ndarray
     """(n,) flat indices of the epoch's exploration goals, as :meth:`GoalSampler.sample_goals` gave them."""
     goal_images: np.ndarray
@@ -107,7 +122,7 @@ class GoalSampler(Protocol):
     (HER and VAE batches, any time), :meth:`end_epoch`."""
 
     def begin_epoch(self, epoch: int) -> None:
-        """Epoch ``epoch`` (0-based) starts; 0 also covers the warm-up's VAE pre-training."""
+        """Epoch ``epoch`` (1-based, the number the logs give it) starts; the warm-up is the start of epoch 1."""
 
     def add_states(self, flat_idx: np.ndarray, images: np.ndarray) -> None:
         """New states (n, H, W, 3) were written at ``flat_idx`` (n,), replacing what was there."""
@@ -125,6 +140,11 @@ class GoalSampler(Protocol):
     def end_epoch(self, outcome: EpochOutcome) -> EpochReport:
         """The epoch's goals were attempted; learn from it and report for the logs."""
 
+    def goal_probs(self) -> np.ndarray:
+        """``p_imgep`` (n_stored,) over the stored states, the distribution :meth:`sample` draws
+        from (GRIMGEP masks it to the bandit's cluster); the same array object until the
+        distribution changes (GRIMGEP caches on identity)."""
+
     def cluster_labels(self, flat_idx: np.ndarray) -> tuple[np.ndarray, int] | None:
         """``(cluster of each state (n,), -1 = none; number of clusters)``, or None: the sampler
         has no clusters. The loop's logger compares them with the env's ground truth."""
@@ -134,13 +154,32 @@ class GoalSampler(Protocol):
     def load_state_dict(self, d: dict) -> None: ...
 
 
-class DistributionSampler(GoalSampler, Protocol):
-    """A :class:`GoalSampler` that exposes the distribution it samples from: what GRIMGEP needs of
-    the sampler it wraps (it masks this distribution to the bandit's cluster)."""
+#: The methods of :class:`GoalSampler`, in the order the protocol lists them (checked where a sampler is built).
+PROTOCOL_METHODS = (
+    "begin_epoch",
+    "add_states",
+    "refresh",
+    "sample",
+    "sample_goals",
+    "end_epoch",
+    "goal_probs",
+    "cluster_labels",
+    "state_dict",
+    "load_state_dict",
+)
 
-    def goal_probs(self) -> np.ndarray:
-        """``p_imgep`` (n_stored,) over the stored states, the distribution :meth:`sample` draws
-        from; the same array object until the distribution changes (GRIMGEP caches on identity)."""
+#: The name GRIMGEP's docs used for a sampler that exposes ``goal_probs``: every :class:`GoalSampler` now.
+DistributionSampler = GoalSampler
+
+
+def check_sampler(sampler: Any, what: str = "the goal sampler") -> None:
+    """``TypeError`` naming every :class:`GoalSampler` method ``sampler`` lacks."""
+    missing = [m for m in PROTOCOL_METHODS if not callable(getattr(sampler, m, None))]
+    if missing:
+        raise TypeError(
+            f"{what} ({type(sampler).__name__}) lacks {', '.join(m + '()' for m in missing)} of the GoalSampler "
+            "protocol (grimgep.imgep.samplers.GoalSampler); give it those methods, or subclass PrioritySampler"
+        )
 
 
 # ----------------------------------------------------------------------------- pure math
@@ -239,7 +278,7 @@ class PrioritySampler:
 
     # -- GoalSampler ---------------------------------------------------------------------
     def begin_epoch(self, epoch: int) -> None:
-        exploring = epoch >= self.space.start_exploration
+        exploring = epoch > self.space.start_exploration
         if exploring != self.exploring:
             self.exploring, self._probs = exploring, None
 
@@ -293,7 +332,7 @@ class OnlineRIG(PrioritySampler):
 class SkewFit(PrioritySampler):
     """Skew-Fit: priority ``p_vae(x)^alpha`` from an importance-sampled ``log p(x)``.
 
-    Uniform until ``start_skew_epoch``; recomputed over every stored state on each refresh.
+    Uniform in epochs 1 .. ``start_skew_epoch``; recomputed over every stored state on each refresh.
     """
 
     def __init__(self, cfg: SamplerConfig, space: GoalSpace):
@@ -306,7 +345,7 @@ class SkewFit(PrioritySampler):
         self.stale[flat_idx] = True
 
     def update(self, ctx: RefreshContext) -> None:
-        self.active = ctx.epoch >= self.cfg.start_skew_epoch
+        self.active = ctx.epoch > self.cfg.start_skew_epoch
         if not self.active:
             return
         n = len(ctx.images)
@@ -352,6 +391,8 @@ class CountBased(PrioritySampler):
     def stored(self, flat_idx: np.ndarray, images: np.ndarray) -> None:
         codes = count_codes(images, self.cfg.count_grid, self.cfg.count_levels)
         self.codes[flat_idx] = codes
+        if self.space.valid is not None:  # padding past an early end repeats a state: not a visit
+            codes = codes[self.space.valid[flat_idx]]
         new_keys, new_counts = np.unique(codes, return_counts=True)
         keys = np.union1d(self.keys, new_keys)
         counts = np.zeros(len(keys), np.int64)
@@ -373,16 +414,108 @@ class CountBased(PrioritySampler):
         self.codes, self.keys, self.counts = d["codes"], d["keys"], d["counts"]
 
 
-#: Name -> class table the loop builds the underlying samplers from (``--sampler.name``).
-SAMPLERS: dict[str, type[PrioritySampler]] = {"onlinerig": OnlineRIG, "skewfit": SkewFit, "countbased": CountBased}
+@dataclasses.dataclass(frozen=True)
+class SamplerEntry:
+    """A registered goal sampler: how to build it, and the class of its own settings."""
+
+    factory: Callable[[Any, GoalSpace], GoalSampler]
+    """``(settings, space) -> sampler`` (a class whose ``__init__`` takes those two will do)."""
+    settings: type | None = None
+    """A dataclass filled from ``--sampler.options``; None: the built-in :class:`SamplerConfig`."""
+
+    def build(self, cfg: SamplerConfig, space: GoalSpace, name: str) -> GoalSampler:
+        """The sampler, with its settings from ``cfg`` (checked: :func:`check_sampler`)."""
+        sampler = self.factory(self.make_settings(cfg, name), space)
+        check_sampler(sampler, f"sampler {name!r}")
+        return sampler
+
+    def make_settings(self, cfg: SamplerConfig, name: str) -> Any:
+        if self.settings is None:
+            if cfg.options:
+                raise ValueError(
+                    f"sampler {name!r} has no settings of its own: drop --sampler.options "
+                    f"{' '.join(cfg.options)} (its settings are the --sampler.* fields)"
+                )
+            cfg.validate()
+            return cfg
+        return settings_from_options(self.settings, cfg.options, name)
 
 
-def make_sampler(name: str, cfg: SamplerConfig, space: GoalSpace) -> PrioritySampler:
-    """The underlying sampler ``name`` (a key of :data:`SAMPLERS`)."""
+def settings_from_options(cls: type, options: dict[str, str], name: str) -> Any:
+    """``cls(**options)`` with each value converted to its field's type (int, float, bool, str);
+    ``ValueError`` naming an unknown option or a value that does not convert. Calls the
+    settings' ``validate()`` when it has one."""
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = sorted(set(options) - set(fields))
+    if unknown:
+        raise ValueError(f"sampler {name!r} has no option {', '.join(unknown)}; its options are {sorted(fields)}")
+    hints = typing.get_type_hints(cls)
+    kwargs = {}
+    for k, text in options.items():
+        kind = hints[k]
+        try:
+            if kind is bool:
+                if text.lower() not in ("true", "false", "1", "0"):
+                    raise ValueError(text)
+                kwargs[k] = text.lower() in ("true", "1")
+            elif kind in (int, float, str):
+                kwargs[k] = kind(text)
+            else:
+                raise TypeError(f"option {k} of {cls.__name__} has type {kind}: only int, float, bool, str are read")
+        except ValueError:
+            raise ValueError(
+                f"sampler {name!r}: option {k} must be {getattr(kind, '__name__', kind)}, got {text!r}"
+            ) from None
+    settings = cls(**kwargs)
+    if callable(getattr(settings, "validate", None)):
+        settings.validate()
+    return settings
+
+
+#: Name -> entry of the underlying samplers (``--sampler.name``); :func:`register_sampler` adds yours.
+SAMPLERS: dict[str, SamplerEntry] = {
+    "onlinerig": SamplerEntry(OnlineRIG),
+    "skewfit": SamplerEntry(SkewFit),
+    "countbased": SamplerEntry(CountBased),
+}
+
+#: Entry-point group of installed packages' samplers: ``name = "module:factory"`` (its settings
+#: class, if any, is the factory's ``settings`` attribute).
+ENTRY_POINT_GROUP = "grimgep.samplers"
+
+
+def register_sampler(name: str, factory: Callable[[Any, GoalSpace], GoalSampler], settings: type | None = None) -> None:
+    """Make ``name`` (and ``grim-NAME``) a goal sampler of ``--sampler.name``. ``factory(settings, space)``
+    builds it; ``settings``: a dataclass filled from ``--sampler.options`` (None: :class:`SamplerConfig`).
+    Registering a name again replaces it (a module imported twice); the built-in names cannot be replaced."""
+    from grimgep.imgep.config import BUILTIN_SAMPLERS
+
+    if not name or name.startswith("grim-") or not name.replace("_", "").replace("-", "").isalnum():
+        raise ValueError(f"sampler name {name!r}: use letters, digits, - and _, not starting with 'grim-'")
+    if name in BUILTIN_SAMPLERS:
+        raise ValueError(f"{name!r} is a built-in sampler; register yours under another name")
+    if settings is not None and not dataclasses.is_dataclass(settings):
+        raise TypeError(f"settings of sampler {name!r} must be a dataclass, got {settings!r}")
+    SAMPLERS[name] = SamplerEntry(factory, settings)
+
+
+def sampler_entry(name: str) -> SamplerEntry:
+    """The registered sampler ``name``, looked up among installed packages' entry points when not
+    registered yet; ``ValueError`` naming the choices."""
+    if name not in SAMPLERS:
+        from importlib.metadata import entry_points
+
+        for ep in entry_points(group=ENTRY_POINT_GROUP, name=name):
+            factory = ep.load()
+            register_sampler(name, factory, getattr(factory, "settings", None))
     if name not in SAMPLERS:
         raise ValueError(
-            f"unknown goal sampler {name!r}; choose one of {sorted(SAMPLERS)} or register yours "
-            "in grimgep.imgep.samplers.SAMPLERS"
+            f"unknown goal sampler {name!r}; choose one of {sorted(SAMPLERS)} (or grim-NAME), or register yours "
+            "with grimgep.imgep.samplers.register_sampler in a module given to --imports"
         )
-    cfg.validate()
-    return SAMPLERS[name](cfg, space)
+    return SAMPLERS[name]
+
+
+def make_sampler(name: str, cfg: SamplerConfig, space: GoalSpace) -> GoalSampler:
+    """The underlying sampler ``name`` (registered: :data:`SAMPLERS`), with its settings from ``cfg``."""
+    return sampler_entry(name).build(cfg, space, name)

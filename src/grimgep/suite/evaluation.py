@@ -31,29 +31,31 @@ def evaluate_checkpoint(
     """``(epoch, results)`` of the run's checkpoint on ``test_sets`` (default: the run's)."""
     from tqdm import tqdm
 
-    from grimgep.training.loop import Trainer, check_runnable
+    from grimgep.training.lifecycle import check_runnable
+    from grimgep.training.loop import Trainer
+    from grimgep.training.snapshot import Snapshot
 
     run_dir = pathlib.Path(run_dir)
+    if not run_dir.exists():
+        raise FileNotFoundError(f"{run_dir} does not exist: give the folder of a grimgep run")
     if not (run_dir / runs.CONFIG).exists():
         raise FileNotFoundError(f"{run_dir} holds no {runs.CONFIG}: give the folder of a grimgep run")
     cfg = config_mod.load(run_dir / runs.CONFIG)
     if device is not None:
         cfg = dataclasses.replace(cfg, device=device)
     check_runnable(dataclasses.replace(cfg, test_sets=test_sets or cfg.test_sets))  # names the bad option
-    checkpoint = runs.load_checkpoint(run_dir, "cpu")  # before any env starts: a damaged file is reported at once
-    trainer = Trainer(cfg, run_dir)
-    try:
-        trainer.load_state_dict(checkpoint)
+    # before any env starts: a damaged file is reported at once
+    snapshot = Snapshot.from_dict(runs.load_checkpoint(run_dir, "cpu"))
+    with Trainer(dataclasses.replace(cfg, test_sets=test_sets or cfg.test_sets), run_dir) as trainer:
+        if trainer.evaluation is None:
+            raise ValueError(
+                f"{cfg.env_id} offers no test goals (grimgep.envs.protocol.Evaluator): nothing to evaluate"
+            )
+        trainer.load_state_dict(snapshot)
         out = []
-        for name in tqdm(test_sets or cfg.test_sets, desc="eval", unit="set", disable=not progress):
-            goals = trainer.test_goals.get(name)
-            if goals is None:
-                goals = trainer.tool_env.test_states(name)
+        for name, goals in tqdm(trainer.test_goals.items(), desc="eval", unit="set", disable=not progress):
             out.append(TestSetResult(name, *trainer.evaluate_set(name, goals)))
-        return trainer.epoch, out
-    finally:
-        trainer.envs.close()
-        trainer.eval_envs.close()
+        return snapshot.epoch, out
 
 
 def pairs_image(res: TestSetResult, per_row: int = 5, scale: int = 2, border: int = 2) -> Image.Image:

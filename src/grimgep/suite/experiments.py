@@ -358,7 +358,22 @@ EXPERIMENTS: dict[str, Experiment] = {
 }
 
 
+#: The experiments grimgep ships (:func:`register_experiment` adds yours beside them).
+BUILTIN_EXPERIMENTS: tuple[str, ...] = tuple(EXPERIMENTS)
+
+
+def register_experiment(exp: Experiment) -> None:
+    """Make ``exp`` a preset of ``grimgep sweep`` (from a module given to ``--imports``); its
+    methods may name samplers registered the same way. A built-in name cannot be replaced."""
+    if exp.name in BUILTIN_EXPERIMENTS:
+        raise ValueError(f"{exp.name!r} is a built-in experiment; register yours under another name")
+    EXPERIMENTS[exp.name] = exp
+
+
 def get(name: str) -> Experiment:
     if name not in EXPERIMENTS:
-        raise ValueError(f"unknown experiment {name!r}; choose one of {sorted(EXPERIMENTS)}")
+        raise ValueError(
+            f"unknown experiment {name!r}; choose one of {sorted(EXPERIMENTS)}, or register yours with "
+            "grimgep.suite.experiments.register_experiment in a module given to --imports"
+        )
     return EXPERIMENTS[name]

@@ -15,6 +15,7 @@ import numpy as np
 
 from grimgep.training import config as config_mod
 from grimgep.training import runs
+from grimgep.training.snapshot import Snapshot
 
 
 @dataclasses.dataclass
@@ -35,20 +36,19 @@ def cluster_rows(run_dir: pathlib.Path, per_cluster: int = 8, seed: int = 0) -> 
     cfg = config_mod.load(run_dir / runs.CONFIG)
     if not config_mod.SamplerName.parse(cfg.sampler.name).grim:
         raise ValueError(f"{run_dir} is a {cfg.sampler.name!r} run: only grim-* runs have clusters")
-    ckpt = runs.load_checkpoint(run_dir, "cpu")
-    grim, buf = ckpt["sampler"], ckpt["buffer"]  # a grim-* run's sampler is its Grimgep
-    if not grim["fitted"]:
-        raise ValueError(f"{run_dir}: the checkpoint (epoch {ckpt['epoch']}) precedes the first clustering")
-    epoch = int(ckpt["epoch"])
-    obs = np.asarray(buf["obs"])  # (E, T+1, H, W, 3)
-    images = obs.reshape(-1, *obs.shape[2:])  # (N, H, W, 3) flat stored states
-    labels = np.asarray(grim["labels"])[: len(images)]
+    snap = Snapshot.from_dict(runs.load_checkpoint(run_dir, "cpu"))
+    grim = snap.clusters  # a grim-* run's sampler is its Grimgep
+    if grim is None or not grim.fitted:
+        raise ValueError(f"{run_dir}: the checkpoint (epoch {snap.epoch}) precedes the first clustering")
+    epoch = snap.epoch
+    images = snap.stored_images  # (N, H, W, 3) flat stored states
+    labels = grim.labels[: len(images)]
     record = None
     if (run_dir / runs.CLUSTERS).exists():
         record = next((r for r in runs.read_jsonl(run_dir / runs.CLUSTERS) if r["epoch"] == epoch), None)
     rng = np.random.default_rng(seed)
     rows = []
-    for k in range(len(grim["sizes"])):
+    for k in range(len(grim.sizes)):
         members = np.flatnonzero(labels == k)
         pick = np.sort(rng.choice(members, min(per_cluster, len(members)), replace=False)) if len(members) else members
         comp: dict[str, float] = {}
@@ -56,9 +56,7 @@ def cluster_rows(run_dir: pathlib.Path, per_cluster: int = 8, seed: int = 0) -> 
             shares = np.asarray(record["composition"][k])
             order = np.argsort(-shares, kind="stable")
             comp = {record["categories"][i]: float(shares[i]) for i in order if shares[i] > 0}
-        rows.append(
-            ClusterRow(k, int(len(members)), float(grim["alp"][k]), float(grim["probs"][k]), comp, images[pick])
-        )
+        rows.append(ClusterRow(k, int(len(members)), float(grim.alp[k]), float(grim.probs[k]), comp, images[pick]))
     return epoch, rows
 
 

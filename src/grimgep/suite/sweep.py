@@ -123,7 +123,7 @@ def train_one(cfg_dict: dict, run_dir: str, driver: tuple[str, int] | None = Non
     Returns ``{"locked": message}`` when another process holds the run folder.
     """
     from grimgep.perf import tune_malloc
-    from grimgep.training.loop import train
+    from grimgep.training.lifecycle import train
 
     tune_malloc()  # this worker process is the entry point: keep the per-step tensor buffers resident
     if driver is not None:
@@ -179,9 +179,19 @@ class _Manifest:
 
 
 def plan(
-    exp: experiments.Experiment, out: pathlib.Path, seeds: int | None = None, epochs: int | None = None
+    exp: experiments.Experiment,
+    out: pathlib.Path,
+    seeds: int | None = None,
+    epochs: int | None = None,
+    imports: tuple[str, ...] = (),
 ) -> list[RunSpec]:
-    return [RunSpec(m, s, cfg, out / m.key / f"seed{s}") for m, s, cfg in exp.runs(seeds, epochs)]
+    """Every run of ``exp``; ``imports`` are added to each run's ``--imports`` (its worker imports them)."""
+    specs = []
+    for m, s, cfg in exp.runs(seeds, epochs):
+        if imports:
+            cfg = dataclasses.replace(cfg, imports=tuple(dict.fromkeys(cfg.imports + tuple(imports))))
+        specs.append(RunSpec(m, s, cfg, out / m.key / f"seed{s}"))
+    return specs
 
 
 def _cpus_per_run(spec: RunSpec) -> int:
@@ -209,15 +219,17 @@ def run_sweep(
     jobs: int = 0,
     retries: int = 2,
     progress: bool = True,
+    imports: tuple[str, ...] = (),
 ) -> SweepResult:
-    """Run (or continue) every run of ``exp`` under ``out``; see the module docstring."""
+    """Run (or continue) every run of ``exp`` under ``out``; see the module docstring. ``imports``:
+    modules every run imports first (where its samplers and envs are registered)."""
     if backend not in ("ray", "local"):
         raise ValueError(f"backend must be 'ray' or 'local', got {backend!r}")
     if retries < 0:
         raise ValueError(f"--retries must be >= 0, got {retries}")
     out = pathlib.Path(out)
-    specs = plan(exp, out, seeds, epochs)
-    from grimgep.training.loop import check_runnable
+    specs = plan(exp, out, seeds, epochs, imports)
+    from grimgep.training.lifecycle import check_runnable
 
     for spec in specs:
         check_config(spec)

@@ -34,14 +34,9 @@ class SamplerName:
         underlying = name[len(GRIM_PREFIX) :] if grim else name
         if underlying in BUILTIN_SAMPLERS:  # known without importing the samplers (and torch)
             return cls(underlying, grim)
-        from grimgep.imgep.samplers import SAMPLERS  # the name table (user samplers register there)
+        from grimgep.imgep.samplers import sampler_entry  # the name table (user samplers register there)
 
-        if underlying not in SAMPLERS:
-            names = sorted(SAMPLERS) + [GRIM_PREFIX + k for k in sorted(SAMPLERS)]
-            raise ValueError(
-                f"unknown goal sampler {name!r}; choose one of {names} "
-                "or register yours in grimgep.imgep.samplers.SAMPLERS"
-            )
+        sampler_entry(underlying)  # ValueError naming the choices
         return cls(underlying, grim)
 
     def __str__(self) -> str:
@@ -50,7 +45,8 @@ class SamplerName:
 
 @dataclasses.dataclass
 class VAEScheduleConfig:
-    """Gradient batches of the reward VAE per epoch (Skew-Fit's schedule by default)."""
+    """Gradient batches of the reward VAE per epoch (Skew-Fit's schedule by default). Epochs are
+    numbered from 1; the phases count epochs before them (``early_until = 10``: epochs 1 to 10)."""
 
     warmup: int = 1000
     """Batches trained once after the warm-up rollouts, before RL starts."""
@@ -70,6 +66,8 @@ class VAEScheduleConfig:
     """Period of the late phase."""
 
     def batches(self, epoch: int) -> int:
+        """Batches of epoch ``epoch`` (1-based)."""
+        epoch -= 1  # the phases below count epochs completed before this one
         if epoch < self.early_until:
             return self.early
         if epoch < self.mid_until:
@@ -86,11 +84,19 @@ class TrainConfig:
     """One training run of an IMGEP (optionally GRIMGEP-wrapped) agent."""
 
     env_id: str = "grimgep/PlaygroundRGB-v1"
-    """Gymnasium id of the environment."""
+    """Gymnasium id of the environment: grimgep's, or any env with uint8 image observations (resized to
+    `image_size`; Discrete actions adapted: `grimgep.envs.adapters`). Another package's id needs its module
+    imported (`--imports`, or `MODULE:ID`); `MiniWorld-*` ids import MiniWorld headless."""
+    max_episode_steps: int = 0
+    """Steps per episode (0: the env's registered limit, 50 for grimgep's envs)."""
+    imports: tuple[str, ...] = ()
+    """Python modules imported before the run is built, in every process (workers of sweeps too): they
+    register envs (`gymnasium.register`) and goal samplers (`grimgep.imgep.samplers.register_sampler`)."""
     image_size: int = 48
     """Observation height and width."""
     test_sets: tuple[str, ...] = ("object", "start")
-    """Test sets of the env to evaluate on; the first is the headline `test_success`."""
+    """Test sets of the env to evaluate on, the first the headline `test_success` (an env offering no test
+    goals, `grimgep.envs.protocol.Evaluator`, is not evaluated; empty: no evaluation)."""
     seed: int = 0
     """Seed of everything (numpy generator, torch generators, env resets)."""
     epochs: int = 1000
@@ -102,7 +108,7 @@ class TrainConfig:
     sac_updates_per_epoch: int = 1000
     """SAC gradient steps per epoch."""
     start_exploration: int = 10
-    """Epochs of uniform goal sampling before the sampler's priorities are used."""
+    """Epochs of uniform goal sampling before the sampler's priorities are used (10: from epoch 11)."""
     eval_every: int = 10
     """Evaluate on the test sets every this many epochs (and at the last epoch)."""
     eval_parallel: int = 25
@@ -138,8 +144,13 @@ class TrainConfig:
     truth, spread over the regions its test sets cover (`probe_states`), rendered even where the agent has
     never been; HER and VAE batches still come from `sampler`. It answers what this agent learns at this
     budget when goal choice is perfect (`grimgep.training.probe`)."""
+    ground_truth: bool = True
+    """Log the env's ground truth where it offers it (`grimgep.envs.protocol`): test evaluation, goal shares
+    per category and label, cluster composition and quality. Off: training is the same, the logs poorer."""
 
-    def validate(self) -> None:
+    def validate(self, sampler_by_name: bool = True) -> None:
+        """Every value; ``sampler_by_name=False`` when a Python sampler factory builds the sampler
+        (``sampler.name`` is then only its label)."""
         for name in (
             "image_size",
             "epochs",
@@ -156,9 +167,14 @@ class TrainConfig:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
         if self.image_size < 8:
             raise ValueError(f"image_size must be >= 8 (the envs' smallest observation), got {self.image_size}")
-        if not self.test_sets:
-            raise ValueError("test_sets must name at least one test set of the env")
-        SamplerName.parse(self.sampler.name)
+        if self.max_episode_steps < 0:
+            raise ValueError(f"max_episode_steps must be >= 0 (0: the env's limit), got {self.max_episode_steps}")
+        if self.imports:
+            from grimgep.envs import import_modules
+
+            import_modules(self.imports)  # they may register the sampler named next
+        if sampler_by_name:
+            SamplerName.parse(self.sampler.name)
         self.sampler.validate()
         try:
             self.precision = Precision(self.precision)  # typed from here on
@@ -170,7 +186,7 @@ class TrainConfig:
             self.cluster_sampling = ClusterSampling(self.cluster_sampling)  # typed from here on
         except ValueError:
             raise ValueError(f"cluster_sampling must be 'lp' or 'uni', got {self.cluster_sampling!r}") from None
-        if self.probe and SamplerName.parse(self.sampler.name).grim:
+        if self.probe and self.sampler.name.startswith(GRIM_PREFIX):
             raise ValueError(
                 f"--probe replaces the exploration goals, so GRIMGEP ({self.sampler.name}) would learn nothing "
                 "from them; give the probe an underlying sampler (e.g. --sampler.name onlinerig)"
@@ -331,6 +347,10 @@ def _convert(where: str, hint: Any, v: Any) -> Any:
             return None
         (hint,) = [a for a in args if a is not type(None)]
         return _convert(where, hint, v)
+    if origin is dict:
+        if not isinstance(v, dict):
+            raise ConfigError(f"{where} must be an object, got {v!r}")
+        return {_convert(f"{where} key", args[0], k): _convert(f"{where}[{k!r}]", args[1], x) for k, x in v.items()}
     if origin is tuple:
         if not isinstance(v, (list, tuple)):
             raise ConfigError(f"{where} must be a list, got {v!r}")
@@ -390,7 +410,7 @@ def save(cfg: TrainConfig, path: pathlib.Path) -> None:
     path.write_text(json.dumps(to_dict(cfg), indent=2, default=str) + "\n")
 
 
-def load(path: pathlib.Path) -> TrainConfig:
+def load(path: pathlib.Path, sampler_by_name: bool = True) -> TrainConfig:
     """A run's ``config.json``; a :class:`grimgep.training.runs.RunFileError` names what is wrong with it."""
     from grimgep.training.runs import RunFileError
 
@@ -404,7 +424,7 @@ def load(path: pathlib.Path) -> TrainConfig:
         raise RunFileError(path, f"is not valid JSON ({e})", remedy) from None
     try:
         cfg = from_dict(data)
-        cfg.validate()
+        cfg.validate(sampler_by_name)
     except ValueError as e:
         raise RunFileError(path, f"is not a valid config: {e}", remedy) from None
     return cfg

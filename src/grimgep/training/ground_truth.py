@@ -13,6 +13,8 @@ labels and ground truth the algorithm never sees:
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 #: A cluster is a *TV cluster* when at least this share of its states shows the active TV.
@@ -69,41 +71,65 @@ def cluster_quality(
 
 
 class StoredGroundTruth:
-    """The env's ground truth of the buffer's stored states, computed once per state (the
-    loop's logger and goal statistics; never the algorithm's input).
+    """The env's ground truth of the buffer's stored states, by flat state index (the loop's
+    logger and goal statistics; never the algorithm's input, and never in the buffer).
 
-    ``gt_dim == 0`` envs store each state's category at collection; the others store vectors and
-    :meth:`GroundTruthEnv.ground_truth` computes category, labels and room when first asked.
+    ``env`` is an :class:`~grimgep.envs.protocol.Annotator`. ``gt_dim == 0`` envs give each
+    state's category at collection; the others give vectors, and ``env.ground_truth`` computes
+    category, labels and room when first asked.
     """
 
-    def __init__(self, env, buffer):
-        self.env, self.buffer = env, buffer
+    def __init__(self, env, capacity: int):
+        self.env, self.capacity = env, capacity
         self.categories: tuple[str, ...] = tuple(env.categories)
         self.label_names: tuple[str, ...] = tuple(env.label_names)
         self.room_names: tuple[str, ...] = tuple(env.room_names)
-        cap = buffer.capacity
-        self._labels = np.zeros((cap, len(self.label_names)), bool)  # (capacity, labels)
-        self._rooms = np.zeros(cap, np.int64)  # (capacity,)
-        self._known = np.zeros(cap, bool)  # (capacity,) labels and room computed for the current state
+        self.distractor: str | None = getattr(env, "distractor_label", None)
+        self.gt_dim = int(env.gt_dim)
+        self._index = {c: i for i, c in enumerate(self.categories)}
+        self._cats = np.full(capacity, -1, np.int8)  # (capacity,) category index; -1: not computed yet
+        self._vectors = np.zeros((capacity, self.gt_dim), np.float32)  # (capacity, gt_dim)
+        self._labels = np.zeros((capacity, len(self.label_names)), bool)  # (capacity, labels)
+        self._rooms = np.zeros(capacity, np.int64)  # (capacity,)
+        self._known = np.zeros(capacity, bool)  # (capacity,) labels and room computed for the current state
+        self.n_states = 0  # stored states are the flat indices 0 .. n_states - 1
 
-    def forget(self, flat_idx: np.ndarray) -> None:
-        """New states were written at ``flat_idx``."""
+    # -- collection ----------------------------------------------------------------------------
+    def step_record(self, n: int, T: int) -> StepRecord:
+        """An empty record of one batch of ``n`` episodes of ``T + 1`` states."""
+        return StepRecord(np.full((n, T + 1), -1, np.int8), np.zeros((n, T + 1, self.gt_dim), np.float32))
+
+    def record_step(self, rec: StepRecord, t: int, info: dict, keep: np.ndarray | None = None) -> None:
+        """Step ``t``'s annotation of every env from the vector env's ``info``; envs in ``keep`` (n,) bool
+        (past their episode's end) repeat step ``t - 1``'s."""
+        if self.gt_dim > 0:
+            rec.vectors[:, t] = self.env.state_vectors(info)
+        else:
+            rec.categories[:, t] = [self._index[c] for c in info["category"]]
+        if keep is not None and keep.any():
+            rec.vectors[keep, t], rec.categories[keep, t] = rec.vectors[keep, t - 1], rec.categories[keep, t - 1]
+
+    def store(self, flat_idx: np.ndarray, rec: StepRecord) -> None:
+        """A batch's record, written at the flat indices (n * (T+1),) the buffer gave its episodes."""
+        self._cats[flat_idx] = rec.categories.reshape(-1)
+        self._vectors[flat_idx] = rec.vectors.reshape(len(flat_idx), self.gt_dim)
         self._known[flat_idx] = False
+        if len(flat_idx):
+            self.n_states = max(self.n_states, int(flat_idx.max()) + 1)
 
+    # -- queries -------------------------------------------------------------------------------
     def _fill(self, flat_idx: np.ndarray) -> None:
         missing = np.unique(flat_idx[~self._known[flat_idx]])
         if not len(missing):
             return
-        cats = self.buffer.categories.reshape(-1)  # flat view over all slots
-        vectors = self.buffer.gt.reshape(self.buffer.capacity, self.buffer.gt.shape[-1])[missing]  # (m, gt_dim)
-        c, labels, rooms = self.env.ground_truth(cats[missing], vectors)
-        cats[missing], self._labels[missing], self._rooms[missing] = c, labels, rooms
+        c, labels, rooms = self.env.ground_truth(self._cats[missing], self._vectors[missing])
+        self._cats[missing], self._labels[missing], self._rooms[missing] = c, labels, rooms
         self._known[missing] = True
 
     def categories_of(self, flat_idx: np.ndarray) -> np.ndarray:
         """Category index (n,) of stored states."""
         self._fill(flat_idx)
-        return self.buffer.categories.reshape(-1)[flat_idx]
+        return self._cats[flat_idx]
 
     def labels_of(self, flat_idx: np.ndarray) -> np.ndarray:
         """(n, len(label_names)) bool: every label each stored state's image shows."""
@@ -115,15 +141,21 @@ class StoredGroundTruth:
         self._fill(flat_idx)
         return self._rooms[flat_idx]
 
+    def all_categories(self) -> np.ndarray:
+        """Category index (n_states,) of every stored state (computed where still missing)."""
+        idx = np.arange(self.n_states)
+        return self.categories_of(idx)
+
     def cluster_record(self, sample: np.ndarray, clusters: np.ndarray, n_clusters: int) -> dict:
         """Ground-truth view of a clustering on the stored states ``sample`` (m,) with clusters
-        (m,): each cluster's category composition and the quality figures of :func:`cluster_quality`."""
+        (m,): each cluster's category composition and, for envs with rooms and a distractor label,
+        the quality figures of :func:`cluster_quality`."""
         counts = composition(clusters, self.categories_of(sample), n_clusters, len(self.categories))
         out = {"composition": (counts / np.maximum(counts.sum(1, keepdims=True), 1)).round(4).tolist()}
-        if self.room_names and "tv_on" in self.label_names:
+        if self.room_names and self.distractor in self.label_names:
             q = cluster_quality(
                 clusters,
-                self.labels_of(sample)[:, self.label_names.index("tv_on")],
+                self.labels_of(sample)[:, self.label_names.index(self.distractor)],
                 self.rooms_of(sample),
                 n_clusters,
                 len(self.room_names),
@@ -133,3 +165,29 @@ class StoredGroundTruth:
             out["room_composition"] = q["room_composition"].round(4).tolist()
             out["rooms"] = list(self.room_names)
         return out
+
+    # -- checkpoints ---------------------------------------------------------------------------
+    def state_dict(self) -> dict:
+        n = self.n_states
+        return {"categories": self._cats[:n], "vectors": self._vectors[:n], "n_states": n}
+
+    def load_state_dict(self, d: dict) -> None:
+        n = int(d["n_states"])
+        self._cats[:n], self._vectors[:n] = d["categories"], d["vectors"]
+        self._known[:] = False
+        self.n_states = n
+
+    @staticmethod
+    def from_old_buffer(buffer: dict) -> dict:
+        """The ground-truth state of a checkpoint written when the buffer held it (before 0.3)."""
+        cats = np.asarray(buffer["categories"])  # (E, T+1)
+        gt = np.asarray(buffer["gt"])  # (E, T+1, gt_dim)
+        return {"categories": cats.reshape(-1), "vectors": gt.reshape(cats.size, -1), "n_states": cats.size}
+
+
+@dataclasses.dataclass
+class StepRecord:
+    """One batch's ground truth, step by step, as collected (before the buffer stores the episodes)."""
+
+    categories: np.ndarray  # (n, T+1) int8 category index (-1: computed later, gt_dim > 0 envs)
+    vectors: np.ndarray  # (n, T+1, gt_dim) float32 ground-truth vectors (gt_dim > 0 envs)

@@ -1,0 +1,97 @@
+"""Shows that three checks of the test suite can fail: each on a copy of this checkout broken on purpose.
+
+    python benchmarks/mutation_check.py
+
+For each mutation the checkout's ``src`` and ``tests`` (and the README) are copied to a temporary
+folder, one line is changed, and the test that must catch it runs there; the report says whether
+it failed, as it must. The checkout itself is never changed.
+
+* the import-rule checker with its comparison inverted (``>`` to ``<``);
+* GRIMGEP that never fits (``end_epoch`` skips its update): the README's plug-in example test;
+* a bad-input checker that no longer checks the exit status.
+"""
+
+from __future__ import annotations
+
+import os
+import pathlib
+import shutil
+import subprocess
+import sys
+import tempfile
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+
+#: (name, file, old text, new text, the test that must fail); the first is the control: no change, all pass
+MUTATIONS = [
+    (
+        "control (no change)",
+        "README.md",
+        "",
+        "",
+        "tests/test_architecture.py::test_the_rule_catches_an_upward_import "
+        "tests/test_architecture.py::test_readme_plug_in_example_runs "
+        "tests/test_bad_input.py::test_the_checkers_fail_on_good_input_and_on_vague_messages",
+    ),
+    (
+        "import rule inverted",
+        "tests/test_architecture.py",
+        "elif LAYERS[theirs] > LAYERS[mine]:",
+        "elif LAYERS[theirs] < LAYERS[mine]:",
+        "tests/test_architecture.py::test_the_rule_catches_an_upward_import",
+    ),
+    (
+        "GRIMGEP never fits",
+        "src/grimgep/grim/wrapper.py",
+        "        stats = self.update(outcome.images, outcome.reward_encode, outcome.rng)\n",
+        "        stats = {'n_clusters': 0, 'alp': [0.0]}\n",
+        "tests/test_architecture.py::test_readme_plug_in_example_runs",
+    ),
+    (
+        "bad-input checker ignores the exit status",
+        "tests/test_bad_input.py",
+        '    assert code != 0, f"{name}: accepted: {text[-2000:]}"\n',
+        "",
+        "tests/test_bad_input.py::test_the_checkers_fail_on_good_input_and_on_vague_messages",
+    ),
+]
+
+
+def main() -> int:
+    ok = True
+    for name, rel, old, new, test in MUTATIONS:
+        with tempfile.TemporaryDirectory() as tmp:
+            copy = pathlib.Path(tmp)
+            for part in ("src", "tests"):
+                shutil.copytree(ROOT / part, copy / part, ignore=shutil.ignore_patterns("__pycache__", "*.egg-info"))
+            for f in ("README.md", "pyproject.toml"):
+                shutil.copy(ROOT / f, copy / f)
+            target = copy / rel
+            text = target.read_text()
+            control = not old
+            if not control and old not in text:
+                print(f"{name}: the line to change is not in {rel} any more; update this script")
+                ok = False
+                continue
+            target.write_text(text.replace(old, new, 1))
+            env = {**os.environ, "PYTHONPATH": str(copy / "src")}
+            res = subprocess.run(
+                [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", *test.split()],
+                cwd=copy,
+                env=env,
+                capture_output=True,
+                text=True,
+            )
+            failed = res.returncode != 0
+            last = [line for line in res.stdout.splitlines() if line.strip()][-1:]
+            if control:
+                print(f"{name}: {'passed, as it must' if not failed else 'FAILED: the copy itself is broken'} ({last})")
+                ok &= not failed
+                continue
+            print(f"{name}: {test} {'FAILED, as it must' if failed else 'PASSED: the check cannot fail'} ({last})")
+            ok &= failed
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

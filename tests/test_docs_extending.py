@@ -1,0 +1,110 @@
+"""The code of the "Bring your own environment" and "Write your own goal sampler" pages, run as written."""
+
+from __future__ import annotations
+
+import os
+import pathlib
+import subprocess
+import sys
+
+import pytest
+
+from grimgep.training import runs
+
+DOCS = pathlib.Path(__file__).resolve().parents[1] / "docs" / "extending"
+
+
+def block(page: str, marker: str) -> str:
+    """The ```python block right after ``<!-- marker -->`` in ``docs/extending/page``."""
+    text = (DOCS / page).read_text()
+    after = text.split(f"<!-- {marker} -->", 1)[1]
+    return after.split("```python", 1)[1].split("```", 1)[0]
+
+
+@pytest.fixture
+def newest_module(tmp_path, monkeypatch):
+    """The sampler page's ``newest.py``, importable, registered; removed from every table after."""
+    from grimgep.imgep import samplers
+    from grimgep.suite import experiments
+
+    (tmp_path / "newest.py").write_text(block("sampler.md", "newest.py"))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.chdir(tmp_path)
+    yield tmp_path
+    sys.modules.pop("newest", None)
+    samplers.SAMPLERS.pop("newest", None)
+    experiments.EXPERIMENTS.pop("newest-demo", None)
+
+
+@pytest.mark.integration
+def test_own_env_page_runs(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    ns: dict = {}
+    exec(compile(block("environment.md", "own-env"), "environment.md", "exec"), ns)  # noqa: S102
+    assert ns["result"].epochs_done == 2 and ns["result"].last_test == {}
+    rows = runs.read_metrics(tmp_path / "runs" / "lamp" / runs.METRICS)
+    assert [int(r["epoch"]) for r in rows] == [1, 2] and not any(k.startswith("test_") for k in rows[0])
+    exec(compile(block("environment.md", "own-env-evaluator"), "environment.md", "exec"), ns)  # noqa: S102
+    assert set(ns["result"].last_test) == {"ends"}
+    rows = runs.read_metrics(tmp_path / "runs" / "lamp-goals" / runs.METRICS)
+    assert rows[-1]["test_ends"] != ""
+
+
+@pytest.mark.integration
+def test_own_sampler_page_by_object(newest_module):
+    ns: dict = {}
+    exec(compile(block("sampler.md", "by-object"), "sampler.md", "exec"), ns)  # noqa: S102
+    rows = runs.read_metrics(newest_module / "runs" / "grim-newest-by-object" / runs.METRICS)
+    assert ns["result"].epochs_done == 2 and [r["grim_active"] for r in rows] == ["0", "1"]
+
+
+def test_own_sampler_settings_come_from_options(newest_module):
+    import newest  # noqa: F401  (registers "newest")
+
+    from grimgep.imgep import samplers
+    from grimgep.imgep.config import SamplerConfig
+
+    space = samplers.GoalSpace(20, samplers.np.ones(20, bool))
+    s = samplers.make_sampler("newest", SamplerConfig(name="newest", options={"power": "3"}), space)
+    assert s.cfg.power == 3.0
+    with pytest.raises(ValueError, match="has no option pwr; its options are \\['power'\\]"):
+        samplers.make_sampler("newest", SamplerConfig(name="newest", options={"pwr": "3"}), space)
+    with pytest.raises(ValueError, match="option power must be float, got 'x'"):
+        samplers.make_sampler("newest", SamplerConfig(name="newest", options={"power": "x"}), space)
+    with pytest.raises(ValueError, match="power must be >= 0"):
+        samplers.make_sampler("newest", SamplerConfig(name="newest", options={"power": "-1"}), space)
+    with pytest.raises(ValueError, match="has no settings of its own"):
+        samplers.make_sampler("countbased", SamplerConfig(options={"power": "3"}), space)
+
+
+def cli(*args: str, cwd: pathlib.Path) -> subprocess.CompletedProcess:
+    env = {**os.environ, "PYTHONPATH": f"{cwd}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
+    return subprocess.run(
+        [sys.executable, "-m", "grimgep.cli", *args], cwd=cwd, env=env, capture_output=True, text=True, timeout=900
+    )
+
+
+@pytest.mark.integration
+@pytest.mark.parametrize("backend", ["local", "ray"])
+def test_own_sampler_page_from_the_cli_and_a_sweep(newest_module, backend):
+    """The page's commands: a user's sampler by name with its own option, wrapped in GRIMGEP, in a
+    new process; then a sweep of a user's experiment whose workers (spawned processes, Ray tasks)
+    import the module."""
+    out = cli(
+        "train", "tiny", "--imports", "newest", "--sampler.name", "grim-newest", "--sampler.options", "power", "3",
+        "--run-dir", "runs/cli", cwd=newest_module,
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr[-2000:]
+    stored = (newest_module / "runs" / "cli" / runs.CONFIG).read_text()
+    assert '"imports": [\n    "newest"\n  ]' in stored and '"power": "3"' in stored
+    out = cli("sweep", "newest-demo", "--imports", "newest", "--backend", backend, "--jobs", "1", "--out", "sw",
+              cwd=newest_module)  # fmt: skip
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert (newest_module / "sw" / "grim-newest-a1" / "seed0" / runs.DONE).exists()
+    assert (newest_module / "sw" / "newest-a1" / "seed0" / runs.DONE).exists()
+
+
+def test_an_unregistered_sampler_names_the_import_option(tmp_path):
+    out = cli("train", "tiny", "--sampler.name", "grim-newest", "--run-dir", "r", cwd=tmp_path)
+    assert out.returncode != 0 and "unknown goal sampler 'newest'" in out.stderr and "--imports" in out.stderr
+    assert not (tmp_path / "r").exists()
