@@ -9,12 +9,12 @@ A change that must not alter any result (a refactor) passes when every value is 
 
 ``--src DIR`` records with the package sources in ``DIR`` (e.g. a ``git worktree`` of an older
 commit: ``--src /tmp/old/src``) instead of this checkout's. The reference in
-``benchmarks/same_numbers_ref`` was recorded on the 2-core CPU machine described in the README
-(torch 2.13.0+cpu, numpy 2.4.6, scikit-learn 1.9.1; recorded again on 2026-12-15 with the code of
-``54122af`` after the earlier reference stopped matching its own code in this environment, and
-again at ``e94d23a`` for rlkit's Skew-Fit density and the ALP noise fields of ``clusters.jsonl``);
-floating-point results are only comparable on the same platform, package versions, torch build
-and thread count.
+``benchmarks/same_numbers_ref`` was recorded on a 2-core AVX2-only AMD EPYC machine (torch
+2.13.0+cpu, numpy 2.4.6, scikit-learn 1.9.1) on 2026-12-17 with the code of 0.3, after
+``--legacy-log-rng`` runs of that code had reproduced the 0.2 code (``889467f``) value for value
+on that machine (the logger's own generator is 0.3's one change to what a run trains; earlier
+references: ``54122af``, ``e94d23a``, on an AMX machine). Floating-point results are only
+comparable on the same platform, package versions, torch build and thread count.
 """
 
 from __future__ import annotations

@@ -108,3 +108,27 @@ def test_an_unregistered_sampler_names_the_import_option(tmp_path):
     out = cli("train", "tiny", "--sampler.name", "grim-newest", "--run-dir", "r", cwd=tmp_path)
     assert out.returncode != 0 and "unknown goal sampler 'newest'" in out.stderr and "--imports" in out.stderr
     assert not (tmp_path / "r").exists()
+
+
+def test_an_installed_packages_sampler_is_found_by_its_entry_point(tmp_path):
+    """A package that declares ``grimgep.samplers`` entry points needs no --imports: the name is
+    looked up among installed distributions (a dist-info on the path here)."""
+    (tmp_path / "newest_pkg.py").write_text(
+        "import dataclasses\nfrom grimgep.imgep import samplers\n\n"
+        "@dataclasses.dataclass\nclass Settings:\n    power: float = 2.0\n\n"
+        "class Newest(samplers.OnlineRIG):\n    settings = Settings\n"
+    )
+    dist = tmp_path / "newest_pkg-1.0.dist-info"
+    dist.mkdir()
+    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: newest-pkg\nVersion: 1.0\n")
+    (dist / "entry_points.txt").write_text("[grimgep.samplers]\nnewest = newest_pkg:Newest\n")
+    code = (
+        "from grimgep.imgep import samplers; from grimgep.imgep.config import SamplerConfig; import numpy as np\n"
+        "assert 'newest' not in samplers.SAMPLERS\n"
+        "s = samplers.make_sampler('newest', SamplerConfig(), samplers.GoalSpace(10, np.ones(10, bool)))\n"
+        "print(type(s).__name__, 'newest' in samplers.SAMPLERS, s.cfg.power)"
+    )
+    env = {**os.environ, "PYTHONPATH": f"{tmp_path}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, cwd=tmp_path)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.split() == ["Newest", "True", "2.0"]  # its settings class, from the factory's attribute

@@ -26,7 +26,7 @@ class UniformGoals:
     goal candidates, and it counts what the loop told it."""
 
     def __init__(self, space):
-        self.space, self.n, self.calls = space, 0, {"begin": [], "end": [], "refresh": 0}
+        self.space, self.n, self.calls = space, 0, {"begin": [], "end": [], "refresh": 0, "goals": 0}
 
     def begin_epoch(self, epoch):
         self.calls["begin"].append(epoch)
@@ -45,6 +45,7 @@ class UniformGoals:
         return categorical_sample(self.goal_probs(), n, rng)
 
     def sample_goals(self, n, rng):
+        self.calls["goals"] += 1
         return self.sample(n, rng)
 
     def end_epoch(self, outcome):
@@ -123,6 +124,8 @@ def test_loop_on_a_foreign_env_with_a_protocol_only_sampler_inside_grimgep(tmp_p
     assert [float(r["uniform_seen"]) for r in rows] == [1, 2, 3, 4, 5]  # the inner sampler's reports, merged
     (trainer_inner,) = made
     assert trainer_inner.calls["begin"] == [1, 1, 2, 3, 4, 5] and trainer_inner.calls["end"] == [1, 2, 3, 4, 5]
+    assert trainer_inner.calls["goals"] == 1  # epoch 1's goals are the inner sampler's; later GRIMGEP's
+    assert trainer_inner.calls["refresh"] >= 2  # after the warm-up's VAE training and each epoch's
     lines = runs.read_jsonl(tmp_path / "run" / runs.CLUSTERS)
     assert [r["epoch"] for r in lines] == [1, 2, 3, 4, 5]
     assert all(len(r["alp"]) == r["n_clusters"] == 2 and "composition" not in r for r in lines)

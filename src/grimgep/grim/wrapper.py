@@ -165,7 +165,7 @@ class Grimgep:
         if self.active:
             idx, clusters = self.sample_masked(self.inner.goal_probs(), n, rng)
         else:
-            idx = self.inner.sample(n, rng)
+            idx = self.inner.sample_goals(n, rng)  # the inner sampler may remember its goals
         # kept with the goals: the buffer may overwrite their slots before end_epoch
         self._goals = (idx, clusters, self.embedder.goal_cache(idx))
         return idx

@@ -120,14 +120,21 @@ class EpisodeBuffer:
         self.goal_latents[slots] = goal_latents
         self.lengths[slots] = lengths
         self.terminated[slots] = False if terminated is None else np.asarray(terminated, bool)
-        step = np.arange(T + 1)[None, :]  # (1, T+1)
-        flat = slots[:, None] * (T + 1) + step  # (n, T+1)
-        self.valid[flat] = step <= lengths[:, None]
-        self.goal_candidates[flat] = (step >= 1) & (step <= lengths[:, None])
+        flat = self._mark(slots)  # (n, T+1)
         self.ptr = int((self.ptr + n) % self.max_episodes)
         self.n_episodes = min(self.n_episodes + n, self.max_episodes)
         self.episodes_added += n
         return flat.reshape(-1)
+
+    def _mark(self, slots: np.ndarray) -> np.ndarray:
+        """Set :attr:`valid` and :attr:`goal_candidates` of the episodes in ``slots`` (k,) from their
+        lengths; returns their flat indices (k, T+1)."""
+        step = np.arange(self.T + 1)[None, :]  # (1, T+1)
+        flat = slots[:, None] * (self.T + 1) + step  # (k, T+1)
+        length = self.lengths[slots][:, None]  # (k, 1)
+        self.valid[flat] = step <= length
+        self.goal_candidates[flat] = (step >= 1) & (step <= length)
+        return flat
 
     def refresh_latents(self, encode: Callable[[np.ndarray], np.ndarray]) -> None:
         """Recompute cached latents of every stored state and rollout goal with ``encode``."""
@@ -203,9 +210,5 @@ class EpisodeBuffer:
         for k in self.ARRAYS:
             if k in d or k not in self.OPTIONAL:
                 getattr(self, k)[:E] = d[k]
-        S = self.T + 1
-        step = np.arange(S)[None, :]
-        flat = np.arange(E)[:, None] * S + step  # (E, T+1)
-        self.valid[flat] = step <= self.lengths[:E, None]
-        self.goal_candidates[flat] = (step >= 1) & (step <= self.lengths[:E, None])
+        self._mark(np.arange(E))
         self.n_episodes, self.ptr, self.episodes_added = E, int(d["ptr"]), int(d["episodes_added"])
