@@ -168,9 +168,6 @@ PROTOCOL_METHODS = (
     "load_state_dict",
 )
 
-#: The name GRIMGEP's docs used for a sampler that exposes ``goal_probs``: every :class:`GoalSampler` now.
-DistributionSampler = GoalSampler
-
 
 def check_sampler(sampler: Any, what: str = "the goal sampler") -> None:
     """``TypeError`` naming every :class:`GoalSampler` method ``sampler`` lacks."""

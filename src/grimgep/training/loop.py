@@ -45,7 +45,7 @@ from grimgep.perf import resolve_precision, torch_dtype
 from grimgep.training import config as config_mod
 from grimgep.training import runs
 from grimgep.training.collect import Episodes, Evaluation, Rollouts
-from grimgep.training.ground_truth import StepRecord, StoredGroundTruth
+from grimgep.training.ground_truth import StoredGroundTruth
 from grimgep.training.probe import GroundTruthProbe
 from grimgep.training.snapshot import Snapshot
 
@@ -179,7 +179,7 @@ class Trainer:
         self.sampler: GoalSampler = build_sampler(ctx) if sampler is None else sampler(ctx)
         check_sampler(self.sampler)
         self.sampler_gen = torch.Generator(device=self.device).manual_seed(cfg.seed + 1)
-        self.probe = GroundTruthProbe(self.tool_env.unwrapped) if cfg.probe else None
+        self.probe = GroundTruthProbe(self.tool_env) if cfg.probe else None
         if self.probe is not None:
             self.say("probe: exploration goals from the ground truth over the test sets' regions (a diagnostic)")
         if self.evaluator is None:
@@ -416,13 +416,15 @@ class Trainer:
         """Phase 7: ground truth of the sampler's clusters (logging only: the algorithm never sees
         it), on at most ``COMPOSITION_SAMPLE`` goal candidates drawn by the logger's own generator.
         Adds it to the report's record and returns the quality columns."""
-        labelled = self.sampler.cluster_labels(np.zeros(0, np.int64))
-        if self.truth is None or labelled is None:
+        if self.truth is None:
             return {}
         cand = np.flatnonzero(self.buffer.goal_candidates[: self.buffer.n_states])
         pick = self.log_rng(epoch).choice(len(cand), min(len(cand), COMPOSITION_SAMPLE), replace=False)
         sample = cand[np.sort(pick)]
-        clusters, K = self.sampler.cluster_labels(sample)
+        labelled = self.sampler.cluster_labels(sample)
+        if labelled is None:
+            return {}
+        clusters, K = labelled
         gt = self.truth.cluster_record(sample, clusters, K)
         report.record.update(gt)
         return {
@@ -535,4 +537,4 @@ class Trainer:
         return RunResult(self.run_dir, self.epoch, last_test, self.wall_offset + time.perf_counter() - start)
 
 
-__all__ = ["Trainer", "SamplerContext", "SamplerFactory", "build_sampler", "pick_device", "StepRecord"]
+__all__ = ["Trainer", "SamplerContext", "SamplerFactory", "build_sampler", "pick_device"]
