@@ -7,7 +7,7 @@ PIP := $(PY) -m pip
 TORCH ?= torch==2.13.0
 STAMP := $(VENV)/.grimgep-installed
 
-.PHONY: setup run test test-unit lint test-slow bench clean-venv
+.PHONY: setup run test test-unit lint docs docs-serve test-slow bench clean-venv
 
 # Debian packages for headless OpenGL (EGL + Mesa llvmpipe) used by Explore3D's MiniWorld renderer.
 GL_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri libglu1-mesa libgl1 libfreetype6 libfontconfig1
@@ -21,7 +21,7 @@ $(STAMP): pyproject.toml Makefile
 	$(PYTHON) -m venv $(VENV)
 	$(PIP) install -q --upgrade pip
 	$(PIP) install -q "$(TORCH)"
-	$(PIP) install -q -e ".[all,test]"
+	$(PIP) install -q -e ".[all,test,docs]"
 	touch $(STAMP)
 
 setup: $(STAMP)
@@ -30,9 +30,18 @@ setup: $(STAMP)
 run: setup
 	$(VENV)/bin/grimgep train quick
 
-## What CI runs: lint and format check, then both tiers of the fast suite (unit + integration).
-test: lint
+## What CI runs: lint and format check, the documentation site (strict), then both tiers of the
+## fast suite (unit + integration).
+test: lint docs
 	$(PY) -m pytest -q
+
+## The documentation site into site/ (mkdocs-material, mkdocstrings), strict: a broken link, a
+## missing page or reference, or a docstring that does not render fails the build.
+docs: setup
+	NO_MKDOCS_2_WARNING=1 $(VENV)/bin/mkdocs build --strict --quiet
+
+docs-serve: setup
+	NO_MKDOCS_2_WARNING=1 $(VENV)/bin/mkdocs serve
 
 ## The unit tier alone (seconds per test: no trainings, subprocesses, MiniWorld or Ray).
 test-unit: setup

@@ -2,12 +2,12 @@
 
     python benchmarks/mutation_check.py
 
-For each mutation the checkout's ``src`` and ``tests`` (and the README) are copied to a temporary
+For each mutation the checkout's ``src`` and ``tests`` (and the GRIMGEP docs page) are copied to a temporary
 folder, one line is changed, and the test that must catch it runs there; the report says whether
 it failed, as it must. The checkout itself is never changed.
 
 * the import-rule checker with its comparison inverted (``>`` to ``<``);
-* GRIMGEP that never fits (``end_epoch`` skips its update): the README's plug-in example test;
+* GRIMGEP that never fits (``end_epoch`` skips its update): the plug-in example test of docs/grimgep.md;
 * a bad-input checker that no longer checks the exit status.
 """
 
@@ -26,11 +26,11 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 MUTATIONS = [
     (
         "control (no change)",
-        "README.md",
+        "docs/grimgep.md",
         "",
         "",
         "tests/test_architecture.py::test_the_rule_catches_an_upward_import "
-        "tests/test_architecture.py::test_readme_plug_in_example_runs "
+        "tests/test_architecture.py::test_plug_in_example_runs "
         "tests/test_bad_input.py::test_the_checkers_fail_on_good_input_and_on_vague_messages",
     ),
     (
@@ -45,7 +45,7 @@ MUTATIONS = [
         "src/grimgep/grim/wrapper.py",
         "        stats = self.update(outcome.images, outcome.reward_encode, outcome.rng)\n",
         "        stats = {'n_clusters': 0, 'alp': [0.0]}\n",
-        "tests/test_architecture.py::test_readme_plug_in_example_runs",
+        "tests/test_architecture.py::test_plug_in_example_runs",
     ),
     (
         "bad-input checker ignores the exit status",
@@ -64,7 +64,8 @@ def main() -> int:
             copy = pathlib.Path(tmp)
             for part in ("src", "tests"):
                 shutil.copytree(ROOT / part, copy / part, ignore=shutil.ignore_patterns("__pycache__", "*.egg-info"))
-            for f in ("README.md", "pyproject.toml"):
+            for f in ("docs/grimgep.md", "pyproject.toml"):
+                (copy / f).parent.mkdir(parents=True, exist_ok=True)
                 shutil.copy(ROOT / f, copy / f)
             target = copy / rel
             text = target.read_text()

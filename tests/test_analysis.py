@@ -346,3 +346,39 @@ def test_stratified_bootstrap_resamples_within_each_task() -> None:
     assert a == analysis.stratified_bootstrap_ci(one, np.random.default_rng(2))  # seeded
     with pytest.raises(ValueError, match="reps > 0"):
         analysis.stratified_bootstrap_ci(one, np.random.default_rng(0), 0)
+
+
+def test_iqm_bands_hand_values_and_the_naive_loop() -> None:
+    """Constant seeds give a band of one point; the batched bands equal a loop over epochs that
+    uses the same resampled seeds; an epoch one seed did not log uses the others."""
+    v = np.array([[1.0, 0.0, 5.0], [2.0, 0.0, 5.0], [3.0, 0.0, 5.0], [4.0, 0.0, 5.0]])  # (S=4, E=3)
+    center, lo, hi = analysis.iqm_bands(v, np.random.default_rng(0), 500)
+    np.testing.assert_allclose(center, [2.5, 0.0, 5.0])  # IQM of 1..4: mean of 2, 3
+    assert lo[1] == hi[1] == 0.0 and lo[2] == hi[2] == 5.0
+    assert 1.0 <= lo[0] <= 2.5 <= hi[0] <= 4.0
+    x = np.random.default_rng(1).normal(size=(6, 5))
+    c, lo, hi = analysis.iqm_bands(x, np.random.default_rng(2), 300)
+    idx = np.random.default_rng(2).integers(0, 6, (300, 6))  # the draws iqm_bands makes first
+    for j in range(5):
+        boot = [analysis.iqm(x[idx[r], j]) for r in range(300)]
+        assert c[j] == pytest.approx(stats.trim_mean(x[:, j], 0.25))
+        assert (lo[j], hi[j]) == pytest.approx(tuple(np.quantile(boot, [0.025, 0.975])))
+    gap = x.copy()
+    gap[0, 3] = np.nan
+    c2, lo2, hi2 = analysis.iqm_bands(gap, np.random.default_rng(2), 300)
+    assert c2[3] == pytest.approx(stats.trim_mean(x[1:, 3], 0.25)) and lo2[3] <= c2[3] <= hi2[3]
+    np.testing.assert_allclose(c2[[0, 1, 2, 4]], c[[0, 1, 2, 4]])
+    assert np.isnan(analysis.iqm_bands(np.full((3, 1), np.nan), np.random.default_rng(0))[0][0])
+    with pytest.raises(ValueError, match="reps > 0"):
+        analysis.iqm_bands(v, np.random.default_rng(0), 0)
+
+
+def test_plot_draws_iqm_bands_on_request(sweep_dir, tmp_path) -> None:
+    from grimgep.suite import plots
+
+    root, _ = sweep_dir
+    groups = analysis.group_by_method(analysis.find_runs([root]))
+    written = plots.plot_all(groups, tmp_path / "iqm", window=1, stat="iqm")
+    assert {p.name for p in written} >= {"performance.png", "categories.png"}
+    with pytest.raises(ValueError, match="stat must be one of"):
+        plots.plot_all(groups, tmp_path / "bad", stat="median")

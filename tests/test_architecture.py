@@ -108,14 +108,15 @@ def test_missing_extra_names_it(monkeypatch):
     assert issubclass(extras.MissingExtraError, ImportError)
 
 
-def test_readme_plug_in_example_runs(tmp_path):
-    """The README's example: a user's sampler, wrapped in GRIMGEP in three lines, through a full
-    cycle: stored states, an epoch's goals and their outcome (GRIMGEP fits, computes ALPs, sets its
-    bandit), then goals drawn by cluster from the user's distribution masked to it."""
-    readme = (SRC.parents[1] / "README.md").read_text()
-    block = readme.split("<!-- plug-in example -->")[1].split("```python")[1].split("```")[0]
+def test_plug_in_example_runs(tmp_path):
+    """The GRIMGEP page's plug-in example (docs/grimgep.md): a user's sampler, wrapped in GRIMGEP
+    in three lines, through a full cycle: stored states, an epoch's goals and their outcome
+    (GRIMGEP fits, computes ALPs, sets its bandit), then goals drawn by cluster from the user's
+    distribution masked to it."""
+    page = (SRC.parents[1] / "docs" / "grimgep.md").read_text()
+    block = page.split("<!-- plug-in example -->")[1].split("```python")[1].split("```")[0]
     ns: dict = {}
-    exec(compile(block, "README.md", "exec"), ns)  # noqa: S102
+    exec(compile(block, "docs/grimgep.md", "exec"), ns)  # noqa: S102
     sampler, rng = ns["sampler"], np.random.default_rng(0)
     from grimgep.grim.wrapper import Grimgep
     from grimgep.imgep.samplers import EpochOutcome

@@ -1,4 +1,5 @@
-"""The code of the "Bring your own environment" and "Write your own goal sampler" pages, run as written."""
+"""The code of the "Bring your own environment", "Write your own goal sampler" and "Bring your own
+embedder" pages, run as written."""
 
 from __future__ import annotations
 
@@ -7,6 +8,7 @@ import pathlib
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from grimgep.training import runs
@@ -34,6 +36,72 @@ def newest_module(tmp_path, monkeypatch):
     sys.modules.pop("newest", None)
     samplers.SAMPLERS.pop("newest", None)
     experiments.EXPERIMENTS.pop("newest-demo", None)
+
+
+@pytest.fixture
+def colours_module(tmp_path, monkeypatch):
+    """The embedder page's ``colours.py``, importable, registered; unregistered after."""
+    from grimgep.grim import clustering
+    from grimgep.grim.config import EMBEDDER_NAMES
+
+    (tmp_path / "colours.py").write_text(block("embedder.md", "colours.py"))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.chdir(tmp_path)
+    yield tmp_path
+    sys.modules.pop("colours", None)
+    if clustering.EMBEDDERS.pop("grid-colours", None) is not None:
+        EMBEDDER_NAMES.remove("grid-colours")
+
+
+def test_own_embedder_is_an_embedder_and_embeds_grid_colours(colours_module):
+    import colours
+
+    from grimgep.grim import clustering
+
+    emb = clustering.EMBEDDERS["grid-colours"](None, 10, (8, 8, 3), "cpu", 0)
+    assert isinstance(emb, clustering.Embedder)
+    img = np.zeros((1, 8, 8, 3), np.uint8)
+    img[0, :2, :2] = 255  # the top-left cell of the 4 x 4 grid white, all else black
+    x = emb.embed_new(np.array([0]), img)
+    assert x.shape == (1, 48) and x[0, :3].tolist() == [1.0, 1.0, 1.0] and x[0, 3:].sum() == 0
+    with pytest.raises(ValueError, match="already registered"):
+        clustering.register_embedder("grid-colours", colours.GridColours)
+
+
+def test_an_embedder_lacking_methods_is_refused():
+    from grimgep.grim.clustering import check_embedder, register_embedder
+
+    class Half:
+        def train(self, sample_images, candidates):
+            return {}
+
+    with pytest.raises(TypeError, match="lacks \\['add_states', 'embed_stored'"):
+        check_embedder(Half())
+    with pytest.raises(ValueError, match="non-empty string"):
+        register_embedder("", Half)
+
+
+def test_an_unregistered_embedder_names_the_import_option():
+    from grimgep.grim.config import ClusteringConfig
+
+    with pytest.raises(ValueError, match="unknown embedder 'grid-colours'.*register_embedder.*--imports"):
+        ClusteringConfig(embedder="grid-colours").validate()
+
+
+@pytest.mark.integration
+def test_own_embedder_page_by_name_and_by_object(colours_module):
+    """The page's command (a user's embedder by name, in a new process) and its by-object code."""
+    out = cli(
+        "train", "tiny", "--imports", "colours", "--sampler.name", "grim-countbased",
+        "--grim.clustering.embedder", "grid-colours", "--run-dir", "runs/cli", cwd=colours_module,
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr[-2000:]
+    rows = runs.read_metrics(colours_module / "runs" / "cli" / runs.METRICS)
+    assert rows[-1]["grim_active"] == "1"
+    ns: dict = {}
+    exec(compile(block("embedder.md", "embedder-by-object"), "embedder.md", "exec"), ns)  # noqa: S102
+    rows = runs.read_metrics(colours_module / "runs" / "grim-colours" / runs.METRICS)
+    assert ns["result"].epochs_done == 2 and rows[-1]["grim_active"] == "1"
 
 
 @pytest.mark.integration

@@ -108,6 +108,9 @@ class SweepCommand:
     """Runs at once on this machine (0: CPU cores / torch threads per run)."""
     retries: int = 2
     """Further attempts for a failing run, each resuming from its checkpoint."""
+    tensorboard: bool = False
+    """Every run also writes TensorBoard events into its tb/ (`tensorboard --logdir` the sweep folder compares
+    them all); may be turned on or off when a sweep is resumed."""
 
 
 SweepCommand.__doc__ = (
@@ -141,6 +144,7 @@ def sweep_main(argv: list[str]) -> None:
             jobs=cmd.jobs,
             retries=cmd.retries,
             imports=cmd.imports,
+            tensorboard=cmd.tensorboard,
         )
     except user_errors(FileExistsError) as e:
         raise SystemExit(f"grimgep sweep: error: {e}") from None
@@ -182,6 +186,9 @@ class PlotCommand:
     """Trailing smoothing window in epochs (1: none)."""
     p: float = 0.05
     """Significance level of the Welch t-tests."""
+    stat: Literal["mean", "iqm"] = "mean"
+    """Curves and bands: `mean` ± standard error over seeds, or `iqm`: the interquartile mean over seeds
+    with its 95% bootstrap band (rliable's convention)."""
     overwrite: bool = False
     """Replace existing figures."""
 
@@ -195,7 +202,7 @@ def plot_main(argv: list[str]) -> None:
     try:
         groups = analysis.group_by_method(analysis.find_runs(cmd.paths))
         out = cmd.out or cmd.paths[0] / "figures"
-        written = plots.plot_all(groups, out, window=cmd.smooth, p=cmd.p, overwrite=cmd.overwrite)
+        written = plots.plot_all(groups, out, window=cmd.smooth, p=cmd.p, overwrite=cmd.overwrite, stat=cmd.stat)
     except user_errors(KeyError) as e:
         raise SystemExit(f"grimgep plot: error: {e}") from None
     n = sum(len(v) for v in groups.values())

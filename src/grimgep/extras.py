@@ -12,6 +12,7 @@ EXTRAS: dict[str, str] = {
     "pretrained": "the pretrained embedder (EfficientNet-Lite0, ONNX Runtime)",
     "sweep": "`grimgep sweep --backend ray`",
     "plots": "figures (`grimgep plot`, `gallery`, `bandit`)",
+    "tensorboard": "`grimgep train --tensorboard` (TensorBoard event files)",
 }
 
 

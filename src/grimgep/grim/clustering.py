@@ -22,7 +22,7 @@ import io
 import pathlib
 import warnings
 from collections.abc import Callable
-from typing import Protocol
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 import torch
@@ -31,12 +31,16 @@ from sklearn.mixture import GaussianMixture
 from threadpoolctl import ThreadpoolController
 
 from grimgep.extras import require
-from grimgep.grim.config import BACKBONE_RUNTIMES, ClusteringConfig
+from grimgep.grim.config import BACKBONE_RUNTIMES, EMBEDDER_NAMES, ClusteringConfig
 from grimgep.imgep.vae import VAETrainer, to_float
 
 
+@runtime_checkable
 class Embedder(Protocol):
-    """Maps uint8 states to embedding vectors for the GMM."""
+    """Maps uint8 states to embedding vectors for the GMM. GRIMGEP calls, each epoch:
+    :meth:`add_states` as states are stored (then :meth:`embed_new` once the GMM exists, to label
+    them), :meth:`goal_cache` for the goals it draws, and in its update :meth:`train`,
+    :meth:`embed_stored`, :meth:`drift` and :meth:`embed_goals`."""
 
     def add_states(self, flat_idx: np.ndarray, images: np.ndarray) -> None:
         """New stored states (for embedders that cache per state)."""
@@ -326,7 +330,48 @@ def backbone_features(
     return np.concatenate(out) if out else np.zeros((0, 0), np.float32)
 
 
-EMBEDDERS: dict[str, type] = {"vae": VAEEmbedder, "pretrained": PretrainedEmbedder}
+#: ``factory(cfg, capacity, image_shape, device, seed) -> Embedder``: how GRIMGEP builds an embedder
+#: from ``ClusteringConfig.embedder``.
+EmbedderFactory = Callable[[ClusteringConfig, int, tuple, torch.device, int], Embedder]
+
+EMBEDDERS: dict[str, EmbedderFactory] = {"vae": VAEEmbedder, "pretrained": PretrainedEmbedder}
+
+#: What GRIMGEP calls on an embedder (checked when one is built or given).
+EMBEDDER_METHODS = (
+    "add_states",
+    "train",
+    "embed_stored",
+    "embed_new",
+    "embed_goals",
+    "goal_cache",
+    "drift",
+    "state_dict",
+    "load_state_dict",
+)
+
+
+def check_embedder(embedder, what: str = "the embedder") -> None:
+    """TypeError naming the :class:`Embedder` methods ``embedder`` lacks."""
+    missing = [m for m in EMBEDDER_METHODS if not callable(getattr(embedder, m, None))]
+    if missing:
+        raise TypeError(
+            f"{what} ({type(embedder).__name__}) lacks {missing}: an embedder needs every method of "
+            "grimgep.grim.clustering.Embedder"
+        )
+
+
+def register_embedder(name: str, factory: EmbedderFactory) -> None:
+    """Make ``--grim.clustering.embedder NAME`` build embedders with ``factory(cfg, capacity,
+    image_shape, device, seed)``. Call it at import of a module that runs name with ``--imports``
+    (sweep workers import it too). A name already taken is refused."""
+    if not isinstance(name, str) or not name or name.startswith("grim-"):
+        raise ValueError(f"an embedder's name must be a non-empty string not starting with 'grim-', got {name!r}")
+    if name in EMBEDDERS:
+        raise ValueError(f"embedder {name!r} is already registered")
+    if not callable(factory):
+        raise TypeError(f"register_embedder({name!r}, ...): the factory must be callable, got {factory!r}")
+    EMBEDDERS[name] = factory
+    EMBEDDER_NAMES.append(name)
 
 
 def estimator_arrays(est) -> dict | None:

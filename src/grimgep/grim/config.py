@@ -32,8 +32,9 @@ class AlpEstimator(enum.StrEnum):
     learnt then has ALP 0 instead of a positive one from the noise of its half-means."""
 
 
-#: Embedders of the clustering component, by name (built by ``grimgep.grim.clustering.EMBEDDERS``).
-EMBEDDER_NAMES = ("vae", "pretrained")
+#: Embedders of the clustering component, by name (built by ``grimgep.grim.clustering.EMBEDDERS``;
+#: :func:`grimgep.grim.clustering.register_embedder` adds a name here).
+EMBEDDER_NAMES: list[str] = ["vae", "pretrained"]
 
 
 @dataclasses.dataclass
@@ -78,7 +79,10 @@ class ClusteringConfig:
 
     def validate(self) -> None:
         if self.embedder not in EMBEDDER_NAMES:
-            raise ValueError(f"unknown embedder {self.embedder!r}; choose one of {list(EMBEDDER_NAMES)}")
+            raise ValueError(
+                f"unknown embedder {self.embedder!r}; choose one of {EMBEDDER_NAMES} (an embedder of your own: "
+                "grimgep.grim.clustering.register_embedder in a module named by --imports)"
+            )
         if self.n_clusters < 0 or (self.n_clusters == 0 and not self.aic_candidates):
             raise ValueError("n_clusters must be >= 0 (0 = AIC selection, which needs aic_candidates)")
         if any(k <= 0 for k in self.aic_candidates) or self.fit_max_states <= 1 or self.pca_dim <= 0:

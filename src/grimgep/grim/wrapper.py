@@ -27,7 +27,15 @@ from sklearn.mixture import GaussianMixture
 from grimgep import checks
 from grimgep.grim import alp as alp_math
 from grimgep.grim import bandit
-from grimgep.grim.clustering import EMBEDDERS, blas_threads, estimator_arrays, estimator_from_arrays, fit_gmm
+from grimgep.grim.clustering import (
+    EMBEDDERS,
+    Embedder,
+    blas_threads,
+    check_embedder,
+    estimator_arrays,
+    estimator_from_arrays,
+    fit_gmm,
+)
 from grimgep.grim.config import AlpEstimator, ClusterSampling, GrimConfig
 from grimgep.imgep.samplers import EpochReport, GoalSampler, categorical_sample, check_sampler
 
@@ -108,10 +116,13 @@ class Grimgep:
         mode: ClusterSampling = ClusterSampling.lp,
         device: torch.device | str = "cpu",
         seed: int = 0,
+        embedder: Embedder | None = None,
     ):
         """``space``: the buffer's :class:`~grimgep.imgep.samplers.GoalSpace` (capacity, goal
         candidates, exploration start); states outside the candidates (reset frames) belong to
-        no cluster and are never sampled. ``mode``: the bandit's :class:`ClusterSampling`."""
+        no cluster and are never sampled. ``mode``: the bandit's :class:`ClusterSampling`.
+        ``embedder``: an :class:`~grimgep.grim.clustering.Embedder` object of your own (default:
+        the one ``cfg.clustering.embedder`` names)."""
         cfg.validate()
         check_sampler(inner, "the sampler GRIMGEP wraps")
         if not isinstance(mode, ClusterSampling):
@@ -119,9 +130,12 @@ class Grimgep:
         capacity = space.capacity
         self.inner, self.cfg, self.mode, self.space = inner, cfg, mode, space
         self.seed = seed
-        self.embedder = EMBEDDERS[cfg.clustering.embedder](
-            cfg.clustering, capacity, image_shape, torch.device(device), seed + 2
-        )
+        if embedder is None:
+            embedder = EMBEDDERS[cfg.clustering.embedder](
+                cfg.clustering, capacity, image_shape, torch.device(device), seed + 2
+            )
+        check_embedder(embedder, "GRIMGEP's embedder")
+        self.embedder = embedder
         self.history = PerformanceHistory(image_shape)
         self.candidates = np.asarray(space.candidates, bool)
         if self.candidates.shape != (capacity,):

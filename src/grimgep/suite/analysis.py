@@ -183,6 +183,40 @@ def stratified_bootstrap_ci(
     return float(lo), float(hi)
 
 
+def iqm_bands(
+    values: np.ndarray,  # (S, E): seeds x epochs
+    rng: np.random.Generator,
+    reps: int = 2000,
+    level: float = 0.95,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """IQM over seeds at every epoch, with its percentile bootstrap interval: ``(iqm (E,), lo (E,),
+    hi (E,))``. One task per epoch, so the stratified bootstrap is the plain one over seeds; every
+    repetition draws one set of seeds ``idx (reps, S)`` shared by all epochs, so the band is that
+    of one resampled curve at a time. NaN cells (a seed that did not log that epoch) are left out of
+    their epoch's IQM and of its resamples; an epoch with no value is NaN."""
+    v = np.asarray(values, np.float64)
+    if v.ndim != 2 or v.shape[0] == 0 or reps <= 0 or not 0 < level < 1:
+        raise ValueError(f"need values (seeds, epochs), reps > 0, level in (0, 1); got {v.shape}, {reps}, {level}")
+    S, E = v.shape
+    center, lo, hi = np.full(E, np.nan), np.full(E, np.nan), np.full(E, np.nan)
+    idx = rng.integers(0, S, (reps, S))  # seeds drawn per repetition
+    full = ~np.isnan(v).any(axis=0)  # (E,) epochs every seed logged: one batched pass
+    if full.any():
+        x = v[:, full]  # (S, F)
+        center[full] = iqm(x.T)
+        boot = iqm(np.moveaxis(x[idx], 1, 2))  # (reps, S, F) -> (reps, F, S) -> (reps, F)
+        lo[full], hi[full] = np.quantile(boot, [(1 - level) / 2, (1 + level) / 2], axis=0)
+    for j in np.flatnonzero(~full):  # epochs some seed did not log
+        ok = ~np.isnan(v[:, j])
+        if not ok.any():
+            continue
+        col = v[ok, j]
+        center[j] = iqm(col)
+        boot = iqm(col[rng.integers(0, len(col), (reps, len(col)))])
+        lo[j], hi[j] = np.quantile(boot, [(1 - level) / 2, (1 + level) / 2])
+    return center, lo, hi
+
+
 @dataclasses.dataclass
 class TableRow:
     method: experiments.Method

@@ -9,6 +9,9 @@
 * :func:`bandit_figure` (one run, ``grimgep bandit``): each cluster's ALP and bandit
   probability per epoch, coloured by its majority ground-truth category.
 
+``stat="iqm"`` draws, instead of mean ± s.e., the interquartile mean over seeds with its 95%
+bootstrap band (rliable's convention; :func:`~grimgep.suite.analysis.iqm_bands`).
+
 Dots along the bottom of a panel mark the epochs where a Welch t-test (p < ``p``)
 separates a method from its reference (GRIM from its unwrapped counterpart, GRIM-UNI
 from GRIM-LP), one row of dots per compared method, in its colour.
@@ -25,6 +28,10 @@ from grimgep.training import runs
 from grimgep.training.ground_truth import TV_CLUSTER_THRESHOLD
 
 FORMATS = ("png", "pdf")
+#: What a curve's line and band show: ``mean`` ± s.e. over seeds, or ``iqm`` with a 95% bootstrap band.
+STATS = ("mean", "iqm")
+#: Bootstrap repetitions of the IQM bands (generator seeded 0: a figure is the same each time).
+IQM_REPS = 2000
 
 
 def _pyplot():
@@ -55,15 +62,21 @@ def panel(
     colors: dict,
     scale: float = 1.0,
     ylabel: str = "",
+    stat: str = "mean",
 ) -> None:
-    """One panel: a mean ± s.e. band per method, significance dots against references."""
+    """One panel: a band per method (mean ± s.e., or IQM with its 95% bootstrap interval),
+    significance dots against references."""
     import matplotlib.transforms as mtransforms
 
     curves = {m: curve(rs, column, window, scale) for m, rs in groups.items()}
     for m, (ep, v) in curves.items():
-        mean, sem = analysis.mean_sem(v)
-        ax.plot(ep, mean, color=colors[m], label=f"{m.label} ({v.shape[0]})", lw=1.5)
-        ax.fill_between(ep, mean - np.nan_to_num(sem), mean + np.nan_to_num(sem), color=colors[m], alpha=0.2, lw=0)
+        if stat == "iqm":
+            line, lo, hi = analysis.iqm_bands(v, np.random.default_rng(0), IQM_REPS)
+        else:
+            line, sem = analysis.mean_sem(v)
+            lo, hi = line - np.nan_to_num(sem), line + np.nan_to_num(sem)
+        ax.plot(ep, line, color=colors[m], label=f"{m.label} ({v.shape[0]})", lw=1.5)
+        ax.fill_between(ep, lo, hi, color=colors[m], alpha=0.2, lw=0)
     trans = mtransforms.blended_transform_factory(ax.transData, ax.transAxes)
     row = 0
     for m, (ep, v) in curves.items():
@@ -140,8 +153,13 @@ def plot_all(
     p: float = 0.05,
     overwrite: bool = False,
     title: str = "",
+    stat: str = "mean",
 ) -> list[pathlib.Path]:
-    """Write ``performance.{png,pdf}`` and ``categories.{png,pdf}`` into ``out``."""
+    """Write ``performance.{png,pdf}``, ``categories.{png,pdf}`` and, for GRIMGEP runs,
+    ``cluster_quality.{png,pdf}`` into ``out``; ``stat``: one of :data:`STATS`."""
+    if stat not in STATS:
+        raise ValueError(f"stat must be one of {STATS}, got {stat!r}")
+    band = "mean ± s.e." if stat == "mean" else "IQM, 95% bootstrap band,"
     plt = _pyplot()
     colors = _colors(groups)
     first = next(iter(groups.values()))[0]
@@ -154,11 +172,11 @@ def plot_all(
         cols.append((tv_col, "sampled goals showing the active TV", 100.0, "% of goals"))
     fig, axes = plt.subplots(1, len(cols), figsize=(4.2 * len(cols), 3.4), squeeze=False)
     for ax, (c, t, s, yl) in zip(axes[0], cols, strict=True):
-        panel(ax, groups, c, t, window, p, colors, s, yl)
+        panel(ax, groups, c, t, window, p, colors, s, yl, stat)
     written += _finish(
         fig,
         axes[0, 0],
-        title or f"mean ± s.e. over seeds, {window}-epoch smoothing; dots: Welch p < {p} vs reference",
+        title or f"{band} over seeds, {window}-epoch smoothing; dots: Welch p < {p} vs reference",
         out,
         "performance",
         overwrite,
@@ -179,13 +197,14 @@ def plot_all(
             colors,
             100.0,
             "% of goals" if k % ncol == 0 else "",
+            stat,
         )
     for k in range(len(cats), nrow * ncol):
         axes[k // ncol, k % ncol].axis("off")
     written += _finish(
         fig,
         axes[0, 0],
-        f"percentage of sampled goals showing each category; mean ± s.e., "
+        f"percentage of sampled goals showing each category; {band} "
         f"{window}-epoch smoothing; dots: Welch p < {p} vs reference",
         out,
         "categories",
@@ -201,12 +220,11 @@ def plot_all(
         ]
         fig, axes = plt.subplots(1, len(cols), figsize=(4.2 * len(cols), 3.4), squeeze=False)
         for ax, (c, t, yl) in zip(axes[0], cols, strict=True):
-            panel(ax, grim_groups, c, t, window, p, colors, 1.0, yl)
+            panel(ax, grim_groups, c, t, window, p, colors, 1.0, yl, stat)
         written += _finish(
             fig,
             axes[0, 0],
-            f"GRIMGEP's clusters against the ground truth (logging only); mean ± "
-            f"s.e. over seeds, {window}-epoch smoothing",
+            f"GRIMGEP's clusters against the ground truth (logging only); {band} over seeds, {window}-epoch smoothing",
             out,
             "cluster_quality",
             overwrite,

@@ -63,12 +63,16 @@ def run_state(spec: RunSpec) -> str:
     return "new" if runs.is_empty_run_dir(spec.path) else "partial"
 
 
+#: Config fields a resumed sweep may change: they change what is logged, not what is trained.
+LOGGING_ONLY = ("tensorboard",)
+
+
 def check_config(spec: RunSpec) -> None:
     """Refuse a run folder that holds another configuration."""
     path = spec.path / runs.CONFIG
     if not path.exists():
         return
-    diff = sorted(config_mod.differences(config_mod.load(path), spec.cfg))
+    diff = sorted(k for k in config_mod.differences(config_mod.load(path), spec.cfg) if k not in LOGGING_ONLY)
     if diff:
         raise ValueError(
             f"run folder {spec.path} holds a different config (fields {diff}); "
@@ -184,12 +188,16 @@ def plan(
     seeds: int | None = None,
     epochs: int | None = None,
     imports: tuple[str, ...] = (),
+    tensorboard: bool = False,
 ) -> list[RunSpec]:
-    """Every run of ``exp``; ``imports`` are added to each run's ``--imports`` (its worker imports them)."""
+    """Every run of ``exp``; ``imports`` are added to each run's ``--imports`` (its worker imports them);
+    ``tensorboard``: every run also writes TensorBoard events into its ``tb/``."""
     specs = []
     for m, s, cfg in exp.runs(seeds, epochs):
         if imports:
             cfg = dataclasses.replace(cfg, imports=tuple(dict.fromkeys(cfg.imports + tuple(imports))))
+        if tensorboard:
+            cfg = dataclasses.replace(cfg, tensorboard=True)
         specs.append(RunSpec(m, s, cfg, out / m.key / f"seed{s}"))
     return specs
 
@@ -220,15 +228,17 @@ def run_sweep(
     retries: int = 2,
     progress: bool = True,
     imports: tuple[str, ...] = (),
+    tensorboard: bool = False,
 ) -> SweepResult:
     """Run (or continue) every run of ``exp`` under ``out``; see the module docstring. ``imports``:
-    modules every run imports first (where its samplers and envs are registered)."""
+    modules every run imports first (where its samplers and envs are registered); ``tensorboard``:
+    every run also writes TensorBoard events (``tensorboard --logdir out`` shows them all)."""
     if backend not in ("ray", "local"):
         raise ValueError(f"backend must be 'ray' or 'local', got {backend!r}")
     if retries < 0:
         raise ValueError(f"--retries must be >= 0, got {retries}")
     out = pathlib.Path(out)
-    specs = plan(exp, out, seeds, epochs, imports)
+    specs = plan(exp, out, seeds, epochs, imports, tensorboard)
     from grimgep.training.lifecycle import check_runnable
 
     for spec in specs:

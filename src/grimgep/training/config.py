@@ -144,6 +144,11 @@ class TrainConfig:
     truth, spread over the regions its test sets cover (`probe_states`), rendered even where the agent has
     never been; HER and VAE batches still come from `sampler`. It answers what this agent learns at this
     budget when goal choice is perfect (`grimgep.training.probe`)."""
+    tensorboard: bool = False
+    """Also write TensorBoard event files into the run folder's `tb/` while training: every `metrics.csv`
+    column as a scalar, the epoch's goal images and the test goals' final frames as images, and for
+    GRIMGEP runs the bandit's cluster probabilities (`tensorboard --logdir RUN_OR_SWEEP`). Needs the
+    `tensorboard` extra. Logging only: the run trains the same either way, and it may change on --resume."""
     ground_truth: bool = True
     """Log the env's ground truth where it offers it (`grimgep.envs.protocol`): test evaluation, goal shares
     per category and label, cluster composition and quality. Off: training is the same, the logs poorer."""

@@ -73,6 +73,10 @@ def check_runnable(
             f"{cfg.goals_per_epoch * (T + 1)}"
         )
     device = pick_device(cfg.device)
+    if cfg.tensorboard:
+        from grimgep.extras import require
+
+        require("tensorboard", "tensorboard")
     clustering = cfg.grim.clustering
     if sampler is None and config_mod.SamplerName.parse(cfg.sampler.name).grim and clustering.embedder == "pretrained":
         from grimgep.grim.clustering import check_backbone
@@ -83,8 +87,9 @@ def check_runnable(
 
 
 #: Options a resumed run may be given with other values than it was started with: how long it
-#: runs, where and on how many threads (no effect on what an epoch computes on one device).
-RESUMABLE = ("epochs", "device", "torch_threads")
+#: runs, where and on how many threads (no effect on what an epoch computes on one device), and
+#: whether it also writes TensorBoard events (logging only).
+RESUMABLE = ("epochs", "device", "torch_threads", "tensorboard")
 
 
 def resume_config(

@@ -48,6 +48,7 @@ from grimgep.training.collect import Episodes, Evaluation, Rollouts
 from grimgep.training.ground_truth import StoredGroundTruth
 from grimgep.training.probe import GroundTruthProbe
 from grimgep.training.snapshot import Snapshot
+from grimgep.training.tensorboard import EVAL_FRAMES, TensorBoardLog
 
 #: Stored states whose ground truth feeds the per-cluster composition and quality log.
 COMPOSITION_SAMPLE = 2000
@@ -121,6 +122,10 @@ class EpochLog:
 
     row: dict
     clusters: dict | None
+    goal_images: np.ndarray | None = None
+    """(n, H, W, 3) uint8: the epoch's exploration goals (for the TensorBoard log)."""
+    eval_frames: dict[str, tuple[np.ndarray, np.ndarray]] = dataclasses.field(default_factory=dict)
+    """Test set -> (goal images, final frames) of its first goals, at evaluation epochs."""
 
 
 class Trainer:
@@ -308,9 +313,16 @@ class Trainer:
         return self.sac.update_many(batches()) if n_updates else None
 
     # -- evaluation ----------------------------------------------------------------------------
-    def evaluate(self) -> dict[str, float]:
-        """Mean score of the deterministic policy on each test set (fixed env seeds); {} without an evaluator."""
-        return {name: float(self.evaluate_set(name, goals)[0].mean()) for name, goals in self.test_goals.items()}
+    def evaluate(self, frames: dict | None = None) -> dict[str, float]:
+        """Mean score of the deterministic policy on each test set (fixed env seeds); {} without an
+        evaluator. ``frames``, when given, receives each set's first goal images and final frames."""
+        out = {}
+        for name, goals in self.test_goals.items():
+            scores, goal_images, finals = self.evaluate_set(name, goals)
+            out[name] = float(scores.mean())
+            if frames is not None:
+                frames[name] = (goal_images[:EVAL_FRAMES], finals[:EVAL_FRAMES])
+        return out
 
     def evaluate_set(self, name: str, goals: list) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Per-goal scores (G,), goal images (G, H, W, 3) and final frames (G, H, W, 3) of one test set."""
@@ -482,7 +494,8 @@ class Trainer:
         t_log = lap()
         self.epoch = epoch
         due = epoch % self.cfg.eval_every == 0 or epoch == self.cfg.epochs
-        test = self.evaluate() if due else {}  # fixed test goals
+        frames: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+        test = self.evaluate(frames if self.cfg.tensorboard else None) if due else {}  # fixed test goals
         t_eval = lap()
         row = self.epoch_row(got, vae_stats, sac_stats, report, quality, test)
         # time_sampler: the goal sampler's own work (add_states during the rollout, end_epoch);
@@ -495,7 +508,7 @@ class Trainer:
             time_log=t_log,
             time_eval=t_eval,
         )
-        return EpochLog(row, report.record)
+        return EpochLog(row, report.record, got.goal_images, frames)
 
     def run(self, checkpoint: dict | Snapshot | None = None) -> RunResult:
         """Train to ``cfg.epochs``, from ``checkpoint`` (a loaded ``checkpoint.pt``) or from the
@@ -516,6 +529,14 @@ class Trainer:
         metrics.truncate_after(self.epoch)  # rows past the checkpoint (a run restarted before its first: all)
         clusters_log.truncate_after(self.epoch)
         categories = list(self.truth.categories) if self.truth is not None else []
+        tb = TensorBoardLog(self.run_dir, self.epoch + 1) if self.cfg.tensorboard else None
+        try:
+            return self._epochs(metrics, clusters_log, categories, tb, start)
+        finally:
+            if tb is not None:
+                tb.close()
+
+    def _epochs(self, metrics, clusters_log, categories, tb, start) -> RunResult:
         last_test: dict[str, float] = {}
         bar = tqdm(total=self.cfg.epochs, initial=self.epoch, desc="epochs", unit="ep", disable=not self.progress)
         while self.epoch < self.cfg.epochs:
@@ -526,6 +547,9 @@ class Trainer:
             metrics.write(row)
             if log.clusters is not None:
                 clusters_log.write({"epoch": row["epoch"], "categories": categories, **log.clusters})
+            if tb is not None:
+                probs = (log.clusters or {}).get("probs")
+                tb.epoch(self.epoch, row, log.goal_images, log.eval_frames, probs)
             if not np.isnan(row.get("test_success", np.nan)):
                 last_test = {k[5:]: row[k] for k in row if k.startswith("test_") and k != "test_success"}
                 bar.set_postfix({k: f"{v:.2f}" for k, v in last_test.items()})

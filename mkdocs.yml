@@ -1,0 +1,72 @@
+site_name: grimgep
+site_description: Robust goal exploration in visual deep reinforcement learning (GRIMGEP)
+docs_dir: docs
+site_dir: site
+strict: true
+exclude_docs: |
+  hooks/
+  **/runs/
+not_in_nav: |
+  **/table.md
+  probe/landscape/pixels.md
+theme:
+  name: material
+  features:
+    - navigation.sections
+    - navigation.top
+    - search.suggest
+    - content.code.copy
+validation:
+  omitted_files: warn
+  absolute_links: warn
+  unrecognized_links: warn
+  anchors: warn
+hooks:
+  - docs/hooks/site_hooks.py
+markdown_extensions:
+  - admonition
+  - tables
+  - toc:
+      permalink: true
+  - pymdownx.superfences
+  - pymdownx.highlight
+plugins:
+  - search
+  - mkdocstrings:
+      handlers:
+        python:
+          paths: [src]
+          options:
+            docstring_style: sphinx
+            show_source: false
+            show_root_heading: true
+            members_order: source
+            heading_level: 2
+            show_attribute_values: false
+nav:
+  - Home: index.md
+  - Getting started: getting-started.md
+  - Concepts:
+      - Algorithm 2, line by line: concepts.md
+      - GRIMGEP: grimgep.md
+      - Training an agent: training.md
+  - Environments: environments.md
+  - Extending:
+      - Your own goal sampler: extending/sampler.md
+      - Your own environment: extending/environment.md
+      - Your own embedder: extending/embedder.md
+  - Reference:
+      - Command line: reference/cli.md
+      - Python API: reference/api.md
+  - Experiments and results:
+      - Overview: experiments.md
+      - repro-2d: repro-2d/README.md
+      - repro-3d: repro-3d/README.md
+      - ALP and its noise: alp-noise/README.md
+      - Learnability probe: probe/README.md
+      - perf-3d: perf-3d/README.md
+      - fp32 vs bf16: precision/README.md
+  - Benchmarks: benchmarks.md
+  - Differences from the paper: differences.md
+  - Architecture: architecture.md
+  - Development: development.md
