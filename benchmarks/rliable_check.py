@@ -66,7 +66,8 @@ def compare(path: pathlib.Path) -> int:
             f"runs {runs:2d} x tasks {tasks}: IQM {ours:.4f} (rliable {r['iqm']:.4f}); 95% CI [{lo:.4f}, {hi:.4f}] "
             f"(rliable [{r['ci'][0]:.4f}, {r['ci'][1]:.4f}]), largest end difference {d_ci:.4f}"
         )
-    print(f"largest IQM difference {worst_iqm:.1e}; largest interval-end difference {worst_ci:.4f} ({ref['reps']} reps)")
+    reps = ref["reps"]
+    print(f"largest IQM difference {worst_iqm:.1e}; largest interval-end difference {worst_ci:.4f} ({reps} reps)")
     return 0 if worst_iqm < 1e-9 else 1
 
 
