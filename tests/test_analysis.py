@@ -382,3 +382,57 @@ def test_plot_draws_iqm_bands_on_request(sweep_dir, tmp_path) -> None:
     assert {p.name for p in written} >= {"performance.png", "categories.png"}
     with pytest.raises(ValueError, match="stat must be one of"):
         plots.plot_all(groups, tmp_path / "bad", stat="median")
+
+
+def test_readers_of_a_live_sweep_use_what_is_complete_and_say_what_they_skipped(sweep_dir, tmp_path) -> None:
+    """A sweep being written: a run folder being created (config only), a run with no row yet, a
+    config.json cut short, a metrics row and a clusters.jsonl line cut short mid-write. plot,
+    table and bandit give their results from the complete rows and name each thing left out."""
+    import shutil
+
+    root, _ = sweep_dir
+    live = tmp_path / "live"
+    shutil.copytree(root, live)
+    m = Method("skewfit", -0.25)
+    creating = live / m.key / "seed7"
+    creating.mkdir()
+    shutil.copy(live / m.key / "seed0" / runs.CONFIG, creating / runs.CONFIG)  # config written, no metrics yet
+    empty = live / m.key / "seed8"
+    shutil.copytree(creating, empty)
+    header = (live / m.key / "seed0" / runs.METRICS).read_text().splitlines()[0]
+    (empty / runs.METRICS).write_text(header + "\n")  # header, no row
+    cut_config = live / m.key / "seed9"
+    cut_config.mkdir()
+    (cut_config / runs.CONFIG).write_text((creating / runs.CONFIG).read_text()[:50])
+    (cut_config / runs.METRICS).write_text(header + "\n")
+    writing = live / m.key / "seed1" / runs.METRICS
+    full_rows = runs.read_metrics(writing)
+    with writing.open("a") as f:
+        f.write("31,3100,31.0,0.4")  # epoch 31's row, cut short
+    notes: list[str] = []
+    data = analysis.find_runs([live], notes)
+    assert len(data) == 6  # the 6 complete runs, all their complete rows
+    seed1 = next(r for r in data if r.path == live / m.key / "seed1")
+    assert len(seed1.epochs) == len(full_rows) == EPOCHS
+    text = "\n".join(notes)
+    assert f"{creating}: skipped, no metrics.csv yet" in text
+    assert f"{empty}: skipped, no epoch logged yet" in text
+    assert f"{cut_config}: skipped" in text
+    assert f"{live / m.key / 'seed1'}: left out its last row of metrics.csv, still being written" in text
+    cli = [sys.executable, "-m", "grimgep.cli"]
+    r = subprocess.run([*cli, "table", str(live), "--format", "markdown"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert "Skew-Fit" in r.stdout and "grimgep table: " in r.stderr and "no epoch logged yet" in r.stderr
+    r = subprocess.run([*cli, "plot", str(live), "--out", str(tmp_path / "fig")], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "fig" / "performance.png").exists() and "left out its last row" in r.stderr
+    run = tmp_path / "grim"
+    run.mkdir()
+    record = {"epoch": 1, "categories": list(CATS), "alp": [0.1], "probs": [1.0], "sizes": [4]}
+    record["composition"] = [[0.25, 0.25, 0.25, 0.25]]
+    runs.JsonLog(run / runs.CLUSTERS).write(record)
+    with (run / runs.CLUSTERS).open("a") as f:
+        f.write('{"epoch": 2, "categ')  # epoch 2's line, cut short
+    r = subprocess.run([*cli, "bandit", str(run)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert (run / "bandit.png").exists() and "left out its last line, still being written" in r.stderr

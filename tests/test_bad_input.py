@@ -635,6 +635,31 @@ API_CASES = [
         ),
         "images must be uint8",
     ),
+    (
+        "rig-more-than-held",
+        lambda: held_sampler(samplers.OnlineRIG, "onlinerig").priorities(7),
+        "OnlineRIG was asked for 7 states but holds 4",
+    ),
+    (
+        "skewfit-more-than-held",
+        lambda: held_sampler(samplers.SkewFit, "skewfit").priorities(5),
+        "SkewFit was asked for 5 states but holds 4",
+    ),
+    (
+        "countbased-more-than-held",
+        lambda: held_sampler(samplers.CountBased, "countbased").state_counts(10),
+        "CountBased was asked for 10 states but holds 4",
+    ),
+    (
+        "countbased-priorities-more-than-held",
+        lambda: held_sampler(samplers.CountBased, "countbased").priorities(5),
+        "CountBased was asked for 5 states but holds 4",
+    ),
+    (
+        "priorities-fewer-than-asked",
+        lambda: short_priorities().goal_probs(),
+        "Short.priorities(4) returned shape (3,), expected (4,)",
+    ),
     ("config-type", lambda: config_mod.from_dict({"seed": 1.5}), "seed must be int"),
     ("config-bool", lambda: config_mod.from_dict({"epochs": True}), "epochs must be int"),
     ("config-unknown", lambda: config_mod.from_dict({"sac": {"lr2": 1}}), "unknown field sac.lr2"),
@@ -647,6 +672,26 @@ API_CASES = [
         "cluster_sampling must be one of ['lp', 'uni']",
     ),
 ]
+
+
+def held_sampler(cls, name: str):
+    """A sampler of a 10-state space holding 4 states."""
+    s = cls(samplers.SamplerConfig(name=name), SPACE10)
+    s.add_states(np.arange(4), fake_images(4))
+    return s
+
+
+def short_priorities():
+    """A user's sampler whose priorities come back shorter than asked."""
+
+    class Short(samplers.PrioritySampler):
+        def priorities(self, n_states):
+            return np.ones(n_states - 1)
+
+    s = Short(samplers.SamplerConfig(), SPACE10)
+    s.add_states(np.arange(4), fake_images(4))
+    s.begin_epoch(SPACE10.start_exploration + 1)
+    return s
 
 
 def check_api_case(call, expected: str) -> None:

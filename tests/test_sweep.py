@@ -72,6 +72,44 @@ def test_sweep_driver_killed_then_rerun_at_once_has_each_epoch_once(tmp_path: pa
             pass
 
 
+@pytest.mark.parametrize("backend", ["local", "ray"])
+def test_a_worker_killed_mid_run_is_retried_from_its_checkpoint(tmp_path: pathlib.Path, backend: str) -> None:
+    """SIGKILL the worker process of one run while the driver lives: the driver books a lost
+    worker, retries that run from its checkpoint, and every run completes once with each epoch
+    logged once; the retry is in sweep.log and in the run's attempts."""
+    out = tmp_path / "sweep"
+    args = [*CLI, "--out", str(out), "--epochs", "5", "--seeds", "1", "--jobs", "1", "--backend", backend]
+    expected = {"skewfit-a1/seed0", "grim-skewfit-a1/seed0"}
+    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    victim, pid = None, None
+    deadline = time.time() + 240
+    try:  # kill the worker of the first run to have checkpointed 2 epochs
+        while time.time() < deadline and proc.poll() is None and victim is None:
+            for d in sorted(expected):
+                m = out / d / runs.METRICS
+                if not (out / d / runs.DONE).exists() and m.exists() and len(runs.read_metrics(m)) >= 2:
+                    victim, pid = d, int((out / d / "run.lock").read_text())
+                    break
+            time.sleep(0.1)
+        assert victim is not None, "no run reached epoch 2 while the sweep ran"
+        os.kill(pid, signal.SIGKILL)  # the worker only; the driver goes on
+        stdout, stderr = proc.communicate(timeout=300)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    assert proc.returncode == 0, stderr
+    assert "2/2 runs complete" in stdout
+    assert_complete(out, 5, expected)
+    manifest = json.loads((out / "sweep.json").read_text())["runs"]
+    assert manifest[victim]["attempts"] == 2 and all(v["attempts"] == 1 for k, v in manifest.items() if k != victim)
+    log = (out / sweep.SWEEP_LOG).read_text()
+    assert f"run {victim} failed (attempt 1): " in log and "retrying from its checkpoint" in log
+    if backend == "local":
+        assert f"WorkerLost: the worker process (pid {pid}) ended without a result (killed by SIGKILL)" in log
+    assert log.count(f"run {victim} done (attempt 2, 5 epochs)") == 1
+
+
 def test_ray_sweep_killed_then_rerun_completes_every_run(tmp_path: pathlib.Path) -> None:
     out = tmp_path / "sweep"
     args = [*CLI, "--out", str(out), "--epochs", "3", "--jobs", "1"]

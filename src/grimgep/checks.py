@@ -47,6 +47,16 @@ def indices(name: str, x, upper: int, *, length: int | None = None) -> np.ndarra
     return a
 
 
+def held(who: str, n_states: int, n_stored: int) -> None:
+    """A request for the first ``n_states`` stored states of a sampler holding ``n_stored``: more
+    than it holds is an error, never a shorter answer."""
+    if not 0 <= n_states <= n_stored:
+        raise ValueError(
+            f"{who} was asked for {n_states} states but holds {n_stored} (stored states are the flat "
+            f"indices 0 .. {n_stored - 1}); ask for at most {n_stored}, or add the states first"
+        )
+
+
 def new_states(flat_idx, images, capacity: int) -> tuple[np.ndarray, np.ndarray]:
     """A sampler's ``add_states`` input: flat indices (n,) in [0, capacity) and n uint8 images (n, H, W, C)."""
     images = np.asarray(images)

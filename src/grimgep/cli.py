@@ -42,11 +42,11 @@ def user_errors(*extra: type[BaseException]) -> tuple[type[BaseException], ...]:
     """Exceptions that are the user's to fix: printed as one message, no traceback
     (``GRIMGEP_TRACEBACK=1`` shows it anyway)."""
     from grimgep.extras import MissingExtraError
-    from grimgep.training.runs import RunLockedError
+    from grimgep.training.runs import DiskFullError, RunLockedError
 
     if os.environ.get("GRIMGEP_TRACEBACK") == "1":
         return ()
-    return (ValueError, FileExistsError, FileNotFoundError, RunLockedError, MissingExtraError, *extra)
+    return (ValueError, FileExistsError, FileNotFoundError, RunLockedError, MissingExtraError, DiskFullError, *extra)
 
 
 def train_main(argv: list[str]) -> None:
@@ -164,6 +164,12 @@ def sweep_main(argv: list[str]) -> None:
         raise SystemExit(1)
 
 
+def _say_skipped(command: str, notes: list[str]) -> None:
+    """What a reader of run folders left out (a sweep still running), on stderr."""
+    for n in notes:
+        print(f"grimgep {command}: {n}", file=sys.stderr)
+
+
 def _check_out(paths: list[pathlib.Path], overwrite: bool) -> None:
     from grimgep.training.runs import refuse_existing
 
@@ -200,7 +206,9 @@ def plot_main(argv: list[str]) -> None:
     if not 0 < cmd.p < 1:
         raise SystemExit(f"grimgep plot: error: --p must be in (0, 1), got {cmd.p}")
     try:
-        groups = analysis.group_by_method(analysis.find_runs(cmd.paths))
+        notes: list[str] = []
+        groups = analysis.group_by_method(analysis.find_runs(cmd.paths, notes))
+        _say_skipped("plot", notes)
         out = cmd.out or cmd.paths[0] / "figures"
         written = plots.plot_all(groups, out, window=cmd.smooth, p=cmd.p, overwrite=cmd.overwrite, stat=cmd.stat)
     except user_errors(KeyError) as e:
@@ -237,7 +245,9 @@ def table_main(argv: list[str]) -> None:
     if not 0 < cmd.p < 1:
         raise SystemExit(f"grimgep table: error: --p must be in (0, 1), got {cmd.p}")
     try:
-        groups = analysis.group_by_method(analysis.find_runs(cmd.paths))
+        notes: list[str] = []
+        groups = analysis.group_by_method(analysis.find_runs(cmd.paths, notes))
+        _say_skipped("table", notes)
         epoch = cmd.epoch if cmd.epoch is not None else analysis.table_epoch(groups, cmd.test_set)
         rows = analysis.table_rows(groups, epoch, cmd.test_set)
     except user_errors(KeyError) as e:
@@ -310,7 +320,9 @@ def bandit_main(argv: list[str]) -> None:
 
     cmd = tyro.cli(BanditCommand, args=argv, prog="grimgep bandit")
     try:
-        written = plots.bandit_figure(cmd.run_dir, cmd.out or cmd.run_dir, cmd.overwrite)
+        notes: list[str] = []
+        written = plots.bandit_figure(cmd.run_dir, cmd.out or cmd.run_dir, cmd.overwrite, notes)
+        _say_skipped("bandit", notes)
     except user_errors() as e:
         raise SystemExit(f"grimgep bandit: error: {e}") from None
     print("wrote " + ", ".join(map(str, written)))

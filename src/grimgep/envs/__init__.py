@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import warnings
+
 import gymnasium as gym
 import numpy as np
 
@@ -34,7 +36,12 @@ EXPLORE3D_ID = "grimgep/Explore3D-v1"
 
 
 def register_envs() -> None:
-    """Register every grimgep env (idempotent). Explore3D's module (MiniWorld, OpenGL) loads lazily."""
+    """Register every grimgep env (idempotent). Explore3D's module (MiniWorld, OpenGL) loads lazily.
+
+    Gymnasium calls an env "out of date" when a higher version is registered; PlaygroundRGB-v2 is
+    not v1's successor (v1 is the paper's reading, v2 a variant for ``perf-2d``), so that warning is
+    silenced for grimgep's PlaygroundRGB ids."""
+    warnings.filterwarnings("ignore", message=r".*environment grimgep/PlaygroundRGB-v[01] is out of date")
     for env_id, (entry_point, kwargs) in REGISTRY.items():
         if env_id not in gym.registry:
             gym.register(id=env_id, entry_point=entry_point, max_episode_steps=50, kwargs=kwargs)

@@ -226,7 +226,9 @@ class Grimgep:
         return np.where(inside, self.probs[c] * share, 0.0)
 
     def cluster_labels(self, flat_idx: np.ndarray) -> tuple[np.ndarray, int]:
-        return self.labels[flat_idx], len(self.sizes)
+        """The cluster of each stored state at ``flat_idx`` (-1: none), and the number of clusters."""
+        idx = checks.indices("flat_idx", flat_idx, max(self.n_stored, 0))
+        return self.labels[idx], len(self.sizes)
 
     def add_states(self, flat_idx: np.ndarray, images: np.ndarray) -> None:
         """New stored states: cache their embedding inputs and label them with the current GMM."""

@@ -295,7 +295,9 @@ class PrioritySampler:
         ``start_exploration``. The same array object until the distribution changes."""
         if self._probs is None:
             n = self.n_stored
-            w = self.priorities(n) if self.exploring else np.ones(n)
+            w = np.asarray(self.priorities(n)) if self.exploring else np.ones(n)
+            if w.shape != (n,):
+                raise ValueError(f"{type(self).__name__}.priorities({n}) returned shape {w.shape}, expected ({n},)")
             self._probs = normalise(w * self.space.candidates[:n])
         return self._probs
 
@@ -323,6 +325,7 @@ class OnlineRIG(PrioritySampler):
     """Uniform priorities over the stored states (RIG with online goals)."""
 
     def priorities(self, n_states: int) -> np.ndarray:
+        checks.held(type(self).__name__, n_states, self.n_stored)
         return np.ones(n_states)
 
 
@@ -358,6 +361,7 @@ class SkewFit(PrioritySampler):
         self.stale[:n] = False
 
     def priorities(self, n_states: int) -> np.ndarray:
+        checks.held(type(self).__name__, n_states, self.n_stored)
         if not self.active:
             return np.ones(n_states)
         lp = self.log_px[:n_states].copy()
@@ -399,6 +403,7 @@ class CountBased(PrioritySampler):
 
     def state_counts(self, n_states: int) -> np.ndarray:
         """Count of each stored state's cell (n_states,)."""
+        checks.held(type(self).__name__, n_states, self.n_stored)
         return self.counts[np.searchsorted(self.keys, self.codes[:n_states])]
 
     def priorities(self, n_states: int) -> np.ndarray:

@@ -37,21 +37,28 @@ class RunData:
         return self.columns[name]
 
 
-def load_run(path: pathlib.Path) -> RunData:
+def load_run(path: pathlib.Path, notes: list[str] | None = None) -> RunData:
+    """A run folder's config and complete metrics rows. A last row still being written is left
+    out, and said in ``notes`` when given."""
     path = pathlib.Path(path)
     for f in (runs.CONFIG, runs.METRICS):
         if not (path / f).exists():
             raise FileNotFoundError(f"{path} is not a run folder: it has no {f}")
     cfg = config_mod.load(path / runs.CONFIG)
-    rows = runs.read_metrics(path / runs.METRICS)
+    rows, partial = runs.read_complete_metrics(path / runs.METRICS)
+    if partial and notes is not None:
+        notes.append(f"{path}: left out its last row of {runs.METRICS}, still being written")
     names = list(rows[0]) if rows else []
     cols = {n: np.array([float(r[n]) if r[n] not in ("", None) else np.nan for r in rows]) for n in names}
     epochs = cols.pop("epoch", np.zeros(0)).astype(np.int64)
     return RunData(path, cfg, experiments.method_of(cfg), epochs, cols)
 
 
-def find_runs(paths: list[pathlib.Path] | tuple[pathlib.Path, ...]) -> list[RunData]:
-    """Every run folder at or below ``paths`` (sweep folders, method folders or run folders)."""
+def find_runs(paths: list[pathlib.Path] | tuple[pathlib.Path, ...], notes: list[str] | None = None) -> list[RunData]:
+    """Every run folder at or below ``paths`` (sweep folders, method folders or run folders),
+    read as far as it is complete, so that a sweep still running can be read: a run folder being
+    created (no ``metrics.csv`` yet, or a ``config.json`` not yet whole) or with no row yet is
+    skipped, a row still being written is left out; each is said in ``notes`` when given."""
     found: list[pathlib.Path] = []
     for p in map(pathlib.Path, paths):
         if not p.exists():
@@ -60,10 +67,25 @@ def find_runs(paths: list[pathlib.Path] | tuple[pathlib.Path, ...]) -> list[RunD
             found.append(p)
         else:
             found += sorted(c.parent for c in p.rglob(runs.CONFIG))
-    out = [load_run(p) for p in dict.fromkeys(found)]
-    out = [r for r in out if len(r.epochs)]
+    notes = [] if notes is None else notes
+    out = []
+    for p in dict.fromkeys(found):
+        if not (p / runs.METRICS).exists():
+            notes.append(f"{p}: skipped, no {runs.METRICS} yet (a run being created)")
+            continue
+        try:
+            r = load_run(p, notes)
+        except ValueError as e:  # a config.json being written, or damaged
+            notes.append(f"{p}: skipped, {e}")
+            continue
+        if not len(r.epochs):
+            notes.append(f"{p}: skipped, no epoch logged yet")
+            continue
+        out.append(r)
     if not out:
-        raise FileNotFoundError(f"no run folder with metrics under {[str(p) for p in paths]}")
+        raise FileNotFoundError(
+            f"no run folder with metrics under {[str(p) for p in paths]}" + "".join(f"; {n}" for n in notes)
+        )
     return out
 
 

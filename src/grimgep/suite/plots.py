@@ -268,14 +268,18 @@ def run_label(run_dir: pathlib.Path | str) -> str:
     return "/".join(parts[-3:])
 
 
-def bandit_figure(run_dir: pathlib.Path, out: pathlib.Path, overwrite: bool = False) -> list[pathlib.Path]:
+def bandit_figure(
+    run_dir: pathlib.Path, out: pathlib.Path, overwrite: bool = False, notes: list[str] | None = None
+) -> list[pathlib.Path]:
     """``bandit.{png,pdf}`` of one GRIMGEP run, from its ``clusters.jsonl``: per epoch, every cluster's
     ALP and bandit probability (a dot each, area by cluster size, colour by the cluster's majority
     ground-truth category), and the bandit's probability summed by majority category."""
     path = pathlib.Path(run_dir) / runs.CLUSTERS
     if not path.exists():
         raise FileNotFoundError(f"{path} not found: the bandit figure needs a grim-* run folder")
-    records = runs.read_jsonl(path)
+    records, partial = runs.read_complete_jsonl(path)  # a run still training: its whole lines
+    if partial and notes is not None:
+        notes.append(f"{path}: left out its last line, still being written")
     if not records or "composition" not in records[0]:
         raise ValueError(f"{path} holds no per-cluster composition (written by grim-* runs)")
     categories = list(records[0]["categories"]) + ["no logged state"]

@@ -14,12 +14,18 @@ silently. A run folder whose config differs from the sweep's is refused, never r
 Backends: ``ray`` (default) runs each run as one Ray task, on this machine
 (``ray.init()``, at most ``jobs`` runs at once) or on an existing cluster
 (``address``; the sweep folder must then be on storage every node sees);
-``local`` uses a pool of ``jobs`` worker processes and needs no Ray.
+``local`` runs each run in a worker process of its own, at most ``jobs`` at once, and needs
+no Ray.
+
+A worker lost mid-run (its process killed, out of memory, its Ray worker gone) fails only its
+own run: the driver books it as a failed attempt ("worker lost"), and the retry resumes it from
+its checkpoint; the rows written past that checkpoint are dropped and recomputed, so no epoch
+appears twice. Every start, end, failure and retry is a line of ``sweep.log`` in the sweep
+folder (and of the terminal).
 """
 
 from __future__ import annotations
 
-import concurrent.futures
 import dataclasses
 import json
 import multiprocessing
@@ -38,6 +44,8 @@ from grimgep.training import config as config_mod
 from grimgep.training import runs
 
 MANIFEST = "sweep.json"
+#: The sweep's event log: one timestamped line per run start, end, failure and retry.
+SWEEP_LOG = "sweep.log"
 
 
 @dataclasses.dataclass
@@ -142,11 +150,92 @@ def train_one(cfg_dict: dict, run_dir: str, driver: tuple[str, int] | None = Non
 
 
 def _safe_train_one(cfg_dict: dict, run_dir: str, driver: tuple[str, int] | None = None) -> dict:
-    """``train_one`` returning ``{"error": traceback}`` instead of raising (the pool backend)."""
+    """``train_one`` returning ``{"error": traceback}`` instead of raising (the local backend)."""
     try:
         return train_one(cfg_dict, run_dir, driver)
     except Exception:  # reported and retried by the driver
         return {"error": traceback.format_exc()}
+
+
+def _worker_main(cfg_dict: dict, run_dir: str, driver: tuple[str, int], conn) -> None:
+    """A local worker process: one run, its result sent back through ``conn``."""
+    res = _safe_train_one(cfg_dict, run_dir, driver)
+    conn.send(res)
+    conn.close()
+
+
+def lost_worker_error(pid: int, exitcode: int | None) -> str:
+    """The error of a run whose worker process ended without a result."""
+    import signal
+
+    if exitcode is not None and exitcode < 0:
+        try:
+            how = f"killed by {signal.Signals(-exitcode).name}"
+        except ValueError:
+            how = f"killed by signal {-exitcode}"
+    else:
+        how = f"exit code {exitcode}"
+    return f"WorkerLost: the worker process (pid {pid}) ended without a result ({how})"
+
+
+class SweepLog:
+    """``sweep.log``: appended, one line per event, each also shown above the progress bar."""
+
+    def __init__(self, path: pathlib.Path):
+        self.path = path
+
+    def __call__(self, text: str) -> None:
+        stamp = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+        with self.path.open("a") as f:
+            f.write(f"{stamp} {text}\n")
+        tqdm.write(text)
+
+
+def _run_local(todo: list[RunSpec], jobs: int, driver, log: SweepLog, finished, refresh) -> None:
+    """Each run in a spawned process of its own, at most ``jobs`` at once. A process that ends
+    without sending a result (killed) fails its run alone; ``finished`` says whether to retry it."""
+    from multiprocessing.connection import wait
+
+    ctx = multiprocessing.get_context("spawn")
+    queue = list(todo)
+    running: dict[Any, tuple[RunSpec, Any, Any]] = {}  # process sentinel -> (spec, process, connection)
+    try:
+        while queue or running:
+            while queue and len(running) < jobs:
+                spec = queue.pop(0)
+                recv, send = ctx.Pipe(duplex=False)
+                proc = ctx.Process(
+                    target=_worker_main, args=(config_mod.to_dict(spec.cfg), str(spec.path), driver, send)
+                )
+                proc.start()
+                send.close()  # the child holds the only writing end: EOF once it is gone
+                running[proc.sentinel] = (spec, proc, recv)
+                log(f"run {spec.name} started (worker pid {proc.pid})")
+            ready = wait(list(running) + [c for _, _, c in running.values()], timeout=2.0)
+            for sentinel in [k for k, (_, proc, conn) in running.items() if k in ready or conn in ready]:
+                spec, proc, conn = running[sentinel]
+                res = None
+                try:
+                    if conn.poll():
+                        res = conn.recv()
+                except (EOFError, OSError):
+                    res = None
+                if res is None and proc.is_alive():
+                    continue  # EOF not yet; the process is ending
+                proc.join()
+                conn.close()
+                del running[sentinel]
+                if res is None:
+                    res = {"error": lost_worker_error(proc.pid, proc.exitcode)}
+                if finished(spec, res):
+                    queue.insert(0, spec)
+            refresh()
+    finally:  # an interrupted driver: its workers end too (they resume from their checkpoints)
+        for _, proc, _conn in running.values():
+            proc.terminate()
+        for _, proc, conn in running.values():
+            proc.join(10)
+            conn.close()
 
 
 @dataclasses.dataclass
@@ -278,12 +367,18 @@ def _run_sweep(exp, out, specs, seeds, epochs, backend, address, jobs, retries, 
     done, failed, locked = list(skipped), {}, {}
     driver = (socket.gethostname(), os.getpid())
 
+    log = SweepLog(out / SWEEP_LOG)
+    log(
+        f"sweep {exp.name}: {len(todo)} of {len(specs)} runs to train ({len(skipped)} done before), "
+        f"backend {backend}, {jobs} at once, driver pid {os.getpid()}"
+    )
+
     def finished(spec: RunSpec, res: dict) -> bool:
         """Book a result; True when the run needs another attempt."""
         attempts[spec.name] += 1
         if "locked" in res:  # another process trains it: not ours to run, not a failure
             manifest.set(spec.name, status="locked", error=res["locked"])
-            tqdm.write(f"run {spec.name} skipped: {res['locked']}")
+            log(f"run {spec.name} skipped: {res['locked']}")
             locked[spec.name] = res["locked"]
             return False
         if "error" in res:
@@ -295,7 +390,7 @@ def _run_sweep(exp, out, specs, seeds, epochs, backend, address, jobs, retries, 
                 attempts=attempts[spec.name],
                 error=res["error"][-4000:],
             )
-            tqdm.write(
+            log(
                 f"run {spec.name} failed (attempt {attempts[spec.name]}): {err}"
                 + ("; retrying from its checkpoint" if again else "; giving up")
             )
@@ -311,6 +406,7 @@ def _run_sweep(exp, out, specs, seeds, epochs, backend, address, jobs, retries, 
             error=None,
         )
         done.append(spec.name)
+        log(f"run {spec.name} done (attempt {attempts[spec.name]}, {res['epochs']} epochs)")
         return False
 
     last_shown: list = [None]
@@ -321,27 +417,15 @@ def _run_sweep(exp, out, specs, seeds, epochs, backend, address, jobs, retries, 
         if state == last_shown[0]:
             return
         last_shown[0] = state
+        if state[0] < bar.n:  # resumed runs dropped rows past their checkpoints: restart the rate
+            bar.reset(total=total_epochs)
+            bar.initial = state[0]
         bar.n = state[0]
         bar.set_postfix(runs=f"{len(done)}/{len(specs)} done" + (f", {len(failed)} failed" if failed else ""))
         bar.refresh()
 
     if todo and backend == "local":
-        ctx = multiprocessing.get_context("spawn")
-        with concurrent.futures.ProcessPoolExecutor(max_workers=min(jobs, len(todo)), mp_context=ctx) as pool:
-            pending = {pool.submit(_safe_train_one, config_mod.to_dict(s.cfg), str(s.path), driver): s for s in todo}
-            while pending:
-                ready, _ = concurrent.futures.wait(pending, timeout=2.0, return_when=concurrent.futures.FIRST_COMPLETED)
-                for fut in ready:
-                    spec = pending.pop(fut)
-                    try:
-                        res = fut.result()
-                    except Exception:  # the worker process died
-                        res = {"error": traceback.format_exc()}
-                    if finished(spec, res):
-                        pending[pool.submit(_safe_train_one, config_mod.to_dict(spec.cfg), str(spec.path), driver)] = (
-                            spec
-                        )
-                refresh()
+        _run_local(todo, min(jobs, len(todo)), driver, log, finished, refresh)
     elif todo:
         from grimgep.extras import require
 
@@ -375,6 +459,8 @@ def _run_sweep(exp, out, specs, seeds, epochs, backend, address, jobs, retries, 
 
         try:
             pending = {submit(s): s for s in todo}
+            for s in todo:
+                log(f"run {s.name} submitted")
             while pending:
                 ready, _ = ray.wait(list(pending), num_returns=1, timeout=2.0)
                 for ref in ready:
@@ -385,6 +471,7 @@ def _run_sweep(exp, out, specs, seeds, epochs, backend, address, jobs, retries, 
                         res = {"error": f"{type(e).__name__}: {e}"}
                     if finished(spec, res):
                         pending[submit(spec)] = spec
+                        log(f"run {spec.name} submitted again")
                 refresh()
         finally:  # also on Ctrl-C: the local Ray instance goes down with the driver
             if not address:

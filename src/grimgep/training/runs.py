@@ -13,6 +13,7 @@ from __future__ import annotations
 import csv
 import errno
 import fcntl
+import io
 import json
 import math
 import os
@@ -54,6 +55,42 @@ class PickledCheckpointError(RunFileError):
 
 class RunNotFoundError(FileNotFoundError):
     """``--resume`` of a folder that does not exist or is empty."""
+
+
+#: errno values of a write that found no room: the disk is full, or the user's quota is spent.
+NO_SPACE = (errno.ENOSPC, errno.EDQUOT)
+
+
+class DiskFullError(OSError):
+    """A run file could not be written for want of space. The write was undone (no partial row,
+    line or checkpoint is left), the last good checkpoint is intact, and the message says what to
+    free and how to resume."""
+
+    def __init__(self, path: pathlib.Path, cause: OSError):
+        run_dir = path.parent
+        try:
+            free = shutil.disk_usage(run_dir).free
+        except OSError:
+            free = -1
+        ckpt = run_dir / CHECKPOINT
+        size = ckpt.stat().st_size if ckpt.exists() else 0
+        need = f"; a checkpoint of this run takes {size / 1e6:.0f} MB, written beside the last one" if size else ""
+        self.path, self.run_dir = path, run_dir
+        super().__init__(
+            cause.errno,
+            f"{run_dir}: no space left on its disk while writing {path.name} ({cause.strerror or cause}); "
+            f"{free / 1e6:.0f} MB free there{need}. The write was undone and the last checkpoint is intact: "
+            "free space on that file system (other runs' checkpoint.prev.pt files are the largest safe to "
+            "delete), then run the same command with --resume (a sweep: the same command)",
+        )
+
+    def __str__(self) -> str:
+        return self.strerror  # the message alone, without OSError's "[Errno 28]" prefix
+
+
+def no_space(e: BaseException) -> bool:
+    """Whether ``e`` is a write that found no room (ENOSPC, EDQUOT)."""
+    return isinstance(e, OSError) and e.errno in NO_SPACE
 
 
 class RunLockedError(RuntimeError):
@@ -124,6 +161,41 @@ def refuse_existing(paths: list[pathlib.Path], overwrite: bool) -> None:
         raise FileExistsError(f"{clash[0]} exists; pass --overwrite to replace it, or choose another --out")
 
 
+def append_whole(path: pathlib.Path, text: str) -> None:
+    """Append ``text`` to ``path`` whole or not at all: a write that fails part-way (a full disk)
+    is cut back to the file's size before it, then raised (:class:`DiskFullError` when for want
+    of space), so a log never ends in a partial row a resume could misread."""
+    data = text.encode()
+    with path.open("ab") as f:
+        size = f.tell()
+        try:
+            f.write(data)
+            f.flush()
+        except OSError as e:
+            try:
+                f.truncate(size)
+            except OSError:
+                pass
+            raise (DiskFullError(path, e) if no_space(e) else e) from e
+
+
+def write_or_remove(path: pathlib.Path, write) -> None:
+    """Write ``path`` through ``write(binary file)``, flushed to the disk; on any failure the
+    partial file is removed (it holds space a full disk needs) and the error raised, as
+    :class:`DiskFullError` when for want of space."""
+    try:
+        with path.open("wb") as f:
+            write(f)
+            f.flush()
+            os.fsync(f.fileno())
+    except BaseException as e:
+        path.unlink(missing_ok=True)
+        cause = next((c for c in (e, e.__cause__, e.__context__) if no_space(c)), None)
+        if cause is not None:
+            raise DiskFullError(path, cause) from e
+        raise
+
+
 class MetricsWriter:
     """Appends one CSV row per epoch; columns fixed by the first row written."""
 
@@ -163,11 +235,12 @@ class MetricsWriter:
                 w.writeheader()
                 w.writerows(rows)
             os.replace(tmp, self.path)
-        with self.path.open("a", newline="") as f:
-            w = csv.DictWriter(f, self.columns)
-            if new:
-                w.writeheader()
-            w.writerow({k: _fmt(row.get(k, "")) for k in self.columns})
+        buf = io.StringIO()
+        w = csv.DictWriter(buf, self.columns)
+        if new:
+            w.writeheader()
+        w.writerow({k: _fmt(row.get(k, "")) for k in self.columns})
+        append_whole(self.path, buf.getvalue())
 
 
 class JsonLog:
@@ -177,8 +250,7 @@ class JsonLog:
         self.path = path
 
     def write(self, record: dict) -> None:
-        with self.path.open("a") as f:
-            f.write(json.dumps(record) + "\n")
+        append_whole(self.path, json.dumps(record) + "\n")
 
     def truncate_after(self, epoch: int) -> None:
         """Drop the records of epochs > ``epoch`` (and a last line cut short by a crash)."""
@@ -219,6 +291,44 @@ def _fmt(v: Any) -> Any:
 def read_metrics(path: pathlib.Path) -> list[dict[str, str]]:
     with path.open(newline="") as f:
         return list(csv.DictReader(f))
+
+
+def read_complete_metrics(path: pathlib.Path) -> tuple[list[dict[str, str]], bool]:
+    """The rows of a ``metrics.csv`` that may be being written: ``(rows, partial)``. A last line
+    without its newline, or with fewer fields than the header, is a row still being written; it is
+    left out and ``partial`` is True."""
+    text = path.read_text()
+    lines = text.splitlines(keepends=True)
+    partial = bool(lines) and not lines[-1].endswith("\n")
+    if partial:
+        lines = lines[:-1]
+    rows = list(csv.DictReader(lines))
+    if rows and any(v is None for v in rows[-1].values()):
+        rows, partial = rows[:-1], True
+    return rows, partial
+
+
+def read_complete_jsonl(path: pathlib.Path) -> tuple[list[dict], bool]:
+    """The records of a ``.jsonl`` log that may be being written: ``(records, partial)``; a last
+    line without its newline or that is not JSON yet is left out (``partial`` True). A damaged
+    line before the last is a :class:`RunFileError`."""
+    lines = path.read_text().splitlines(keepends=True)
+    records, partial = [], False
+    for i, line in enumerate(lines):
+        last = i == len(lines) - 1
+        if last and not line.endswith("\n"):
+            partial = True
+            break
+        if not line.strip():
+            continue
+        try:
+            records.append(json.loads(line))
+        except json.JSONDecodeError as e:
+            if last:
+                partial = True
+                break
+            raise RunFileError(path, f"line {i + 1} is not JSON ({e})", "the file is damaged") from None
+    return records, partial
 
 
 #: Key of the one-entry dict a numpy array travels in through a checkpoint (as a tensor).
@@ -273,7 +383,7 @@ def save_checkpoint(run_dir: pathlib.Path, state: dict) -> None:
     import torch
 
     tmp = run_dir / (CHECKPOINT + ".tmp")
-    torch.save(to_checkpoint(state), tmp)
+    write_or_remove(tmp, lambda f: torch.save(to_checkpoint(state), f))
     latest = run_dir / CHECKPOINT
     if latest.exists():  # checkpoint.pt exists at every moment: a crash here loses nothing
         prev_tmp = run_dir / (PREV_CHECKPOINT + ".tmp")
@@ -281,7 +391,11 @@ def save_checkpoint(run_dir: pathlib.Path, state: dict) -> None:
         try:
             os.link(latest, prev_tmp)
         except OSError:  # a file system without hard links
-            shutil.copyfile(latest, prev_tmp)
+            try:
+                write_or_remove(prev_tmp, lambda f: f.write(latest.read_bytes()))
+            except BaseException:
+                tmp.unlink(missing_ok=True)
+                raise
         os.replace(prev_tmp, run_dir / PREV_CHECKPOINT)
     os.replace(tmp, latest)
 
