@@ -129,6 +129,13 @@ def test_new_states_get_labels_and_cluster_sizes_follow_the_ring():
     assert g.sizes[bright_label] == 30 and g.sizes.sum() == 40
     idx, clusters = g.sample_masked(None, 1000, rng)
     assert np.all(g.labels[idx] == clusters)
+    labels, k = g.cluster_labels(np.array([0, 39]))
+    assert labels.tolist() == [bright_label, bright_label] and k == 2
+    roomy = GoalSpace(50, np.ones(50, bool))  # 50 slots, 40 stored: slot 45 holds no state yet
+    g = Grimgep(OnlineRIG(SamplerConfig(), roomy), cfg, roomy, image_shape=(48, 48, 3), seed=0)
+    g.add_states(np.arange(40), imgs)
+    with pytest.raises(ValueError, match=r"flat_idx must lie in \[0, 40\)"):
+        g.cluster_labels(np.array([45]))  # more than it holds: refused, not a -1 label
 
 
 def test_aic_selection_finds_separated_blobs():
