@@ -1,9 +1,10 @@
 """Soak: the process's memory (RSS) and seconds per epoch over a long `tiny` run, per sampler.
 
-Run: ``.venv/bin/python benchmarks/soak.py`` (defaults: 400 epochs of CountBased and
-GRIM-CountBased with the VAE and the pretrained embedder, on PlaygroundRGB-v1, one torch
-thread each, one run at a time). ``--default-caches`` runs the same with the CPU kernel caches
-at the libraries' default size (1024 entries each, what grimgep used before
+Run: ``.venv/bin/python benchmarks/soak.py --out OUT`` (defaults: 2,000 epochs of Skew-Fit and
+CountBased, each with and without GRIMGEP (clustering VAE), on PlaygroundRGB-v1, one torch thread
+each, one run at a time; ``OUT/soak.jsonl`` holds every measurement and ``OUT/soak.png`` plots RSS
+and seconds per epoch, with each phase's share, against the epoch). ``--default-caches`` runs the
+same with the CPU kernel caches at the libraries' default size (1024 entries each, what grimgep used before
 :func:`grimgep.perf.bound_kernel_caches`).
 
 ``--cause`` measures the cause alone: the reward VAE encodes 2, 4, ..., 1,398 frames in turn,
@@ -24,6 +25,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import pathlib
 import subprocess
 import sys
 
@@ -52,13 +54,18 @@ tr = Trainer(cfg, pathlib.Path(tempfile.mkdtemp()))
 tr.progress = False
 tr.warmup()
 t0, last = time.perf_counter(), 0
+phases = {}
 for e in range(1, epochs + 1):
-    tr.run_epoch()
+    log = tr.run_epoch()
+    for k, v in log.row.items():
+        if k.startswith("time_"):
+            phases[k] = phases.get(k, 0.0) + v
     if e % every == 0 or e == 1:
         t = time.perf_counter()
         row = {"epoch": e, "rss_mb": rss_mb(), "seconds_per_epoch": (t - t0) / (e - last)}
+        row.update({k: v / (e - last) for k, v in phases.items()})  # each phase's mean over the interval
         print(json.dumps(row), flush=True)
-        t0, last = t, e
+        t0, last, phases = t, e, {}
 print(json.dumps({"goals_per_epoch": cfg.goals_per_epoch, "image_bytes": cfg.image_size**2 * 3}), flush=True)
 """
 
@@ -112,12 +119,13 @@ def run(sampler: str, embedder: str, epochs: int, every: int, default_caches: bo
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--epochs", type=int, default=400)
-    p.add_argument("--every", type=int, default=50)
+    p.add_argument("--epochs", type=int, default=2000)
+    p.add_argument("--every", type=int, default=100)
+    p.add_argument("--out", type=pathlib.Path, help="write soak.jsonl and soak.png here")
     p.add_argument(
         "--runs",
         nargs="+",
-        default=["countbased:vae", "grim-countbased:vae", "grim-countbased:pretrained"],
+        default=["skewfit:vae", "grim-skewfit:vae", "countbased:vae", "grim-countbased:vae"],
         help="SAMPLER:EMBEDDER pairs (the embedder matters for grim-* samplers only)",
     )
     p.add_argument("--default-caches", action="store_true", help="the kernel caches at 1024 entries each")
@@ -131,26 +139,71 @@ def main() -> None:
         return
     caches = "default kernel caches (1024 entries each)" if args.default_caches else "kernel caches capped (grimgep)"
     print(f"`tiny` on PlaygroundRGB-v1, {args.epochs} epochs, one torch thread, {caches}")
-    summary = []
+    summary, times, measured = [], [], {}
     for spec in args.runs:
         sampler, embedder = spec.split(":")
         name = sampler if not sampler.startswith("grim-") else f"{sampler} ({embedder} embedder)"
         rows, meta = run(sampler, embedder, args.epochs, args.every, args.default_caches)
-        print(f"\n{name}\n\n| epoch | RSS (MB) | seconds per epoch |\n|---:|---:|---:|")
+        measured[name] = rows
+        print(
+            f"\n{name}\n\n| epoch | RSS (MB) | seconds per epoch | of which GRIMGEP / sampler |\n|---:|---:|---:|---:|"
+        )
         for r in rows:
-            print(f"| {r['epoch']} | {r['rss_mb']:.0f} | {r['seconds_per_epoch']:.3f} |")
+            print(
+                f"| {r['epoch']} | {r['rss_mb']:.0f} | {r['seconds_per_epoch']:.3f} | {r.get('time_sampler', 0):.3f} |"
+            )
         half = [r for r in rows if r["epoch"] >= args.epochs // 2]
         slope = np.polyfit([r["epoch"] for r in half], [r["rss_mb"] for r in half], 1)[0] if len(half) > 1 else 0.0
+        t_slope = (
+            np.polyfit([r["epoch"] for r in half], [r["seconds_per_epoch"] for r in half], 1)[0]
+            if len(half) > 1
+            else 0.0
+        )
+        times.append(t_slope)
         per_goal = 2 * meta["image_bytes"] + 8 + (4 * FEATURES if embedder == "pretrained" else 0)
         history = meta["goals_per_epoch"] * per_goal / 2**20 if sampler.startswith("grim-") else 0.0
         summary.append((name, rows[0]["rss_mb"], rows[-1]["rss_mb"], slope, history, per_goal))
     print(
-        "\n| run | RSS epoch 1 (MB) | RSS last (MB) | slope, 2nd half (MB/epoch) | history (MB/epoch) "
-        "| bytes per goal |"
+        "\n| run | RSS epoch 1 (MB) | RSS last (MB) | RSS slope, 2nd half (MB/epoch) | history (MB/epoch) "
+        "| bytes per goal | time slope, 2nd half (ms/epoch per 100 epochs) |"
     )
-    print("|---|---:|---:|---:|---:|---:|")
-    for name, first, last, slope, history, per_goal in summary:
-        print(f"| {name} | {first:.0f} | {last:.0f} | {slope:.3f} | {history:.3f} | {per_goal if history else '-'} |")
+    print("|---|---:|---:|---:|---:|---:|---:|")
+    for (name, first, last, slope, history, per_goal), t_slope in zip(summary, times, strict=True):
+        print(
+            f"| {name} | {first:.0f} | {last:.0f} | {slope:.3f} | {history:.3f} | {per_goal if history else '-'} "
+            f"| {1e5 * t_slope:.2f} |"
+        )
+    if args.out is not None:
+        write_outputs(args.out, measured, caches)
+
+
+def write_outputs(out: pathlib.Path, measured: dict[str, list[dict]], caches: str) -> None:
+    """``soak.jsonl`` (one line per measurement, with its run) and ``soak.png``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out.mkdir(parents=True, exist_ok=True)
+    with (out / "soak.jsonl").open("w") as f:
+        for name, rows in measured.items():
+            for r in rows:
+                f.write(json.dumps({"run": name, **r}) + "\n")
+    fig, axes = plt.subplots(1, 3, figsize=(14, 3.8))
+    for name, rows in measured.items():
+        ep = [r["epoch"] for r in rows]
+        axes[0].plot(ep, [r["rss_mb"] for r in rows], label=name)
+        axes[1].plot(ep, [r["seconds_per_epoch"] for r in rows], label=name)
+        axes[2].plot(ep, [r.get("time_sampler", 0.0) for r in rows], label=name)
+    for ax, t in zip(axes, ("RSS (MB)", "seconds per epoch", "of which the sampler (GRIMGEP's update)"), strict=True):
+        ax.set_title(t, fontsize=9)
+        ax.set_xlabel("epoch")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7)
+    fig.suptitle(f"soak: `tiny` runs, one process each, one torch thread, {caches}", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(out / "soak.png", dpi=120)
+    print(f"wrote {out / 'soak.jsonl'}, {out / 'soak.png'}")
 
 
 if __name__ == "__main__":
