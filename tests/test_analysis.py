@@ -131,6 +131,20 @@ def test_every_experiment_builds_valid_configs(name: str) -> None:
     assert experiments.get("paper-3d").seeds == 15 and experiments.get("paper-2d").seeds == 10
 
 
+def test_an_experiment_can_run_some_of_its_methods() -> None:
+    exp = experiments.get("perf-2d")
+    grid = exp.runs(seeds=2, epochs=30, methods=("countbased-a1", "grim-countbased-a1"))
+    assert [(m.key, s) for m, s, _ in grid] == [
+        ("countbased-a1", 0),
+        ("grim-countbased-a1", 0),
+        ("countbased-a1", 1),
+        ("grim-countbased-a1", 1),
+    ]
+    assert all(cfg.epochs == 30 for _, _, cfg in grid)
+    with pytest.raises(ValueError, match="perf-2d has no method 'skewfit-a1' .*countbased-a1"):
+        exp.runs(methods=("skewfit-a1",))
+
+
 def test_unknown_experiment_names_the_choices() -> None:
     with pytest.raises(ValueError, match="quick-2d"):
         experiments.get("nope")

@@ -425,3 +425,19 @@ def test_grimgep_needs_the_inner_distribution_and_forwards_end_epoch():
         assert report.metrics["inner_seen"] == epoch and "grim_n_clusters" in report.metrics
         assert report.record["inner"] == {"mine": 1} and report.seconds >= 0.5
     assert inner.outcomes == [1, 2, 3]
+
+
+def test_draw_counts_equal_the_bincount_of_every_draw():
+    """GRIMGEP counts drawn clusters per call; the logged counts equal a bincount of all draws."""
+    from grimgep.grim.wrapper import add_draws, draws_per_cluster
+
+    rng = np.random.default_rng(0)
+    draws, counts = [], np.zeros(0, np.int64)
+    for _ in range(50):
+        c = rng.integers(0, 4, rng.integers(0, 30))
+        draws.append(c)
+        counts = add_draws(counts, c, 4)
+    every = np.concatenate(draws)
+    for k in (2, 4, 6):  # a refit with fewer, as many or more clusters
+        np.testing.assert_array_equal(draws_per_cluster(counts, k), np.bincount(every, minlength=k))
+    assert draws_per_cluster(np.zeros(3, np.int64), 2).tolist() == [0, 0]  # nothing drawn: k zeros

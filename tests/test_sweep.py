@@ -238,3 +238,21 @@ def test_config_check_ignores_only_the_other_embedders_fields(tmp_path: pathlib.
     (spec.path / "config.json").write_text(json.dumps(d))
     with pytest.raises(ValueError, match="different config"):
         sweep.check_config(pre)  # the pretrained embedder reads backbone_input
+
+
+def test_tensorboard_passes_through_a_sweep_and_may_change_on_resume(tmp_path: pathlib.Path) -> None:
+    """--tensorboard reaches every run's config; a sweep started without it may be resumed with it
+    (logging only), while any other difference is still refused."""
+    exp = experiments.get("smoke-2d")
+    specs = sweep.plan(exp, tmp_path, seeds=1, tensorboard=True)
+    assert specs and all(s.cfg.tensorboard for s in specs)
+    plain = sweep.plan(exp, tmp_path, seeds=1)[0]
+    assert not plain.cfg.tensorboard
+    plain.path.mkdir(parents=True)
+    from grimgep.training import config as config_mod
+
+    config_mod.save(plain.cfg, plain.path / runs.CONFIG)
+    sweep.check_config(specs[0])  # the same run, now with TensorBoard: accepted
+    longer = dataclasses.replace(specs[0], cfg=dataclasses.replace(specs[0].cfg, epochs=9))
+    with pytest.raises(ValueError, match="holds a different config"):
+        sweep.check_config(longer)

@@ -100,6 +100,8 @@ class SweepCommand:
     """Seeds per method (default: the experiment's: 15 in 3D, 10 in 2D)."""
     epochs: int | None = None
     """Epochs per run (default: the experiment's config)."""
+    methods: tuple[str, ...] = ()
+    """Only these of the experiment's methods, by folder key (e.g. `countbased-a1 grim-countbased-a1`); default all."""
     backend: Literal["ray", "local"] = "ray"
     """`ray`: one Ray task per run (this machine, or --address); `local`: a process pool, no Ray."""
     address: str | None = None
@@ -145,6 +147,7 @@ def sweep_main(argv: list[str]) -> None:
             retries=cmd.retries,
             imports=cmd.imports,
             tensorboard=cmd.tensorboard,
+            methods=cmd.methods,
         )
     except user_errors(FileExistsError) as e:
         raise SystemExit(f"grimgep sweep: error: {e}") from None

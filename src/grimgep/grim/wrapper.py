@@ -85,6 +85,25 @@ class PerformanceHistory:
         self.n = len(self.epochs)
 
 
+def add_draws(counts: np.ndarray, clusters: np.ndarray, k: int) -> np.ndarray:
+    """``counts`` (>= k,) of drawn clusters, plus the draws ``clusters`` (n,) in [0, k): one
+    bincount per call, where appending every draw grew an array by each of the epoch's many
+    sampling calls (HER and VAE batches included)."""
+    if len(counts) < k:
+        counts = np.pad(counts, (0, k - len(counts)))
+    return counts + np.bincount(clusters, minlength=len(counts))
+
+
+def draws_per_cluster(counts: np.ndarray, k: int) -> np.ndarray:
+    """The logged ``sampled_all``: ``counts`` over at least ``k`` clusters (the refit's), and over
+    every cluster drawn before it when the refit has fewer (as ``np.bincount(draws, minlength=k)``)."""
+    nz = np.flatnonzero(counts)
+    n = max(k, int(nz[-1]) + 1 if len(nz) else 0)
+    out = np.zeros(n, np.int64)
+    out[: min(n, len(counts))] = counts[:n]
+    return out
+
+
 def _grow(a: np.ndarray, cap: int) -> np.ndarray:
     out = np.zeros((cap, *a.shape[1:]), a.dtype)
     out[: len(a)] = a
@@ -148,7 +167,7 @@ class Grimgep:
         self.probs: np.ndarray | None = None  # (K,) bandit probabilities
         self.alp: np.ndarray | None = None  # (K,)
         self.gmm = None
-        self.sampled = np.zeros(0, np.int64)  # clusters drawn since the last update (all uses)
+        self.sampled = np.zeros(0, np.int64)  # (K,) draws of each cluster since the last update (all uses)
         self._cdf: tuple | None = None  # (p_imgep object, labels version, ClusterCDF) cache
         self._version = 0  # bumped whenever labels change
         self._goals: tuple[np.ndarray, np.ndarray | None, np.ndarray | None] | None = None  # this epoch's
@@ -324,7 +343,7 @@ class Grimgep:
             "alp_noise": noise.tolist(),
             "alp_shuffled": shuffled.tolist(),
             "histories": [[round(float(v), 5) for v in values[c, : lengths[c]]] for c in range(K)],
-            "sampled_all": np.bincount(self.sampled, minlength=K).tolist() if len(self.sampled) else [0] * K,
+            "sampled_all": draws_per_cluster(self.sampled, K).tolist(),
             "aic": {str(k): v for k, v in aics.items()},
             **{f"embedder_{k}": v for k, v in emb_stats.items()},
             "timings": {k: round(v, 4) for k, v in timings.items()},
@@ -348,7 +367,7 @@ class Grimgep:
             p = np.ones(len(labels)) if p_imgep is None else p_imgep
             self._cdf = cached = (p_imgep, self._version, bandit.prepare_cluster_cdf(p, labels, K + 1))
         idx = bandit.sample_from_cluster_cdf(cached[2], clusters, rng)
-        self.sampled = np.concatenate([self.sampled, clusters])
+        self.sampled = add_draws(self.sampled, clusters, len(self.probs))
         return idx, clusters
 
     def state_dict(self) -> dict:
@@ -362,7 +381,7 @@ class Grimgep:
             "probs": self.probs,
             "alp": self.alp,
             "gmm": estimator_arrays(self.gmm),
-            "sampled": self.sampled,
+            "sampled_counts": self.sampled,
             "n_stored": self.n_stored,
         } | ({"gmm_warm": {str(k): v for k, v in self.gmm_warm.items()}} if self.gmm_warm else {})
 
@@ -371,7 +390,11 @@ class Grimgep:
         self.embedder.load_state_dict(d["embedder"])
         self.history.load_state_dict(d["history"])
         self.labels, self.sizes, self.fitted = d["labels"], d["sizes"], bool(d["fitted"])
-        self.probs, self.alp, self.sampled = d["probs"], d["alp"], d["sampled"]
+        self.probs, self.alp = d["probs"], d["alp"]
+        if "sampled_counts" in d:
+            self.sampled = np.asarray(d["sampled_counts"], np.int64)
+        else:  # checkpoints before 0.4 kept every drawn cluster, not their counts
+            self.sampled = np.bincount(np.asarray(d["sampled"], np.int64), minlength=0)
         self.gmm = estimator_from_arrays(GaussianMixture, d["gmm"])
         self.gmm_warm = {int(k): v for k, v in d.get("gmm_warm", {}).items()}
         self.n_stored = int(d.get("n_stored", int(self.sizes.sum())))

@@ -112,8 +112,16 @@ class Experiment:
     methods: tuple[Method, ...]
     seeds: int
 
-    def runs(self, seeds: int | None = None, epochs: int | None = None) -> list[tuple[Method, int, TrainConfig]]:
-        """``(method, seed, config)`` of every run, seed by seed; ``seeds`` / ``epochs`` override the preset's."""
+    def runs(
+        self, seeds: int | None = None, epochs: int | None = None, methods: tuple[str, ...] = ()
+    ) -> list[tuple[Method, int, TrainConfig]]:
+        """``(method, seed, config)`` of every run, seed by seed; ``seeds`` / ``epochs`` override the
+        preset's; ``methods``: only the methods of these folder keys (e.g. ``countbased-a1``)."""
+        keys = [m.key for m in self.methods]
+        unknown = [k for k in methods if k not in keys]
+        if unknown:
+            raise ValueError(f"{self.name} has no method {unknown[0]!r} (--methods); its methods are {keys}")
+        chosen = [m for m in self.methods if not methods or m.key in methods]
         n_seeds = self.seeds if seeds is None else seeds
         if n_seeds <= 0:
             raise ValueError(f"--seeds must be > 0, got {n_seeds}")
@@ -122,7 +130,7 @@ class Experiment:
         out = []
         # seed-major: a sweep stopped part-way holds the same seeds of every method
         for seed in range(n_seeds):
-            for m in self.methods:
+            for m in chosen:
                 cfg = dataclasses.replace(m.apply(self.base()), seed=seed)
                 if epochs is not None:
                     cfg = dataclasses.replace(cfg, epochs=epochs)

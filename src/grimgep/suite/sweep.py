@@ -278,11 +278,12 @@ def plan(
     epochs: int | None = None,
     imports: tuple[str, ...] = (),
     tensorboard: bool = False,
+    methods: tuple[str, ...] = (),
 ) -> list[RunSpec]:
     """Every run of ``exp``; ``imports`` are added to each run's ``--imports`` (its worker imports them);
     ``tensorboard``: every run also writes TensorBoard events into its ``tb/``."""
     specs = []
-    for m, s, cfg in exp.runs(seeds, epochs):
+    for m, s, cfg in exp.runs(seeds, epochs, methods):
         if imports:
             cfg = dataclasses.replace(cfg, imports=tuple(dict.fromkeys(cfg.imports + tuple(imports))))
         if tensorboard:
@@ -318,16 +319,18 @@ def run_sweep(
     progress: bool = True,
     imports: tuple[str, ...] = (),
     tensorboard: bool = False,
+    methods: tuple[str, ...] = (),
 ) -> SweepResult:
     """Run (or continue) every run of ``exp`` under ``out``; see the module docstring. ``imports``:
     modules every run imports first (where its samplers and envs are registered); ``tensorboard``:
-    every run also writes TensorBoard events (``tensorboard --logdir out`` shows them all)."""
+    every run also writes TensorBoard events (``tensorboard --logdir out`` shows them all);
+    ``methods``: only the methods of these folder keys."""
     if backend not in ("ray", "local"):
         raise ValueError(f"backend must be 'ray' or 'local', got {backend!r}")
     if retries < 0:
         raise ValueError(f"--retries must be >= 0, got {retries}")
     out = pathlib.Path(out)
-    specs = plan(exp, out, seeds, epochs, imports, tensorboard)
+    specs = plan(exp, out, seeds, epochs, imports, tensorboard, methods)
     from grimgep.training.lifecycle import check_runnable
 
     for spec in specs:
