@@ -44,6 +44,7 @@ def write_run(
         row["test_object"] = row["test_success"]
         rest = (1.0 - tv[e - 1]) / 3
         row.update({f"goal_frac_{c}": (tv[e - 1] if c == "tv_on" else rest) for c in CATS})
+        row.update({"goal_room_start": rest, "goal_room_object": rest, "goal_room_tv": rest + tv[e - 1]})
         if labels:  # the multi-label shares (here the TV share twice the exclusive one, capped)
             row.update({f"goal_share_{c}": (min(1.0, 2 * tv[e - 1]) if c == "tv_on" else rest) for c in CATS})
         w.write(row)
@@ -184,7 +185,7 @@ def test_plot_and_table_through_the_cli(sweep_dir, tmp_path) -> None:
     out = tmp_path / "fig"
     r = subprocess.run([*cli, "plot", str(root), "--out", str(out)], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
-    for stem in ("performance", "categories"):
+    for stem in ("performance", "categories", "rooms"):
         for fmt in ("png", "pdf"):
             assert (out / f"{stem}.{fmt}").stat().st_size > 1000
     again = subprocess.run([*cli, "plot", str(root), "--out", str(out)], capture_output=True, text=True)

@@ -348,6 +348,9 @@ def test_tiny_grim_countbased_pretrained_run_on_explore3d(tmp_path):
     rows = runs.read_metrics(tmp_path / "run" / runs.METRICS)
     assert [r["epoch"] for r in rows] == ["1", "2"] and rows[-1]["test_objects"] != ""
     assert 0 < float(rows[-1]["grim_room_purity"]) <= 1  # cluster quality from the 3D ground truth
+    for r in rows:  # the goals' rooms: one room (or the doorway) per goal
+        shares = [float(r[f"goal_room_{room}"]) for room in ("tv_room", "gallery", "office", "doorway")]
+        assert sum(shares) == pytest.approx(1.0) and all(0 <= s <= 1 for s in shares)
     rec = runs.read_jsonl(tmp_path / "run" / runs.CLUSTERS)[-1]
     assert rec["rooms"] == ["tv_room", "gallery", "office", "doorway"] and len(rec["tv_on_fraction"]) == 3
 

@@ -119,7 +119,7 @@ def test_loop_on_a_foreign_env_with_a_protocol_only_sampler_inside_grimgep(tmp_p
     assert res.epochs_done == 5
     rows = runs.read_metrics(tmp_path / "run" / runs.METRICS)
     assert [int(r["epoch"]) for r in rows] == [1, 2, 3, 4, 5]
-    assert not any(k.startswith(("test_", "goal_frac_", "goal_share_")) for k in rows[0])  # no ground truth
+    assert not any(k.startswith(GT_PREFIXES) for k in rows[0])  # no ground truth
     assert [int(r["grim_active"]) for r in rows] == [0, 1, 1, 1, 1]  # fitted after epoch 1, explores from 2
     assert [float(r["uniform_seen"]) for r in rows] == [1, 2, 3, 4, 5]  # the inner sampler's reports, merged
     (trainer_inner,) = made
@@ -174,7 +174,7 @@ def test_ground_truth_logging_never_changes_the_training_stream(tmp_path):
     train(base, tmp_path / "on", progress=False)
     train(dataclasses.replace(base, ground_truth=False), tmp_path / "off", progress=False)
     on, off = (runs.read_metrics(tmp_path / d / runs.METRICS) for d in ("on", "off"))
-    gt_cols = [k for k in on[0] if k.startswith(("test_", "goal_frac_", "goal_share_")) or k in GT_QUALITY]
+    gt_cols = [k for k in on[0] if k.startswith(GT_PREFIXES) or k in GT_QUALITY]
     assert gt_cols and not any(k in off[0] for k in gt_cols if k not in GT_QUALITY)
     train_cols = [k for k in off[0] if k != "wall_time" and not k.startswith("time_") and k not in GT_QUALITY]
     assert len(train_cols) > 10
@@ -198,4 +198,5 @@ def assert_same_tensors(a, b, where="sac"):
         assert a == b, where
 
 
+GT_PREFIXES = ("test_", "goal_frac_", "goal_share_", "goal_room_")  # ground-truth columns
 GT_QUALITY = ("grim_tv_isolation", "grim_room_purity", "grim_tv_clusters")

@@ -43,6 +43,11 @@ def test_tiny_end_to_end_each_sampler(tmp_path, sampler):
     for r in rows:  # in 2D the labels are the one-hot categories: the shares equal the fractions
         for c in ("start", "object", "tv_off", "tv_on"):
             assert r[f"goal_share_{c}"] == r[f"goal_frac_{c}"]
+        # each 2D category lies in one room: the TV room holds both TV categories
+        frac = {c: float(r[f"goal_frac_{c}"]) for c in ("start", "object", "tv_off", "tv_on")}
+        assert float(r["goal_room_start"]) == pytest.approx(frac["start"])
+        assert float(r["goal_room_object"]) == pytest.approx(frac["object"])
+        assert float(r["goal_room_tv"]) == pytest.approx(frac["tv_off"] + frac["tv_on"])
     assert (tmp_path / "run" / runs.DONE).exists() and (tmp_path / "run" / runs.CHECKPOINT).exists()
     # the stored config is the given one with `auto` precision resolved for this machine
     resolved = resolve_precision(cfg.precision, "cpu")[0]

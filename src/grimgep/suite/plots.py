@@ -4,6 +4,8 @@
   active TV, smoothed over ``smooth`` epochs (25, as in the paper's 2D figures);
 * ``categories``: one panel per ground-truth goal category (room / object), the
   per-object and per-room sampling panels of the ablation figures;
+* ``rooms``: one panel per room, the share of goals whose state lies in it (runs that log
+  ``goal_room_*``);
 * ``cluster_quality`` (GRIM methods): how well the clusters isolate the active TV and the
   rooms (:mod:`grimgep.training.ground_truth`), and how many clusters there are;
 * :func:`bandit_figure` (one run, ``grimgep bandit``): each cluster's ALP and bandit
@@ -28,6 +30,8 @@ from grimgep.training import runs
 from grimgep.training.ground_truth import TV_CLUSTER_THRESHOLD
 
 FORMATS = ("png", "pdf")
+#: ``metrics.csv`` columns of the goals' rooms (``goal_room_<room>``), drawn as ``rooms.{png,pdf}``.
+ROOM_PREFIX = "goal_room_"
 #: What a curve's line and band show: ``mean`` ± s.e. over seeds, or ``iqm`` with a 95% bootstrap band.
 STATS = ("mean", "iqm")
 #: Bootstrap repetitions of the IQM bands (generator seeded 0: a figure is the same each time).
@@ -155,7 +159,8 @@ def plot_all(
     title: str = "",
     stat: str = "mean",
 ) -> list[pathlib.Path]:
-    """Write ``performance.{png,pdf}``, ``categories.{png,pdf}`` and, for GRIMGEP runs,
+    """Write ``performance.{png,pdf}``, ``categories.{png,pdf}``, ``rooms.{png,pdf}`` where the runs
+    logged their goals' rooms and, for GRIMGEP runs,
     ``cluster_quality.{png,pdf}`` into ``out``; ``stat``: one of :data:`STATS`."""
     if stat not in STATS:
         raise ValueError(f"stat must be one of {STATS}, got {stat!r}")
@@ -183,33 +188,37 @@ def plot_all(
     )
 
     prefix, cats = categories_of(groups)
-    ncol = min(4, len(cats))
-    nrow = -(-len(cats) // ncol)
-    fig, axes = plt.subplots(nrow, ncol, figsize=(3.6 * ncol, 3.0 * nrow), squeeze=False)
-    for k, c in enumerate(cats):
-        panel(
-            axes[k // ncol, k % ncol],
-            groups,
-            f"{prefix}{c}",
-            f"goals: {c}",
-            window,
-            p,
-            colors,
-            100.0,
-            "% of goals" if k % ncol == 0 else "",
-            stat,
+    shares = [("categories", prefix, cats, "goals", "showing each category")]
+    rooms = [c[len(ROOM_PREFIX) :] for c in first.columns if c.startswith(ROOM_PREFIX)]
+    if rooms:
+        shares.append(("rooms", ROOM_PREFIX, rooms, "goals in room", "by the room the goal's agent stands in"))
+    for stem, col_prefix, names, label, what in shares:
+        ncol = min(4, len(names))
+        nrow = -(-len(names) // ncol)
+        fig, axes = plt.subplots(nrow, ncol, figsize=(3.6 * ncol, 3.0 * nrow), squeeze=False)
+        for k, c in enumerate(names):
+            panel(
+                axes[k // ncol, k % ncol],
+                groups,
+                f"{col_prefix}{c}",
+                f"{label}: {c}",
+                window,
+                p,
+                colors,
+                100.0,
+                "% of goals" if k % ncol == 0 else "",
+                stat,
+            )
+        for k in range(len(names), nrow * ncol):
+            axes[k // ncol, k % ncol].axis("off")
+        written += _finish(
+            fig,
+            axes[0, 0],
+            f"percentage of sampled goals {what}; {band} {window}-epoch smoothing; dots: Welch p < {p} vs reference",
+            out,
+            stem,
+            overwrite,
         )
-    for k in range(len(cats), nrow * ncol):
-        axes[k // ncol, k % ncol].axis("off")
-    written += _finish(
-        fig,
-        axes[0, 0],
-        f"percentage of sampled goals showing each category; {band} "
-        f"{window}-epoch smoothing; dots: Welch p < {p} vs reference",
-        out,
-        "categories",
-        overwrite,
-    )
 
     grim_groups = {m: rs for m, rs in groups.items() if "grim_tv_isolation" in rs[0].columns}
     if grim_groups:

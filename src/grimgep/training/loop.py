@@ -113,6 +113,7 @@ class Collected:
     goal_labels: np.ndarray | None  # (n, labels) bool (ground truth, for logs)
     episodes: Episodes
     sampler_seconds: float  # seconds in the goal sampler's add_states
+    goal_rooms: np.ndarray | None = None  # (n,) room index of each goal's state (ground truth, for logs)
 
 
 @dataclasses.dataclass
@@ -394,7 +395,7 @@ class Trainer:
     def collect(self) -> Collected:
         """Phase 1-2: the epoch's exploration goals from the sampler, one episode each, stored."""
         n = self.collector.n
-        cats = labels = None
+        cats = labels = rooms = None
         if self.probe is not None:  # the learnability probe: ground-truth goals, rendered (not buffer states)
             goal_idx = np.full(n, -1, np.int64)
             goal_images, cats, labels = self.probe.goals(n, self.rng)
@@ -403,9 +404,10 @@ class Trainer:
             goal_images = self.buffer.flat_obs()[goal_idx].copy()  # before the buffer may overwrite them
             if self.truth is not None:
                 cats, labels = self.truth.categories_of(goal_idx), self.truth.labels_of(goal_idx)
+                rooms = self.truth.rooms_of(goal_idx) if self.truth.room_names else None
         ep = self.collector.run(self.goal_policy(goal_images, deterministic=False), self.seeds(n))
         seconds = self.store(ep, goal_images)
-        return Collected(goal_idx, goal_images, cats, labels, ep, seconds)
+        return Collected(goal_idx, goal_images, cats, labels, ep, seconds, rooms)
 
     def train_reward_vae(self, epoch: int) -> dict[str, float]:
         """Phase 3-4: the reward VAE's batches of this epoch; then, as rlkit, the cached latents
@@ -465,6 +467,9 @@ class Trainer:
                 row[f"goal_frac_{c}"] = float(np.mean(got.goal_categories == i))  # exclusive: one per goal
             for i, c in enumerate(self.truth.label_names if self.truth else self.probe.env.label_names):
                 row[f"goal_share_{c}"] = float(np.mean(got.goal_labels[:, i]))  # every label the goal shows
+        if got.goal_rooms is not None:
+            for i, r in enumerate(self.truth.room_names):
+                row[f"goal_room_{r}"] = float(np.mean(got.goal_rooms == i))  # where the goal's agent stands
         row.update({f"vae_{k}": v for k, v in vae_stats.items()})
         for k in ("q_loss", "policy_loss", "alpha", "entropy", "q_mean"):
             row[k if k != "alpha" else "entropy_coef"] = getattr(sac_stats, k) if sac_stats else float("nan")
