@@ -355,6 +355,15 @@ def test_tiny_grim_countbased_pretrained_run_on_explore3d(tmp_path):
     assert rec["rooms"] == ["tv_room", "gallery", "office", "doorway"] and len(rec["tv_on_fraction"]) == 3
 
 
+def test_building_the_env_prints_no_msaa_fallback_line():
+    """MiniWorld's "Falling back to num_samples=4" (once per env on Mesa's llvmpipe) is dropped;
+    other output is not (the print after construction is kept)."""
+    code = "import gymnasium as gym, grimgep; e = gym.make('grimgep/Explore3D-v1'); print('built'); e.close()"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert "built" in out.stdout and "Falling back" not in out.stdout
+
+
 BAD_INPUTS = [  # (call on the env, text the ValueError must hold)
     (lambda e: e.step(np.array([np.nan, 0, 0, 0, 1.0, 0, 1.0])), "action must be finite"),
     (lambda e: e.step(np.full(7, np.inf)), "action must be finite"),

@@ -11,9 +11,12 @@ subprocesses (:func:`grimgep.envs.make_vector_env`).
 
 from __future__ import annotations
 
+import contextlib
+import io
 import math
 import os
-from collections.abc import Sequence
+import sys
+from collections.abc import Iterator, Sequence
 from ctypes import POINTER, byref, c_ubyte
 
 import numpy as np
@@ -36,6 +39,23 @@ from pyglet import gl  # noqa: E402
 
 from grimgep.envs import check_action  # noqa: E402
 from grimgep.envs import explore3d_assets as assets  # noqa: E402
+
+#: What MiniWorld prints for each frame buffer whose sample count the GL driver lacks.
+MSAA_FALLBACK = "Falling back to num_samples="
+
+
+@contextlib.contextmanager
+def _without_msaa_fallback_lines() -> Iterator[None]:
+    """Drop MiniWorld's ``Falling back to num_samples=N`` lines from standard output: it asks for 16
+    samples of its (unused here) window buffer, Mesa's llvmpipe has 4, and the line came once per
+    env built, dozens of times in every sweep's log. Every other line is printed as it was."""
+    buf = io.StringIO()
+    try:
+        with contextlib.redirect_stdout(buf):
+            yield
+    finally:
+        sys.stdout.write("".join(s for s in buf.getvalue().splitlines(True) if not s.startswith(MSAA_FALLBACK)))
+
 
 CATEGORIES_OBJECTS: tuple[str, ...] = (
     "tv",
@@ -206,14 +226,15 @@ class Explore3DEnv(mw.MiniWorldEnv):
         self._tv_image = None
         self._vis_fb = None  # single-sample frame buffer and query object, made on first use
         self._query = None
-        super().__init__(
-            max_episode_steps=max_episode_steps,
-            obs_width=width,
-            obs_height=height,
-            window_width=64,
-            window_height=64,
-            render_mode=render_mode,
-        )
+        with _without_msaa_fallback_lines():
+            super().__init__(
+                max_episode_steps=max_episode_steps,
+                obs_width=width,
+                obs_height=height,
+                window_width=64,
+                window_height=64,
+                render_mode=render_mode,
+            )
         self.action_space = spaces.Box(-1.0, 1.0, (7,), np.float32)
 
     # -- world ----------------------------------------------------------------------------
