@@ -451,3 +451,31 @@ def test_readers_of_a_live_sweep_use_what_is_complete_and_say_what_they_skipped(
     r = subprocess.run([*cli, "bandit", str(run)], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     assert (run / "bandit.png").exists() and "left out its last line, still being written" in r.stderr
+
+
+def _perf_report():
+    import importlib.util
+
+    path = pathlib.Path(__file__).parents[1] / "benchmarks" / "perf_report.py"
+    spec = importlib.util.spec_from_file_location("perf_report", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_perf_report_statements_match_the_logged_curves(sweep_dir, tmp_path) -> None:
+    """benchmarks/perf_report.py: the windows' shares, the last epoch's performance and the Welch p
+    against the reference, computed by hand from the curves the fixture wrote."""
+    root, truth = sweep_dir
+    text = _perf_report().report([root], None, 10)  # PlaygroundRGB: start room `start`
+    gs, base = Method("grim-skewfit", -0.25), Method("skewfit", -0.25)
+    for (m, seed), (perf, tv) in truth.items():
+        outside = 1.0 - (1.0 - tv) / 3  # the fixture's goal_room_start is (1 - tv) / 3
+        cells = [tv.mean(), tv[-10:].mean(), outside.mean(), outside[-10:].mean(), perf[EPOCHS - 1], perf[4::5].max()]
+        assert f"| {m.key} | {seed} | {EPOCHS} | " + " | ".join(f"{v:.3f}" for v in cells) in text
+    tv_all = {m: np.array([truth[(m, s)][1].mean() for s in range(3)]) for m in (gs, base)}
+    p = stats.ttest_ind(tv_all[gs], tv_all[base], equal_var=False).pvalue
+    cell = f"{tv_all[gs].mean():.3f} ± {tv_all[gs].std(ddof=1):.3f} (p {p:.2g}"
+    assert f"| goals with the active TV, epochs 1-{EPOCHS} | " in text and cell in text
+    with pytest.raises(SystemExit, match="logs no goal_room_office"):
+        _perf_report().report([root], "office", 10)

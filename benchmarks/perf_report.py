@@ -1,0 +1,195 @@
+"""The paper's statements, checked on a performance sweep's run folders (issue 21's `perf-2d` / `perf-3d`).
+
+    python benchmarks/perf_report.py SWEEP [--start-room ROOM] [--last 20] [--out DOCS]
+
+Reads run folders only (``metrics.csv``, ``config.json``; a sweep still running is read as far as
+it is complete, and what was skipped is said). For each method, mean ± std over seeds and the
+two-sided Welch p against its reference (GRIM-X against X), of:
+
+* the share of goals showing the active TV, over all epochs and over the last ``--last`` epochs
+  (the paper: the TV share falls);
+* the share of goals whose state lies outside the start room (``goal_room_*`` columns, runs
+  from 0.4.1 on), same windows (the paper: ALP moves exploration out of the start room);
+* test performance at the last epoch every run evaluated, and the best over its evaluations
+  (the paper: performance rises), with the interquartile mean and its 95% stratified-bootstrap
+  interval at the last epoch (:func:`grimgep.suite.analysis.stratified_bootstrap_ci`);
+* the clusters' TV isolation and room purity (GRIM runs; means over epochs).
+
+Then the same per seed. ``--out`` writes ``statements.md`` there (refusing to replace it unless
+``--overwrite``); the text is always printed.
+
+``--start-room``: the room every episode starts in; default from the env: ``tv_room`` for
+Explore3D (the agent starts at (3.0, 4.2), in the TV room), ``start`` for PlaygroundRGB.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import pathlib
+import sys
+
+import numpy as np
+
+from grimgep.suite import analysis
+from grimgep.training import runs
+
+#: The room a run's episodes start in, by the env id's name (``grimgep/Explore3D-v1`` -> Explore3D).
+START_ROOMS = {"Explore3D": "tv_room", "PlaygroundRGB": "start"}
+
+
+def start_room_of(env_id: str) -> str | None:
+    name = env_id.split("/")[-1].split("-")[0]
+    return START_ROOMS.get(name)
+
+
+def window_mean(values: np.ndarray, epochs: np.ndarray, last: int | None) -> float:
+    """Mean of ``values (E,)`` over all epochs, or the last ``last`` logged ones (epochs sorted)."""
+    keep = np.ones(len(epochs), bool) if last is None else epochs > epochs.max() - last
+    return float(np.nanmean(values[keep]))
+
+
+def outside_share(r: analysis.RunData, start_room: str) -> np.ndarray:
+    """(E,) share of each epoch's goals whose state lies outside ``start_room``."""
+    col = f"goal_room_{start_room}"
+    rooms = sorted(c[len("goal_room_") :] for c in r.columns if c.startswith("goal_room_"))
+    if col not in r.columns:
+        raise SystemExit(
+            f"perf_report: {r.path} logs no {col} (its rooms: {rooms or 'none; runs before 0.4.1'}); "
+            "give --start-room one of them"
+        )
+    return 1.0 - r.column(col)
+
+
+def fmt(x: np.ndarray, digits: int = 3) -> str:
+    x = np.asarray(x, float)
+    if np.all(np.isnan(x)):
+        return "-"
+    sd = float(np.std(x, ddof=1)) if len(x) > 1 else math.nan
+    return f"{np.nanmean(x):.{digits}f} ± {sd:.{digits}f}"
+
+
+def fmt_p(p: float) -> str:
+    return "" if math.isnan(p) else (f"{p:.2g}" + (" *" if p < 0.05 else ""))
+
+
+def report(paths: list[pathlib.Path], start_room: str | None, last: int) -> str:
+    notes: list[str] = []
+    groups = analysis.group_by_method(analysis.find_runs(paths, notes))
+    first = next(iter(groups.values()))[0]
+    start_room = start_room or start_room_of(first.cfg.env_id)
+    if start_room is None:
+        raise SystemExit(f"perf_report: no start room known for {first.cfg.env_id}; give --start-room")
+    epoch = analysis.table_epoch(groups)
+    perf_col = analysis.perf_column(None)
+
+    per_run: dict = {}  # method -> list of dicts, seed order
+    for m, rs in groups.items():
+        rows = []
+        for r in rs:
+            tv = r.column(analysis.tv_column(r.columns))
+            out = outside_share(r, start_room)
+            perf = r.column(perf_col)
+            at = np.nonzero(r.epochs == epoch)[0][0]
+            upto = r.epochs <= epoch
+            rows.append(
+                {
+                    "seed": r.cfg.seed,
+                    "epochs": int(r.epochs.max()),
+                    "tv_all": window_mean(tv[upto], r.epochs[upto], None),
+                    "tv_last": window_mean(tv[upto], r.epochs[upto], last),
+                    "out_all": window_mean(out[upto], r.epochs[upto], None),
+                    "out_last": window_mean(out[upto], r.epochs[upto], last),
+                    "perf": float(perf[at]),
+                    "best": float(np.nanmax(perf[upto])),
+                    "iso": float(np.nanmean(r.columns["grim_tv_isolation"]))
+                    if "grim_tv_isolation" in r.columns
+                    else math.nan,
+                    "purity": float(np.nanmean(r.columns["grim_room_purity"]))
+                    if "grim_room_purity" in r.columns
+                    else math.nan,
+                    "wall": float(r.column("wall_time")[-1]),
+                }
+            )
+        per_run[m] = rows
+
+    def col(m, k):
+        return np.array([row[k] for row in per_run[m]])
+
+    keys = [
+        ("perf", f"performance ({first.cfg.test_sets[0]}), epoch {epoch}"),
+        ("best", "best performance over the evaluations"),
+        ("tv_all", f"goals with the active TV, epochs 1-{epoch}"),
+        ("tv_last", f"goals with the active TV, last {last} epochs"),
+        ("out_all", f"goals outside the start room ({start_room}), epochs 1-{epoch}"),
+        ("out_last", f"goals outside the start room, last {last} epochs"),
+        ("iso", "TV isolation of the clusters (mean over epochs)"),
+        ("purity", "room purity of the clusters (mean over epochs)"),
+    ]
+    lines = [
+        f"Runs: {sum(len(v) for v in per_run.values())} under {', '.join(map(str, paths))}; table epoch {epoch}; "
+        f"start room `{start_room}`. mean ± std over seeds (ddof=1); p: two-sided Welch test against the "
+        "method's reference (GRIM-X against X); * p < 0.05.",
+        "",
+        "| measure | " + " | ".join(f"{m.label} ({len(per_run[m])} seeds)" for m in per_run) + " |",
+        "|---|" + "---:|" * len(per_run),
+    ]
+    for k, name in keys:
+        cells = []
+        for m in per_run:
+            x = col(m, k)
+            cell = fmt(x)
+            ref = m.reference if m.reference in per_run else None
+            if ref is not None and cell != "-":
+                cell += f" (p {fmt_p(float(analysis.welch_p(x[:, None], col(ref, k)[:, None])[0]))})"
+            cells.append(cell)
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    lines += [
+        "",
+        f"Interquartile mean of the performance at epoch {epoch}, 95% stratified-bootstrap interval "
+        "(2,000 repetitions, generator seeded 0):",
+        "",
+    ]
+    for m in per_run:
+        x = col(m, "perf")
+        lo, hi = analysis.stratified_bootstrap_ci(x, np.random.default_rng(0))
+        lines.append(f"- {m.label}: IQM {float(analysis.iqm(x)):.3f} [{lo:.3f}, {hi:.3f}]")
+    lines += [
+        "",
+        "| method | seed | epochs | TV, all | TV, last | outside start room, all | last | perf | best "
+        "| TV isolation | room purity | wall time (s) |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for m, rows in per_run.items():
+        for row in rows:
+            v = [
+                f"{row[k]:.3f}" if not math.isnan(row[k]) else "-"
+                for k in ("tv_all", "tv_last", "out_all", "out_last", "perf", "best", "iso", "purity")
+            ]
+            lines.append(f"| {m.key} | {row['seed']} | {row['epochs']} | " + " | ".join(v) + f" | {row['wall']:.0f} |")
+    if notes:
+        lines += ["", "Skipped or cut (a sweep still running):", ""] + [f"- {n}" for n in notes]
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("paths", nargs="+", type=pathlib.Path, help="sweep, method or run folders")
+    ap.add_argument("--start-room", default=None, help="room the episodes start in (default: from the env)")
+    ap.add_argument("--last", type=int, default=20, help="epochs of the late window (default 20)")
+    ap.add_argument("--out", type=pathlib.Path, default=None, help="write statements.md into this folder")
+    ap.add_argument("--overwrite", action="store_true", help="replace an existing statements.md")
+    a = ap.parse_args(argv)
+    if a.last <= 0:
+        raise SystemExit(f"perf_report: --last must be > 0, got {a.last}")
+    text = report(a.paths, a.start_room, a.last)
+    sys.stdout.write(text)
+    if a.out is not None:
+        target = a.out / "statements.md"
+        runs.refuse_existing([target], a.overwrite)
+        a.out.mkdir(parents=True, exist_ok=True)
+        target.write_text(text)
+
+
+if __name__ == "__main__":
+    main()
