@@ -65,8 +65,9 @@ def fmt(x: np.ndarray, digits: int = 3) -> str:
     x = np.asarray(x, float)
     if np.all(np.isnan(x)):
         return "-"
-    sd = float(np.std(x, ddof=1)) if len(x) > 1 else math.nan
-    return f"{np.nanmean(x):.{digits}f} ± {sd:.{digits}f}"
+    if len(x) < 2:  # one seed: no spread
+        return f"{np.nanmean(x):.{digits}f}"
+    return f"{np.nanmean(x):.{digits}f} ± {float(np.std(x, ddof=1)):.{digits}f}"
 
 
 def fmt_p(p: float) -> str:
@@ -140,8 +141,9 @@ def report(paths: list[pathlib.Path], start_room: str | None, last: int) -> str:
             x = col(m, k)
             cell = fmt(x)
             ref = m.reference if m.reference in per_run else None
-            if ref is not None and cell != "-":
-                cell += f" (p {fmt_p(float(analysis.welch_p(x[:, None], col(ref, k)[:, None])[0]))})"
+            p = float(analysis.welch_p(x[:, None], col(ref, k)[:, None])[0]) if ref is not None else math.nan
+            if cell != "-" and not math.isnan(p):
+                cell += f" (p {fmt_p(p)})"
             cells.append(cell)
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     lines += [
