@@ -479,3 +479,18 @@ def test_perf_report_statements_match_the_logged_curves(sweep_dir, tmp_path) -> 
     assert f"| goals with the active TV, epochs 1-{EPOCHS} | " in text and cell in text
     with pytest.raises(SystemExit, match="logs no goal_room_office"):
         _perf_report().report([root], "office", 10)
+
+
+def test_buffer_rooms_summary_by_hand() -> None:
+    """benchmarks/buffer_rooms.py: 3 episodes of 4 states; rooms 0 (start), 1, 2."""
+    import importlib.util
+
+    path = pathlib.Path(__file__).parents[1] / "benchmarks" / "buffer_rooms.py"
+    spec = importlib.util.spec_from_file_location("buffer_rooms", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    rooms = np.array([0, 0, 0, 0, 0, 1, 1, 0, 0, 0, 2, 2])
+    s = mod.summary(rooms, 3, ("a", "b", "c"))
+    assert s["start_room"] == "a" and s["states"] == 12 and s["episodes"] == 3
+    assert s["share"] == pytest.approx({"a": 8 / 12, "b": 2 / 12, "c": 2 / 12})
+    assert s["episodes_leaving"] == pytest.approx(2 / 3)  # episodes 2 and 3 leave room a
