@@ -8,6 +8,8 @@ exclude_docs: |
   **/runs/
 not_in_nav: |
   **/table.md
+  **/statements.md
+  **/buffer_rooms.md
   probe/landscape/pixels.md
 theme:
   name: material

@@ -61,6 +61,42 @@ def outside_share(r: analysis.RunData, start_room: str) -> np.ndarray:
     return 1.0 - r.column(col)
 
 
+def outside_clusters(groups: dict, start_room: str) -> list[str]:
+    """Per GRIM run (``clusters.jsonl``): the epochs with a cluster most of whose logged states lie
+    outside ``start_room``, those clusters' sizes and bandit probabilities."""
+    lines = []
+    for m, rs in groups.items():
+        for r in rs:
+            path = r.path / runs.CLUSTERS
+            if not path.exists():
+                continue
+            records, _ = runs.read_complete_jsonl(path)
+            epochs, sizes, probs = [], [], []
+            for rec in records:
+                if "room_composition" not in rec:
+                    continue
+                inside = np.asarray(rec["room_composition"], float)[:, rec["rooms"].index(start_room)]  # (K,)
+                out = np.flatnonzero(inside < 0.5)
+                if len(out):
+                    epochs.append(rec["epoch"])
+                    sizes += [rec["sizes"][k] for k in out]
+                    probs += [rec["probs"][k] for k in out]
+            if not lines:
+                lines += [
+                    "",
+                    f"GRIM runs: clusters most of whose logged states lie outside `{start_room}` (clusters.jsonl):",
+                    "",
+                    "| method | seed | epochs with one | first | their sizes (states) | their bandit probability |",
+                    "|---|---:|---:|---:|---|---|",
+                ]
+            span = lambda v, d: f"{min(v):.{d}f} to {max(v):.{d}f}" if v else "-"
+            lines.append(
+                f"| {m.key} | {r.cfg.seed} | {len(epochs)} of {len(records)} | {epochs[0] if epochs else '-'} "
+                f"| {span(sizes, 0)} | {span(probs, 3)} |"
+            )
+    return lines
+
+
 def fmt(x: np.ndarray, digits: int = 3) -> str:
     x = np.asarray(x, float)
     if np.all(np.isnan(x)):
@@ -169,6 +205,7 @@ def report(paths: list[pathlib.Path], start_room: str | None, last: int) -> str:
                 for k in ("tv_all", "tv_last", "out_all", "out_last", "perf", "best", "iso", "purity")
             ]
             lines.append(f"| {m.key} | {row['seed']} | {row['epochs']} | " + " | ".join(v) + f" | {row['wall']:.0f} |")
+    lines += outside_clusters(groups, start_room)
     if notes:
         lines += ["", "Skipped or cut (a sweep still running):", ""] + [f"- {n}" for n in notes]
     return "\n".join(lines) + "\n"

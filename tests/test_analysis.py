@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import pathlib
 import subprocess
@@ -494,3 +495,19 @@ def test_buffer_rooms_summary_by_hand() -> None:
     assert s["start_room"] == "a" and s["states"] == 12 and s["episodes"] == 3
     assert s["share"] == pytest.approx({"a": 8 / 12, "b": 2 / 12, "c": 2 / 12})
     assert s["episodes_leaving"] == pytest.approx(2 / 3)  # episodes 2 and 3 leave room a
+
+
+def test_perf_report_finds_the_clusters_outside_the_start_room(tmp_path) -> None:
+    m = Method("grim-skewfit", -0.25)
+    run = tmp_path / m.key / "seed0"
+    write_run(run, m, 0, np.full(4, 0.5), np.full(4, 0.1))
+    recs = [  # rooms (start, object, tv); cluster 1 of epoch 2 lies 75% in the object room
+        {"epoch": 1, "rooms": ["start", "object", "tv"], "room_composition": [[1, 0, 0], [0.6, 0.4, 0]],
+         "sizes": [5, 7], "probs": [0.5, 0.5]},
+        {"epoch": 2, "rooms": ["start", "object", "tv"], "room_composition": [[1, 0, 0], [0.25, 0.75, 0]],
+         "sizes": [5, 7], "probs": [0.9, 0.1]},
+    ]  # fmt: skip
+    (run / runs.CLUSTERS).write_text("".join(json.dumps(r) + "\n" for r in recs))
+    groups = analysis.group_by_method(analysis.find_runs([tmp_path]))
+    lines = _perf_report().outside_clusters(groups, "start")
+    assert lines[-1] == "| grim-skewfit-a0.25 | 0 | 1 of 2 | 2 | 7 to 7 | 0.100 to 0.100 |"
