@@ -9,6 +9,7 @@ import pathlib
 import subprocess
 import sys
 
+import bench_modules
 import numpy as np
 import pytest
 from scipy import stats
@@ -455,13 +456,7 @@ def test_readers_of_a_live_sweep_use_what_is_complete_and_say_what_they_skipped(
 
 
 def _perf_report():
-    import importlib.util
-
-    path = pathlib.Path(__file__).parents[1] / "benchmarks" / "perf_report.py"
-    spec = importlib.util.spec_from_file_location("perf_report", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return bench_modules.load("perf_report")
 
 
 def test_perf_report_statements_match_the_logged_curves(sweep_dir, tmp_path) -> None:
@@ -484,12 +479,7 @@ def test_perf_report_statements_match_the_logged_curves(sweep_dir, tmp_path) -> 
 
 def test_buffer_rooms_summary_by_hand() -> None:
     """benchmarks/buffer_rooms.py: 3 episodes of 4 states; rooms 0 (start), 1, 2."""
-    import importlib.util
-
-    path = pathlib.Path(__file__).parents[1] / "benchmarks" / "buffer_rooms.py"
-    spec = importlib.util.spec_from_file_location("buffer_rooms", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    mod = bench_modules.load("buffer_rooms")
     rooms = np.array([0, 0, 0, 0, 0, 1, 1, 0, 0, 0, 2, 2])
     s = mod.summary(rooms, 3, ("a", "b", "c"))
     assert s["start_room"] == "a" and s["states"] == 12 and s["episodes"] == 3

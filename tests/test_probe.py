@@ -86,14 +86,9 @@ def test_explore3d_probe_states_spread_over_the_three_rooms():
 
 
 def _landscape():
-    import importlib.util
-    import pathlib
+    import bench_modules
 
-    path = pathlib.Path(__file__).parents[1] / "benchmarks" / "reward_landscape.py"
-    spec = importlib.util.spec_from_file_location("reward_landscape", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return bench_modules.load("reward_landscape")
 
 
 def test_landscape_pixel_distance_matches_a_naive_loop():
