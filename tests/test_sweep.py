@@ -256,3 +256,22 @@ def test_tensorboard_passes_through_a_sweep_and_may_change_on_resume(tmp_path: p
     longer = dataclasses.replace(specs[0], cfg=dataclasses.replace(specs[0].cfg, epochs=9))
     with pytest.raises(ValueError, match="holds a different config"):
         sweep.check_config(longer)
+
+
+def test_sweep_bar_starts_over_when_resumed_runs_drop_rows() -> None:
+    """A resumed run drops the rows past its checkpoint: the count falls, and the bar must not show
+    a negative rate (tqdm's reset() drew ``0/1500 [00:00<-00:00, -14135696.89ep/s]`` once)."""
+    import io
+    import re
+
+    out = io.StringIO()
+    bar = sweep.SweepBar("perf epochs", 1500, 792, 15, 7, True, file=out)
+    bar.show(790, 7, 0)  # two rows dropped on resume
+    bar.show(795, 8, 1)
+    bar.show(795, 8, 1)  # nothing changed: nothing drawn
+    bar.close()
+    frames = [f for f in re.split(r"[\r\n]", out.getvalue()) if f.strip()]
+    assert not [f for f in frames if re.search(r"-\d", f)], frames  # no negative rate or time
+    assert " 0/1500" not in out.getvalue()  # never drawn from zero
+    assert "795/1500" in frames[-1] and "runs=8/15 done, 1 failed" in frames[-1]
+    assert sum("795/1500" in f for f in frames) == 2  # drawn once by show(), once by close()

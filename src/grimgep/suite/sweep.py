@@ -191,6 +191,37 @@ class SweepLog:
         tqdm.write(text)
 
 
+class SweepBar:
+    """The sweep's progress bar: epochs written over all runs, and how many runs are done.
+
+    Redrawn only when something changed (not on every poll: logs stay short). When resumed
+    runs drop rows written past their checkpoints, the count falls: the bar then starts over
+    from the new count, so its rate is never negative.
+    """
+
+    def __init__(self, desc: str, total: int, epochs: int, runs: int, done: int, enabled: bool, file=None):
+        self._args = dict(total=total, desc=desc, unit="ep", disable=not enabled, file=file)
+        self.runs = runs
+        self._bar = tqdm(initial=epochs, **self._args)
+        self._bar.set_postfix(runs=f"{done}/{runs} done")
+        self._shown = (epochs, done, 0)
+
+    def show(self, epochs: int, done: int, failed: int) -> None:
+        state = (epochs, done, failed)
+        if state == self._shown:
+            return
+        self._shown = state
+        if epochs < self._bar.n:  # a fresh bar: tqdm's reset() would draw once with a negative rate
+            self._bar.close()
+            self._bar = tqdm(initial=epochs, **self._args)
+        self._bar.n = epochs
+        self._bar.set_postfix(runs=f"{done}/{self.runs} done" + (f", {failed} failed" if failed else ""), refresh=False)
+        self._bar.refresh()
+
+    def close(self) -> None:
+        self._bar.close()
+
+
 def _run_local(todo: list[RunSpec], jobs: int, driver, log: SweepLog, finished, refresh) -> None:
     """Each run in a spawned process of its own, at most ``jobs`` at once. A process that ends
     without sending a result (killed) fails its run alone; ``finished`` says whether to retry it."""
@@ -362,10 +393,7 @@ def _run_sweep(exp, out, specs, seeds, epochs, backend, address, jobs, retries, 
         jobs = max(1, (os.cpu_count() or 1) // max([_cpus_per_run(s) for s in specs] or [1]))
     start = time.perf_counter()
     total_epochs = sum(s.cfg.epochs for s in specs)
-    bar = tqdm(
-        total=total_epochs, initial=_count_epochs(specs), desc=f"{exp.name} epochs", unit="ep", disable=not progress
-    )
-    bar.set_postfix(runs=f"{len(skipped)}/{len(specs)} done")
+    bar = SweepBar(f"{exp.name} epochs", total_epochs, _count_epochs(specs), len(specs), len(skipped), progress)
     attempts = {s.name: 0 for s in todo}
     done, failed, locked = list(skipped), {}, {}
     driver = (socket.gethostname(), os.getpid())
@@ -412,20 +440,8 @@ def _run_sweep(exp, out, specs, seeds, epochs, backend, address, jobs, retries, 
         log(f"run {spec.name} done (attempt {attempts[spec.name]}, {res['epochs']} epochs)")
         return False
 
-    last_shown: list = [None]
-
     def refresh() -> None:
-        """Redraw the bar when an epoch or a run finished (not on every poll: logs stay short)."""
-        state = (_count_epochs(specs), len(done), len(failed))
-        if state == last_shown[0]:
-            return
-        last_shown[0] = state
-        if state[0] < bar.n:  # resumed runs dropped rows past their checkpoints: restart the rate
-            bar.reset(total=total_epochs)
-            bar.initial = state[0]
-        bar.n = state[0]
-        bar.set_postfix(runs=f"{len(done)}/{len(specs)} done" + (f", {len(failed)} failed" if failed else ""))
-        bar.refresh()
+        bar.show(_count_epochs(specs), len(done), len(failed))
 
     if todo and backend == "local":
         _run_local(todo, min(jobs, len(todo)), driver, log, finished, refresh)
