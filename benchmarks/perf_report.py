@@ -10,8 +10,8 @@ two-sided Welch p against its reference (GRIM-X against X), of:
   (the paper: the TV share falls);
 * the share of goals whose state lies outside the start room (``goal_room_*`` columns, runs
   from 0.4.1 on), same windows (the paper: ALP moves exploration out of the start room);
-* test performance at the last epoch every run evaluated, and the best over its evaluations
-  (the paper: performance rises), with the interquartile mean and its 95% stratified-bootstrap
+* test performance on each test set at the last epoch every run evaluated, and the best over
+  its evaluations (the paper: performance rises), with the interquartile mean and its 95% stratified-bootstrap
   interval at the last epoch (:func:`grimgep.suite.analysis.stratified_bootstrap_ci`);
 * the clusters' TV isolation and room purity (GRIM runs; means over epochs).
 
@@ -118,7 +118,8 @@ def report(paths: list[pathlib.Path], start_room: str | None, last: int) -> str:
     if start_room is None:
         raise SystemExit(f"perf_report: no start room known for {first.cfg.env_id}; give --start-room")
     epoch = analysis.table_epoch(groups)
-    perf_col = analysis.perf_column(None)
+    sets = first.cfg.test_sets  # every test set; the first is the table's (``test_success``)
+    perf_keys = [("perf", "best")] + [(f"perf_{ts}", f"best_{ts}") for ts in sets[1:]]
 
     per_run: dict = {}  # method -> list of dicts, seed order
     for m, rs in groups.items():
@@ -126,19 +127,21 @@ def report(paths: list[pathlib.Path], start_room: str | None, last: int) -> str:
         for r in rs:
             tv = r.column(analysis.tv_column(r.columns))
             out = outside_share(r, start_room)
-            perf = r.column(perf_col)
             at = np.nonzero(r.epochs == epoch)[0][0]
             upto = r.epochs <= epoch
+            perf = {}
+            for ts, (k_perf, k_best) in zip(sets, perf_keys):
+                curve = r.column(analysis.perf_column(ts))
+                perf[k_perf], perf[k_best] = float(curve[at]), float(np.nanmax(curve[upto]))
             rows.append(
                 {
+                    **perf,
                     "seed": r.cfg.seed,
                     "epochs": int(r.epochs.max()),
                     "tv_all": window_mean(tv[upto], r.epochs[upto], None),
                     "tv_last": window_mean(tv[upto], r.epochs[upto], last),
                     "out_all": window_mean(out[upto], r.epochs[upto], None),
                     "out_last": window_mean(out[upto], r.epochs[upto], last),
-                    "perf": float(perf[at]),
-                    "best": float(np.nanmax(perf[upto])),
                     "iso": float(np.nanmean(r.columns["grim_tv_isolation"]))
                     if "grim_tv_isolation" in r.columns
                     else math.nan,
@@ -154,8 +157,8 @@ def report(paths: list[pathlib.Path], start_room: str | None, last: int) -> str:
         return np.array([row[k] for row in per_run[m]])
 
     keys = [
-        ("perf", f"performance ({first.cfg.test_sets[0]}), epoch {epoch}"),
-        ("best", "best performance over the evaluations"),
+        *[(k, f"performance ({ts}), epoch {epoch}") for ts, (k, _) in zip(sets, perf_keys)],
+        *[(k, f"best performance ({ts}) over the evaluations") for ts, (_, k) in zip(sets, perf_keys)],
         ("tv_all", f"goals with the active TV, epochs 1-{epoch}"),
         ("tv_last", f"goals with the active TV, last {last} epochs"),
         ("out_all", f"goals outside the start room ({start_room}), epochs 1-{epoch}"),
@@ -182,28 +185,28 @@ def report(paths: list[pathlib.Path], start_room: str | None, last: int) -> str:
                 cell += f" (p {fmt_p(p)})"
             cells.append(cell)
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    for ts, (k, _) in zip(sets, perf_keys):
+        lines += [
+            "",
+            f"Interquartile mean of the performance ({ts}) at epoch {epoch}, 95% stratified-bootstrap interval "
+            "(2,000 repetitions, generator seeded 0):",
+            "",
+        ]
+        for m in per_run:
+            x = col(m, k)
+            lo, hi = analysis.stratified_bootstrap_ci(x, np.random.default_rng(0))
+            lines.append(f"- {m.label}: IQM {float(analysis.iqm(x)):.3f} [{lo:.3f}, {hi:.3f}]")
+    extra = "".join(f" | perf ({ts}) | best ({ts})" for ts in sets[1:])
+    cols = ["tv_all", "tv_last", "out_all", "out_last", "perf", "best", *[k for pair in perf_keys[1:] for k in pair]]
     lines += [
         "",
-        f"Interquartile mean of the performance at epoch {epoch}, 95% stratified-bootstrap interval "
-        "(2,000 repetitions, generator seeded 0):",
-        "",
-    ]
-    for m in per_run:
-        x = col(m, "perf")
-        lo, hi = analysis.stratified_bootstrap_ci(x, np.random.default_rng(0))
-        lines.append(f"- {m.label}: IQM {float(analysis.iqm(x)):.3f} [{lo:.3f}, {hi:.3f}]")
-    lines += [
-        "",
-        "| method | seed | epochs | TV, all | TV, last | outside start room, all | last | perf | best "
+        f"| method | seed | epochs | TV, all | TV, last | outside start room, all | last | perf | best{extra} "
         "| TV isolation | room purity | wall time (s) |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "|---|---:|---:|" + "---:|" * (len(cols) + 3),
     ]
     for m, rows in per_run.items():
         for row in rows:
-            v = [
-                f"{row[k]:.3f}" if not math.isnan(row[k]) else "-"
-                for k in ("tv_all", "tv_last", "out_all", "out_last", "perf", "best", "iso", "purity")
-            ]
+            v = [f"{row[k]:.3f}" if not math.isnan(row[k]) else "-" for k in (*cols, "iso", "purity")]
             lines.append(f"| {m.key} | {row['seed']} | {row['epochs']} | " + " | ".join(v) + f" | {row['wall']:.0f} |")
     lines += outside_clusters(groups, start_room)
     if notes:

@@ -44,6 +44,7 @@ def write_run(
             "test_success": float(perf[e - 1]) if e % eval_every == 0 else math.nan,
         }
         row["test_object"] = row["test_success"]
+        row["test_start"] = 1.0 - row["test_success"]  # the second test set (tiny's: object, start)
         rest = (1.0 - tv[e - 1]) / 3
         row.update({f"goal_frac_{c}": (tv[e - 1] if c == "tv_on" else rest) for c in CATS})
         row.update({"goal_room_start": rest, "goal_room_object": rest, "goal_room_tv": rest + tv[e - 1]})
@@ -468,11 +469,18 @@ def test_perf_report_statements_match_the_logged_curves(sweep_dir, tmp_path) -> 
     for (m, seed), (perf, tv) in truth.items():
         outside = 1.0 - (1.0 - tv) / 3  # the fixture's goal_room_start is (1 - tv) / 3
         cells = [tv.mean(), tv[-10:].mean(), outside.mean(), outside[-10:].mean(), perf[EPOCHS - 1], perf[4::5].max()]
+        cells += [1.0 - perf[EPOCHS - 1], (1.0 - perf[4::5]).max()]  # the start set: both test sets reported
         assert f"| {m.key} | {seed} | {EPOCHS} | " + " | ".join(f"{v:.3f}" for v in cells) in text
     tv_all = {m: np.array([truth[(m, s)][1].mean() for s in range(3)]) for m in (gs, base)}
     p = stats.ttest_ind(tv_all[gs], tv_all[base], equal_var=False).pvalue
     cell = f"{tv_all[gs].mean():.3f} ± {tv_all[gs].std(ddof=1):.3f} (p {p:.2g}"
     assert f"| goals with the active TV, epochs 1-{EPOCHS} | " in text and cell in text
+    start = {m: np.array([1.0 - truth[(m, s)][0][EPOCHS - 1] for s in range(3)]) for m in (gs, base)}
+    p = stats.ttest_ind(start[gs], start[base], equal_var=False).pvalue
+    cell = f"{start[gs].mean():.3f} ± {start[gs].std(ddof=1):.3f} (p {p:.2g}"
+    assert f"| performance (start), epoch {EPOCHS} | " in text and cell in text
+    lo, hi = analysis.stratified_bootstrap_ci(start[gs], np.random.default_rng(0))
+    assert f"IQM {float(analysis.iqm(start[gs])):.3f} [{lo:.3f}, {hi:.3f}]" in text.split("performance (start) at")[1]
     with pytest.raises(SystemExit, match="logs no goal_room_office"):
         _perf_report().report([root], "office", 10)
 
