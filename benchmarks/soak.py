@@ -17,7 +17,9 @@ of the run (least squares, MB per epoch) next to what the stored performance his
 GRIMGEP keeps every attempted goal's image and the episode's last image (2 x 48 x 48 x 3 bytes),
 its epoch (8 bytes) and, for the pretrained embedder, its cached backbone features (1280 x 4
 bytes), ``goals_per_epoch`` of them per epoch; the history arrays grow by doubling, so the
-allocated bytes step up rather than rise smoothly.
+allocated bytes step up rather than rise smoothly. Time: the slope of seconds per epoch over the
+second half, and of the part of it GRIMGEP's update spends recomputing every stored pair's
+performance with the reward VAE (the paper's rule, each epoch: it grows with the history).
 """
 
 from __future__ import annotations
@@ -60,6 +62,8 @@ for e in range(1, epochs + 1):
     for k, v in log.row.items():
         if k.startswith("time_"):
             phases[k] = phases.get(k, 0.0) + v
+    for k, v in ((log.clusters or {}).get("timings") or {}).items():  # GRIMGEP's update, phase by phase
+        phases["grim_" + k] = phases.get("grim_" + k, 0.0) + v
     if e % every == 0 or e == 1:
         t = time.perf_counter()
         row = {"epoch": e, "rss_mb": rss_mb(), "seconds_per_epoch": (t - t0) / (e - last)}
@@ -159,19 +163,21 @@ def main() -> None:
             if len(half) > 1
             else 0.0
         )
-        times.append(t_slope)
+        h_part = [r.get("grim_alp", 0.0) for r in half]
+        h_slope = np.polyfit([r["epoch"] for r in half], h_part, 1)[0] if len(half) > 1 else 0.0
+        times.append((t_slope, h_slope))
         per_goal = 2 * meta["image_bytes"] + 8 + (4 * FEATURES if embedder == "pretrained" else 0)
         history = meta["goals_per_epoch"] * per_goal / 2**20 if sampler.startswith("grim-") else 0.0
         summary.append((name, rows[0]["rss_mb"], rows[-1]["rss_mb"], slope, history, per_goal))
     print(
         "\n| run | RSS epoch 1 (MB) | RSS last (MB) | RSS slope, 2nd half (MB/epoch) | history (MB/epoch) "
-        "| bytes per goal | time slope, 2nd half (ms/epoch per 100 epochs) |"
+        "| bytes per goal | time slope, 2nd half (ms/epoch per 100 epochs) | of which the history's recompute |"
     )
-    print("|---|---:|---:|---:|---:|---:|---:|")
-    for (name, first, last, slope, history, per_goal), t_slope in zip(summary, times, strict=True):
+    print("|---|---:|---:|---:|---:|---:|---:|---:|")
+    for (name, first, last, slope, history, per_goal), (t_slope, h_slope) in zip(summary, times, strict=True):
         print(
             f"| {name} | {first:.0f} | {last:.0f} | {slope:.3f} | {history:.3f} | {per_goal if history else '-'} "
-            f"| {1e5 * t_slope:.2f} |"
+            f"| {1e5 * t_slope:.2f} | {1e5 * h_slope:.2f} |"
         )
     if args.out is not None:
         write_outputs(args.out, measured, caches)
@@ -194,8 +200,11 @@ def write_outputs(out: pathlib.Path, measured: dict[str, list[dict]], caches: st
         ep = [r["epoch"] for r in rows]
         axes[0].plot(ep, [r["rss_mb"] for r in rows], label=name)
         axes[1].plot(ep, [r["seconds_per_epoch"] for r in rows], label=name)
-        axes[2].plot(ep, [r.get("time_sampler", 0.0) for r in rows], label=name)
-    for ax, t in zip(axes, ("RSS (MB)", "seconds per epoch", "of which the sampler (GRIMGEP's update)"), strict=True):
+        line = axes[2].plot(ep, [r.get("time_sampler", 0.0) for r in rows], label=name)[0]
+        if any("grim_alp" in r for r in rows):  # the history's recompute (reward VAE on every pair), dashed
+            axes[2].plot(ep, [r.get("grim_alp", 0.0) for r in rows], "--", color=line.get_color())
+    titles = ("RSS (MB)", "seconds per epoch", "of which the sampler (GRIMGEP's update; dashed: history recompute)")
+    for ax, t in zip(axes, titles, strict=True):
         ax.set_title(t, fontsize=9)
         ax.set_xlabel("epoch")
         ax.grid(alpha=0.3)
