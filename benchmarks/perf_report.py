@@ -118,8 +118,8 @@ def report(paths: list[pathlib.Path], start_room: str | None, last: int) -> str:
     if start_room is None:
         raise SystemExit(f"perf_report: no start room known for {first.cfg.env_id}; give --start-room")
     epoch = analysis.table_epoch(groups)
-    sets = first.cfg.test_sets  # every test set; the first is the table's (``test_success``)
-    perf_keys = [("perf", "best")] + [(f"perf_{ts}", f"best_{ts}") for ts in sets[1:]]
+    sets = first.cfg.test_sets  # every test set, the table's (the first) included
+    perf_keys = [(f"perf_{ts}", f"best_{ts}") for ts in sets]  # per set: (at the table epoch, best up to it)
 
     per_run: dict = {}  # method -> list of dicts, seed order
     for m, rs in groups.items():
@@ -197,7 +197,7 @@ def report(paths: list[pathlib.Path], start_room: str | None, last: int) -> str:
             lo, hi = analysis.stratified_bootstrap_ci(x, np.random.default_rng(0))
             lines.append(f"- {m.label}: IQM {float(analysis.iqm(x)):.3f} [{lo:.3f}, {hi:.3f}]")
     extra = "".join(f" | perf ({ts}) | best ({ts})" for ts in sets[1:])
-    cols = ["tv_all", "tv_last", "out_all", "out_last", "perf", "best", *[k for pair in perf_keys[1:] for k in pair]]
+    cols = ["tv_all", "tv_last", "out_all", "out_last", *[k for pair in perf_keys for k in pair]]
     lines += [
         "",
         f"| method | seed | epochs | TV, all | TV, last | outside start room, all | last | perf | best{extra} "
