@@ -1,10 +1,12 @@
 """Soak: the process's memory (RSS) and seconds per epoch over a long `tiny` run, per sampler.
 
 Run: ``.venv/bin/python benchmarks/soak.py --out OUT`` (defaults: 2,000 epochs of Skew-Fit and
-CountBased, each with and without GRIMGEP (clustering VAE), on PlaygroundRGB-v1, one torch thread
-each, one run at a time; ``OUT/soak.jsonl`` holds every measurement and ``OUT/soak.png`` plots RSS
-and seconds per epoch, with each phase's share, against the epoch). ``--default-caches`` runs the
-same with the CPU kernel caches at the libraries' default size (1024 entries each, what grimgep used before
+CountBased, each with and without GRIMGEP (clustering VAE), and both GRIM runs again with
+``--grim.history-epochs 100`` (the pairs of the last 100 epochs kept, the others forgotten), on
+PlaygroundRGB-v1, one torch thread each, one run at a time, or ``--jobs`` at once;
+``OUT/soak.jsonl`` holds every measurement and ``OUT/soak.png`` plots RSS and seconds per epoch,
+with each phase's share, against the epoch). ``--default-caches`` runs the same with the CPU
+kernel caches at the libraries' default size (1024 entries each, what grimgep used before
 :func:`grimgep.perf.bound_kernel_caches`).
 
 ``--cause`` measures the cause alone: the reward VAE encodes 2, 4, ..., 1,398 frames in turn,
@@ -25,6 +27,7 @@ performance with the reward VAE (the paper's rule, each epoch: it grows with the
 from __future__ import annotations
 
 import argparse
+import concurrent.futures
 import json
 import os
 import pathlib
@@ -43,9 +46,10 @@ def rss_mb():
     with open(f"/proc/{os.getpid()}/status") as f:
         return next(int(l.split()[1]) / 1024 for l in f if l.startswith("VmRSS"))
 
-sampler, embedder, epochs, every = sys.argv[1], sys.argv[2], int(sys.argv[3]), int(sys.argv[4])
+sampler, embedder, epochs, every, history_epochs = sys.argv[1], sys.argv[2], *map(int, sys.argv[3:6])
 cfg = C.tiny()
 cfg.sampler.name = sampler
+cfg.grim.history_epochs = history_epochs
 cfg.torch_threads = 1
 cfg.epochs = cfg.eval_every = cfg.checkpoint_every = 10**9
 if embedder == "pretrained":
@@ -105,12 +109,29 @@ def growing_batches(caps: str | None) -> float:
     return float(out.stdout.strip())
 
 
-def run(sampler: str, embedder: str, epochs: int, every: int, default_caches: bool) -> tuple[list[dict], dict]:
+def parse_spec(spec: str) -> tuple[str, str, int]:
+    """``SAMPLER:EMBEDDER[:HISTORY_EPOCHS]`` -> (sampler, embedder, history_epochs; 0 = every pair kept)."""
+    parts = spec.split(":")
+    if len(parts) not in (2, 3) or (len(parts) == 3 and not parts[2].isdigit()):
+        raise SystemExit(f"--runs: {spec!r} is not SAMPLER:EMBEDDER or SAMPLER:EMBEDDER:HISTORY_EPOCHS")
+    return parts[0], parts[1], int(parts[2]) if len(parts) == 3 else 0
+
+
+def run_name(sampler: str, embedder: str, history_epochs: int) -> str:
+    if not sampler.startswith("grim-"):
+        return sampler
+    cap = f", history of the last {history_epochs} epochs" if history_epochs else ""
+    return f"{sampler} ({embedder} embedder{cap})"
+
+
+def run(
+    sampler: str, embedder: str, history_epochs: int, epochs: int, every: int, default_caches: bool
+) -> tuple[list[dict], dict]:
     env = dict(os.environ, OMP_NUM_THREADS="1")
     if default_caches:
         env.update(ONEDNN_PRIMITIVE_CACHE_CAPACITY="1024", LRU_CACHE_CAPACITY="1024")
     proc = subprocess.run(
-        [sys.executable, "-c", WORKER, sampler, embedder, str(epochs), str(every)],
+        [sys.executable, "-c", WORKER, sampler, embedder, str(epochs), str(every), str(history_epochs)],
         capture_output=True,
         text=True,
         env=env,
@@ -129,9 +150,18 @@ def main() -> None:
     p.add_argument(
         "--runs",
         nargs="+",
-        default=["skewfit:vae", "grim-skewfit:vae", "countbased:vae", "grim-countbased:vae"],
-        help="SAMPLER:EMBEDDER pairs (the embedder matters for grim-* samplers only)",
+        default=[
+            "skewfit:vae",
+            "grim-skewfit:vae",
+            "countbased:vae",
+            "grim-countbased:vae",
+            "grim-skewfit:vae:100",
+            "grim-countbased:vae:100",
+        ],
+        help="SAMPLER:EMBEDDER[:HISTORY_EPOCHS] (the embedder and --grim.history-epochs matter for grim-* samplers "
+        "only; 0 or none keeps every pair, the paper's rule)",
     )
+    p.add_argument("--jobs", type=int, default=1, help="runs at once, each its own process with one torch thread")
     p.add_argument("--default-caches", action="store_true", help="the kernel caches at 1024 entries each")
     p.add_argument("--cause", action="store_true", help="only the growing-batch-size measurement, capped and not")
     args = p.parse_args()
@@ -143,11 +173,14 @@ def main() -> None:
         return
     caches = "default kernel caches (1024 entries each)" if args.default_caches else "kernel caches capped (grimgep)"
     print(f"`tiny` on PlaygroundRGB-v1, {args.epochs} epochs, one torch thread, {caches}")
+    if args.jobs > 1:
+        print(f"{args.jobs} runs at once: each run's seconds are measured beside the others'")
+    specs = [parse_spec(s) for s in args.runs]
+    with concurrent.futures.ThreadPoolExecutor(max(args.jobs, 1)) as pool:  # each run is a subprocess
+        results = list(pool.map(lambda s: run(*s, args.epochs, args.every, args.default_caches), specs))
     summary, times, measured = [], [], {}
-    for spec in args.runs:
-        sampler, embedder = spec.split(":")
-        name = sampler if not sampler.startswith("grim-") else f"{sampler} ({embedder} embedder)"
-        rows, meta = run(sampler, embedder, args.epochs, args.every, args.default_caches)
+    for (sampler, embedder, history_epochs), (rows, meta) in zip(specs, results, strict=True):
+        name = run_name(sampler, embedder, history_epochs)
         measured[name] = rows
         print(
             f"\n{name}\n\n| epoch | RSS (MB) | seconds per epoch | of which GRIMGEP / sampler |\n|---:|---:|---:|---:|"
@@ -167,7 +200,9 @@ def main() -> None:
         h_slope = np.polyfit([r["epoch"] for r in half], h_part, 1)[0] if len(half) > 1 else 0.0
         times.append((t_slope, h_slope))
         per_goal = 2 * meta["image_bytes"] + 8 + (4 * FEATURES if embedder == "pretrained" else 0)
-        history = meta["goals_per_epoch"] * per_goal / 2**20 if sampler.startswith("grim-") else 0.0
+        history = (
+            meta["goals_per_epoch"] * per_goal / 2**20 if sampler.startswith("grim-") and not history_epochs else 0.0
+        )
         summary.append((name, rows[0]["rss_mb"], rows[-1]["rss_mb"], slope, history, per_goal))
     print(
         "\n| run | RSS epoch 1 (MB) | RSS last (MB) | RSS slope, 2nd half (MB/epoch) | history (MB/epoch) "

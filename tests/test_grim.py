@@ -441,3 +441,75 @@ def test_draw_counts_equal_the_bincount_of_every_draw():
     for k in (2, 4, 6):  # a refit with fewer, as many or more clusters
         np.testing.assert_array_equal(draws_per_cluster(counts, k), np.bincount(every, minlength=k))
     assert draws_per_cluster(np.zeros(3, np.int64), 2).tolist() == [0, 0]  # nothing drawn: k zeros
+
+
+def test_history_forget_before_drops_the_oldest_pairs_in_place():
+    """Pairs of epochs 3, 3, 4, 5, forget before 4: the two of epoch 3 go, the others move up,
+    their cached features with them, and the arrays keep their capacity."""
+    from grimgep.grim.wrapper import PerformanceHistory
+
+    h = PerformanceHistory((2, 2, 3))
+    for epoch, k in ((3, 2), (4, 1), (5, 1)):
+        first = h.n
+        goals = np.stack([np.full((2, 2, 3), first + i, np.uint8) for i in range(k)])
+        cache = np.arange(first, first + k, dtype=np.float32)[:, None] * np.ones((1, 5), np.float32)
+        h.add(goals, 100 + goals, epoch, cache)
+    capacity = len(h.goals)
+    assert h.forget_before(4) == 2 and h.n == 2
+    assert h.epochs[:2].tolist() == [4, 5]
+    assert h.goals[:2, 0, 0, 0].tolist() == [2, 3] and h.lasts[:2, 0, 0, 0].tolist() == [102, 103]
+    assert h.goal_cache[:2, 0].tolist() == [2.0, 3.0]
+    assert len(h.goals) == capacity
+    assert h.forget_before(4) == 0 and h.n == 2  # nothing older left
+    assert h.state_dict()["epochs"].tolist() == [4, 5]
+
+
+def test_history_epochs_keeps_the_last_epochs_and_changes_nothing_a_cluster_uses():
+    """`history_epochs=M`: after every epoch the history holds exactly the uncapped history's pairs
+    of the last M epochs; with one cluster attempted every epoch and M >= window, the ALPs, the
+    bandit and every draw are the uncapped run's."""
+    from grimgep.imgep.samplers import EpochOutcome
+
+    def make(history_epochs):
+        cfg = GrimConfig(
+            window=4,
+            history_epochs=history_epochs,
+            clustering=ClusteringConfig(
+                vae=clustering_vae_config(), vae_batches_per_epoch=1, n_clusters=1, fit_max_states=50
+            ),
+        )
+        space = GoalSpace(40, np.ones(40, bool), start_exploration=1)
+        g = Grimgep(OnlineRIG(SamplerConfig(), space), cfg, space, image_shape=(48, 48, 3), seed=0)
+        g.add_states(np.arange(40), images)
+        return g
+
+    images = np.random.default_rng(1).integers(0, 255, (40, 48, 48, 3), dtype=np.uint8)
+    encode = lambda x: x.reshape(len(x), -1)[:, :4].astype(np.float32) / 255  # noqa: E731
+    full, capped = make(0), make(5)
+    rngs = [np.random.default_rng(0), np.random.default_rng(0)]
+    for epoch in range(1, 13):
+        stats = []
+        for g, rng in zip((full, capped), rngs):
+            g.begin_epoch(epoch)
+            idx = g.sample_goals(3, rng)
+            last = images[rng.integers(40, size=3)]
+            stats.append(g.end_epoch(EpochOutcome(epoch, idx, images[idx], last, images, encode, rng)).record)
+        keep = full.history.epochs[: full.history.n] > epoch - 5
+        assert (
+            capped.history.epochs[: capped.history.n].tolist() == full.history.epochs[: full.history.n][keep].tolist()
+        )
+        np.testing.assert_array_equal(
+            capped.history.goals[: capped.history.n], full.history.goals[: full.history.n][keep]
+        )
+        np.testing.assert_array_equal(
+            capped.history.lasts[: capped.history.n], full.history.lasts[: full.history.n][keep]
+        )
+        assert stats[0]["alp"] == stats[1]["alp"] and stats[0]["probs"] == stats[1]["probs"]
+        assert stats[0]["exploration_clusters"] == stats[1]["exploration_clusters"]
+    assert full.history.n == 36 and capped.history.n == 15  # 12 epochs of 3 goals; the last 5 epochs
+
+
+def test_history_epochs_validation():
+    GrimConfig(window=50, history_epochs=50).validate()
+    with pytest.raises(ValueError, match="history_epochs must be 0"):
+        GrimConfig(window=50, history_epochs=49).validate()

@@ -110,6 +110,12 @@ class GrimConfig:
     """Share of the bandit's probability spread uniformly over clusters."""
     window: int = 50
     """l: epochs kept in each cluster's performance history."""
+    history_epochs: int = 0
+    """Keep the (goal, last state) pairs of the last this many epochs only, and forget older ones; 0 keeps every
+    pair (the paper's rule). Every stored pair is re-encoded each epoch, so with 0 a GRIMGEP epoch's time and
+    memory grow with the run (``docs/benchmarks.md``, "Memory over long runs"); a cap of at least `window`
+    bounds both. A cluster whose goals were attempted in fewer than `window` of those epochs then has a
+    shorter history than under the paper's rule."""
     alp_estimator: AlpEstimator = AlpEstimator.paper
     """`paper` (|difference of the half-means|) or `denoised` (that less its noise estimate, floored at 0)."""
     clustering: ClusteringConfig = dataclasses.field(default_factory=ClusteringConfig)
@@ -125,6 +131,11 @@ class GrimConfig:
         check_bandit(self.temperature, self.uniform_share)
         if self.window < 2:
             raise ValueError(f"grim window must be >= 2 (ALP compares two halves of it), got {self.window}")
+        if self.history_epochs != 0 and self.history_epochs < self.window:
+            raise ValueError(
+                f"grim history_epochs must be 0 (keep every pair, the paper's rule) or at least the window "
+                f"({self.window}), got {self.history_epochs}: a shorter memory would cut every cluster's history"
+            )
         self.clustering.validate()
 
 

@@ -4,7 +4,8 @@ Each epoch (paper, Algorithm 2 in blue, appendix B):
 1. the clustering component trains its embedder and refits a GMM on the stored states, and
    labels every stored state;
 2. the ALP estimation component recomputes the performance ``-||z(last) - z(goal)||`` of every
-   attempted (goal, last state) pair with the underlying explorer's *current* reward VAE,
+   attempted (goal, last state) pair (of the last ``history_epochs`` epochs, when that is set) with
+   the underlying explorer's *current* reward VAE,
    assigns the goals to clusters, averages per cluster and epoch, keeps the last ``window``
    epochs, and takes ``ALP = |mean(first half) - mean(second half)|``;
 3. for every goal to sample, the bandit draws a cluster (``0.8 ALP^T / sum ALP^T + 0.2 / C``,
@@ -44,7 +45,8 @@ SHUFFLES = 64
 
 
 class PerformanceHistory:
-    """Every attempted goal: its image, the episode's last state, the epoch (growing arrays)."""
+    """Every attempted goal: its image, the episode's last state, the epoch (growing arrays; the
+    oldest pairs are dropped by :meth:`forget_before` when ``GrimConfig.history_epochs`` is set)."""
 
     def __init__(self, image_shape):
         self.goals = np.zeros((0, *image_shape), np.uint8)  # (P, H, W, 3)
@@ -69,6 +71,19 @@ class PerformanceHistory:
         if cache is not None:
             self.goal_cache[sl] = cache
         self.n += k
+
+    def forget_before(self, epoch: int) -> int:
+        """Drop the pairs attempted before ``epoch`` (a prefix: pairs are added in epoch order), in place
+        (the arrays keep their capacity). Returns how many were dropped. Pairs of epochs 3, 3, 4, 5 and
+        ``epoch=4``: the first two go, and the pairs of 4 and 5 move to rows 0 and 1."""
+        s = int(np.searchsorted(self.epochs[: self.n], epoch, side="left"))  # first pair of epoch >= epoch
+        if s == 0:
+            return 0
+        m = self.n - s  # pairs kept
+        for a in (self.goals, self.lasts, self.epochs) + (() if self.goal_cache is None else (self.goal_cache,)):
+            a[:m] = a[s : self.n]  # numpy copies overlapping slices as if through a buffer
+        self.n = m
+        return s
 
     def state_dict(self) -> dict:
         n = self.n
@@ -212,6 +227,8 @@ class Grimgep:
         self._goals = None
         t0 = time.perf_counter()
         self.history.add(outcome.goal_images, outcome.last_images, outcome.epoch, cache)
+        if self.cfg.history_epochs:  # keep epochs epoch - history_epochs + 1 .. epoch
+            self.history.forget_before(outcome.epoch - self.cfg.history_epochs + 1)
         stats = self.update(outcome.images, outcome.reward_encode, outcome.rng)
         stats["exploration_clusters"] = [] if clusters is None else clusters.tolist()
         metrics = {
