@@ -1,6 +1,6 @@
 """The paper's statements, checked on a performance sweep's run folders (issue 21's `perf-2d` / `perf-3d`).
 
-    python benchmarks/perf_report.py SWEEP [--start-room ROOM] [--last 20] [--out DOCS]
+    python benchmarks/perf_report.py SWEEP [--start-room ROOM] [--room ROOM ...] [--last 20] [--out DOCS]
 
 Reads run folders only (``metrics.csv``, ``config.json``; a sweep still running is read as far as
 it is complete, and what was skipped is said). For each method, mean ± std over seeds and the
@@ -9,7 +9,10 @@ two-sided Welch p against its reference (GRIM-X against X), of:
 * the share of goals showing the active TV, over all epochs and over the last ``--last`` epochs
   (the paper: the TV share falls);
 * the share of goals whose state lies outside the start room (``goal_room_*`` columns, runs
-  from 0.4.1 on), same windows (the paper: ALP moves exploration out of the start room);
+  from 0.4.1 on), same windows (the paper: ALP moves exploration out of the start room), and,
+  for each ``--room``, the share of goals in that room (in 2D the TV room is outside the start
+  room too, so the Object room's share is the one that says whether goals went where there is
+  something to learn);
 * test performance on each test set at the last epoch every run evaluated, and the best over
   its evaluations (the paper: performance rises), with the interquartile mean and its 95% stratified-bootstrap
   interval at the last epoch (:func:`grimgep.suite.analysis.stratified_bootstrap_ci`);
@@ -49,21 +52,32 @@ def window_mean(values: np.ndarray, epochs: np.ndarray, last: int | None) -> flo
     return float(np.nanmean(values[keep]))
 
 
-def outside_share(r: analysis.RunData, start_room: str) -> np.ndarray:
-    """(E,) share of each epoch's goals whose state lies outside ``start_room``."""
-    col = f"goal_room_{start_room}"
+def room_share(r: analysis.RunData, room: str, option: str = "--start-room") -> np.ndarray:
+    """(E,) share of each epoch's goals whose state lies in ``room``."""
+    col = f"goal_room_{room}"
     rooms = sorted(c[len("goal_room_") :] for c in r.columns if c.startswith("goal_room_"))
     if col not in r.columns:
         raise SystemExit(
             f"perf_report: {r.path} logs no {col} (its rooms: {rooms or 'none; runs before 0.4.1'}); "
-            "give --start-room one of them"
+            f"give {option} one of them"
         )
-    return 1.0 - r.column(col)
+    return r.column(col)
+
+
+def outside_share(r: analysis.RunData, start_room: str) -> np.ndarray:
+    """(E,) share of each epoch's goals whose state lies outside ``start_room``."""
+    return 1.0 - room_share(r, start_room)
 
 
 def outside_clusters(groups: dict, start_room: str) -> list[str]:
     """Per GRIM run (``clusters.jsonl``): the epochs with a cluster most of whose logged states lie
     outside ``start_room``, those clusters' sizes and bandit probabilities."""
+    return room_clusters(groups, start_room, outside=True)
+
+
+def room_clusters(groups: dict, room: str, outside: bool = False) -> list[str]:
+    """Per GRIM run (``clusters.jsonl``): the epochs with a cluster most of whose logged states lie
+    in ``room`` (``outside``: outside it), those clusters' sizes and bandit probabilities."""
     lines = []
     for m, rs in groups.items():
         for r in rs:
@@ -75,8 +89,8 @@ def outside_clusters(groups: dict, start_room: str) -> list[str]:
             for rec in records:
                 if "room_composition" not in rec:
                     continue
-                inside = np.asarray(rec["room_composition"], float)[:, rec["rooms"].index(start_room)]  # (K,)
-                out = np.flatnonzero(inside < 0.5)
+                inside = np.asarray(rec["room_composition"], float)[:, rec["rooms"].index(room)]  # (K,)
+                out = np.flatnonzero(inside < 0.5 if outside else inside > 0.5)
                 if len(out):
                     epochs.append(rec["epoch"])
                     sizes += [rec["sizes"][k] for k in out]
@@ -84,7 +98,8 @@ def outside_clusters(groups: dict, start_room: str) -> list[str]:
             if not lines:
                 lines += [
                     "",
-                    f"GRIM runs: clusters most of whose logged states lie outside `{start_room}` (clusters.jsonl):",
+                    f"GRIM runs: clusters most of whose logged states lie {'outside' if outside else 'in'} `{room}` "
+                    "(clusters.jsonl):",
                     "",
                     "| method | seed | epochs with one | first | their sizes (states) | their bandit probability |",
                     "|---|---:|---:|---:|---|---|",
@@ -110,7 +125,7 @@ def fmt_p(p: float) -> str:
     return "" if math.isnan(p) else (f"{p:.2g}" + (" *" if p < 0.05 else ""))
 
 
-def report(paths: list[pathlib.Path], start_room: str | None, last: int) -> str:
+def report(paths: list[pathlib.Path], start_room: str | None, last: int, rooms: tuple[str, ...] = ()) -> str:
     notes: list[str] = []
     groups = analysis.group_by_method(analysis.find_runs(paths, notes))
     first = next(iter(groups.values()))[0]
@@ -133,9 +148,15 @@ def report(paths: list[pathlib.Path], start_room: str | None, last: int) -> str:
             for ts, (k_perf, k_best) in zip(sets, perf_keys):
                 curve = r.column(analysis.perf_column(ts))
                 perf[k_perf], perf[k_best] = float(curve[at]), float(np.nanmax(curve[upto]))
+            shares = {}
+            for room in rooms:
+                share = room_share(r, room, "--room")
+                shares[f"in_{room}_all"] = window_mean(share[upto], r.epochs[upto], None)
+                shares[f"in_{room}_last"] = window_mean(share[upto], r.epochs[upto], last)
             rows.append(
                 {
                     **perf,
+                    **shares,
                     "seed": r.cfg.seed,
                     "epochs": int(r.epochs.max()),
                     "tv_all": window_mean(tv[upto], r.epochs[upto], None),
@@ -163,6 +184,8 @@ def report(paths: list[pathlib.Path], start_room: str | None, last: int) -> str:
         ("tv_last", f"goals with the active TV, last {last} epochs"),
         ("out_all", f"goals outside the start room ({start_room}), epochs 1-{epoch}"),
         ("out_last", f"goals outside the start room, last {last} epochs"),
+        *[(f"in_{room}_all", f"goals in the {room} room, epochs 1-{epoch}") for room in rooms],
+        *[(f"in_{room}_last", f"goals in the {room} room, last {last} epochs") for room in rooms],
         ("iso", "TV isolation of the clusters (mean over epochs)"),
         ("purity", "room purity of the clusters (mean over epochs)"),
     ]
@@ -209,6 +232,8 @@ def report(paths: list[pathlib.Path], start_room: str | None, last: int) -> str:
             v = [f"{row[k]:.3f}" if not math.isnan(row[k]) else "-" for k in (*cols, "iso", "purity")]
             lines.append(f"| {m.key} | {row['seed']} | {row['epochs']} | " + " | ".join(v) + f" | {row['wall']:.0f} |")
     lines += outside_clusters(groups, start_room)
+    for room in rooms:
+        lines += room_clusters(groups, room)
     if notes:
         lines += ["", "Skipped or cut (a sweep still running):", ""] + [f"- {n}" for n in notes]
     return "\n".join(lines) + "\n"
@@ -218,13 +243,14 @@ def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("paths", nargs="+", type=pathlib.Path, help="sweep, method or run folders")
     ap.add_argument("--start-room", default=None, help="room the episodes start in (default: from the env)")
+    ap.add_argument("--room", action="append", default=[], help="also the share of goals in this room (repeatable)")
     ap.add_argument("--last", type=int, default=20, help="epochs of the late window (default 20)")
     ap.add_argument("--out", type=pathlib.Path, default=None, help="write statements.md into this folder")
     ap.add_argument("--overwrite", action="store_true", help="replace an existing statements.md")
     a = ap.parse_args(argv)
     if a.last <= 0:
         raise SystemExit(f"perf_report: --last must be > 0, got {a.last}")
-    text = report(a.paths, a.start_room, a.last)
+    text = report(a.paths, a.start_room, a.last, tuple(a.room))
     sys.stdout.write(text)
     if a.out is not None:
         target = a.out / "statements.md"

@@ -483,6 +483,14 @@ def test_perf_report_statements_match_the_logged_curves(sweep_dir, tmp_path) -> 
     assert f"IQM {float(analysis.iqm(start[gs])):.3f} [{lo:.3f}, {hi:.3f}]" in text.split("performance (start) at")[1]
     with pytest.raises(SystemExit, match="logs no goal_room_office"):
         _perf_report().report([root], "office", 10)
+    # --room object: the share of goals in the object room, (1 - tv) / 3 in the fixture
+    text = _perf_report().report([root], None, 10, ("object",))
+    obj = {m: np.array([(1.0 - truth[(m, s)][1]) / 3 for s in range(3)]) for m in (gs, base)}
+    p = stats.ttest_ind(obj[gs][:, -10:].mean(1), obj[base][:, -10:].mean(1), equal_var=False).pvalue
+    cell = f"{obj[gs][:, -10:].mean(1).mean():.3f} ± {obj[gs][:, -10:].mean(1).std(ddof=1):.3f} (p {p:.2g}"
+    assert "| goals in the object room, last 10 epochs | " in text and cell in text
+    with pytest.raises(SystemExit, match="give --room one of them"):
+        _perf_report().report([root], None, 10, ("office",))
 
 
 def test_buffer_rooms_summary_by_hand() -> None:
@@ -509,3 +517,5 @@ def test_perf_report_finds_the_clusters_outside_the_start_room(tmp_path) -> None
     groups = analysis.group_by_method(analysis.find_runs([tmp_path]))
     lines = _perf_report().outside_clusters(groups, "start")
     assert lines[-1] == "| grim-skewfit-a0.25 | 0 | 1 of 2 | 2 | 7 to 7 | 0.100 to 0.100 |"
+    lines = _perf_report().room_clusters(groups, "start")  # most states *in* start: cluster 0 both epochs, 1 in epoch 1
+    assert lines[-1] == "| grim-skewfit-a0.25 | 0 | 2 of 2 | 1 | 5 to 7 | 0.500 to 0.900 |"
