@@ -1,11 +1,12 @@
 """Where a run's agent went: the rooms of the states in its replay buffer, from its checkpoint.
 
-    python benchmarks/buffer_rooms.py RUN [RUN ...] [--out FILE.md]
+    python benchmarks/buffer_rooms.py RUN [RUN ...] [--room ROOM ...] [--out FILE.md]
 
 Metrics logs say where the *goals* lay (``goal_room_*``); this says where the *agent* went: for
 each run folder's last checkpoint, the share of stored states in each room and the share of
 stored episodes with at least one state outside the start room (the room of the episodes' first
-state, where every episode starts). Rooms come from the env's ground truth: Explore3D's
+state, where every episode starts), and, for each ``--room``, the share of stored episodes with
+at least one state in that room. Rooms come from the env's ground truth: Explore3D's
 ``rooms_of_vectors`` (position only, a doorway pose counts as ``doorway``), PlaygroundRGB's
 categories' rooms. Reads checkpoints, so run it on the sweep folder (archives keep no
 checkpoint); the text is printed and, with ``--out``, written (never over an existing file).
@@ -36,12 +37,16 @@ def episode_rooms(rooms: np.ndarray, n_episodes: int) -> np.ndarray:
     return rooms[: per * n_episodes].reshape(n_episodes, per)
 
 
-def summary(rooms: np.ndarray, n_episodes: int, names: tuple[str, ...]) -> dict:
-    """Share of states per room, the start room (the commonest first state) and the share of
-    episodes with any state outside it."""
+def summary(rooms: np.ndarray, n_episodes: int, names: tuple[str, ...], reach: tuple[str, ...] = ()) -> dict:
+    """Share of states per room, the start room (the commonest first state), the share of
+    episodes with any state outside it, and of episodes with any state in each room of ``reach``."""
     ep = episode_rooms(rooms, n_episodes)
     start = int(np.bincount(ep[:, 0], minlength=len(names)).argmax())
+    unknown = sorted(set(reach) - set(names))
+    if unknown:
+        raise SystemExit(f"buffer_rooms: no room {', '.join(unknown)} in this env; give --room one of {list(names)}")
     return {
+        "reaching": {r: float(np.mean((ep == names.index(r)).any(1))) for r in reach},
         "states": len(rooms),
         "episodes": n_episodes,
         "start_room": names[start],
@@ -77,6 +82,7 @@ def rooms_of_run(run: pathlib.Path) -> tuple[np.ndarray, int, tuple[str, ...]]:
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("runs", nargs="+", type=pathlib.Path, help="run folders with a checkpoint")
+    ap.add_argument("--room", action="append", default=[], help="also the episodes reaching this room (repeatable)")
     ap.add_argument("--out", type=pathlib.Path, default=None, help="also write the table into this file")
     a = ap.parse_args(argv)
     lines = []
@@ -86,16 +92,17 @@ def main(argv: list[str] | None = None) -> None:
                 f"buffer_rooms: {run} has no {runs.CHECKPOINT}; give run folders of a sweep, not an archive"
             )
         rooms, n_ep, names = rooms_of_run(run)
-        s = summary(rooms, n_ep, names)
+        s = summary(rooms, n_ep, names, tuple(a.room))
         if not lines:
             lines += [
                 "| run | epoch | stored states | episodes | "
                 + " | ".join(f"states in {r}" for r in names)
+                + "".join(f" | episodes reaching {r}" for r in a.room)
                 + " | episodes leaving the start room |",
-                "|---|---:|---:|---:|" + "---:|" * (len(names) + 1),
+                "|---|---:|---:|---:|" + "---:|" * (len(names) + len(a.room) + 1),
             ]
         epoch = runs.read_metrics(run / runs.METRICS)[-1]["epoch"]
-        cells = " | ".join(f"{s['share'][r]:.4f}" for r in names)
+        cells = " | ".join([f"{s['share'][r]:.4f}" for r in names] + [f"{s['reaching'][r]:.3f}" for r in a.room])
         lines.append(
             f"| {run.parent.name}/{run.name} | {epoch} | {s['states']} | {s['episodes']} | {cells} "
             f"| {s['episodes_leaving']:.3f} (start: {s['start_room']}) |"

@@ -501,6 +501,10 @@ def test_buffer_rooms_summary_by_hand() -> None:
     assert s["start_room"] == "a" and s["states"] == 12 and s["episodes"] == 3
     assert s["share"] == pytest.approx({"a": 8 / 12, "b": 2 / 12, "c": 2 / 12})
     assert s["episodes_leaving"] == pytest.approx(2 / 3)  # episodes 2 and 3 leave room a
+    assert s["reaching"] == {}
+    assert mod.summary(rooms, 3, ("a", "b", "c"), ("c", "b"))["reaching"] == pytest.approx({"c": 1 / 3, "b": 1 / 3})
+    with pytest.raises(SystemExit, match="no room d"):
+        mod.summary(rooms, 3, ("a", "b", "c"), ("d",))
 
 
 def test_perf_report_finds_the_clusters_outside_the_start_room(tmp_path) -> None:
