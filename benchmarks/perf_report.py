@@ -77,7 +77,10 @@ def outside_clusters(groups: dict, start_room: str) -> list[str]:
 
 def room_clusters(groups: dict, room: str, outside: bool = False) -> list[str]:
     """Per GRIM run (``clusters.jsonl``): the epochs with a cluster most of whose logged states lie
-    in ``room`` (``outside``: outside it), those clusters' sizes and bandit probabilities."""
+    in ``room`` (``outside``: outside it), those clusters' sizes and bandit probabilities; for a
+    room (not ``outside``), also the means over epochs of the bandit's probability summed over
+    those clusters, of their share of the clusters (what a uniform cluster choice would give them)
+    and of their share of the clustered states (0 in an epoch with none)."""
     lines = []
     for m, rs in groups.items():
         for r in rs:
@@ -86,11 +89,15 @@ def room_clusters(groups: dict, room: str, outside: bool = False) -> list[str]:
                 continue
             records, _ = runs.read_complete_jsonl(path)
             epochs, sizes, probs = [], [], []
+            mass, k_share, n_share = [], [], []  # per epoch: summed probability, share of clusters, of states
             for rec in records:
                 if "room_composition" not in rec:
                     continue
                 inside = np.asarray(rec["room_composition"], float)[:, rec["rooms"].index(room)]  # (K,)
                 out = np.flatnonzero(inside < 0.5 if outside else inside > 0.5)
+                mass.append(float(np.sum(np.asarray(rec["probs"], float)[out])))
+                k_share.append(len(out) / len(inside))
+                n_share.append(float(np.sum(np.asarray(rec["sizes"], float)[out]) / max(np.sum(rec["sizes"]), 1)))
                 if len(out):
                     epochs.append(rec["epoch"])
                     sizes += [rec["sizes"][k] for k in out]
@@ -101,13 +108,19 @@ def room_clusters(groups: dict, room: str, outside: bool = False) -> list[str]:
                     f"GRIM runs: clusters most of whose logged states lie {'outside' if outside else 'in'} `{room}` "
                     "(clusters.jsonl):",
                     "",
-                    "| method | seed | epochs with one | first | their sizes (states) | their bandit probability |",
-                    "|---|---:|---:|---:|---|---|",
+                    "| method | seed | epochs with one | first | their sizes (states) | their bandit probability |"
+                    + (
+                        ""
+                        if outside
+                        else " summed probability (mean) | share of clusters (mean) | share of states (mean) |"
+                    ),
+                    "|---|---:|---:|---:|---|---|" + ("" if outside else "---:|---:|---:|"),
                 ]
             span = lambda v, d: f"{min(v):.{d}f} to {max(v):.{d}f}" if v else "-"
             lines.append(
                 f"| {m.key} | {r.cfg.seed} | {len(epochs)} of {len(records)} | {epochs[0] if epochs else '-'} "
                 f"| {span(sizes, 0)} | {span(probs, 3)} |"
+                + ("" if outside else f" {np.mean(mass):.3f} | {np.mean(k_share):.3f} | {np.mean(n_share):.3f} |")
             )
     return lines
 

@@ -522,4 +522,7 @@ def test_perf_report_finds_the_clusters_outside_the_start_room(tmp_path) -> None
     lines = _perf_report().outside_clusters(groups, "start")
     assert lines[-1] == "| grim-skewfit-a0.25 | 0 | 1 of 2 | 2 | 7 to 7 | 0.100 to 0.100 |"
     lines = _perf_report().room_clusters(groups, "start")  # most states *in* start: cluster 0 both epochs, 1 in epoch 1
-    assert lines[-1] == "| grim-skewfit-a0.25 | 0 | 2 of 2 | 1 | 5 to 7 | 0.500 to 0.900 |"
+    # summed probability: (0.5 + 0.5) / 2 and 0.9; share of clusters 2/2 and 1/2; of states 12/12 and 5/12
+    assert lines[-1] == (
+        f"| grim-skewfit-a0.25 | 0 | 2 of 2 | 1 | 5 to 7 | 0.500 to 0.900 | 0.950 | 0.750 | {(1 + 5 / 12) / 2:.3f} |"
+    )
