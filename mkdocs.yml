@@ -67,6 +67,7 @@ nav:
       - ALP and its noise: alp-noise/README.md
       - Learnability probe: probe/README.md
       - perf-3d: perf-3d/README.md
+      - perf-2d: perf-2d/README.md
       - fp32 vs bf16: precision/README.md
   - Benchmarks: benchmarks.md
   - Differences from the paper: differences.md
