@@ -31,6 +31,7 @@ import concurrent.futures
 import json
 import os
 import pathlib
+import re
 import subprocess
 import sys
 
@@ -125,20 +126,43 @@ def run_name(sampler: str, embedder: str, history_epochs: int) -> str:
 
 
 def run(
-    sampler: str, embedder: str, history_epochs: int, epochs: int, every: int, default_caches: bool
+    sampler: str,
+    embedder: str,
+    history_epochs: int,
+    epochs: int,
+    every: int,
+    default_caches: bool,
+    out: pathlib.Path | None = None,
 ) -> tuple[list[dict], dict]:
+    """One run in its own process. Each measurement is printed as it comes (and, with ``out``,
+    appended to ``out/partial/<run>.jsonl``, so a run stopped before its end keeps what it measured)."""
     env = dict(os.environ, OMP_NUM_THREADS="1")
     if default_caches:
         env.update(ONEDNN_PRIMITIVE_CACHE_CAPACITY="1024", LRU_CACHE_CAPACITY="1024")
-    proc = subprocess.run(
-        [sys.executable, "-c", WORKER, sampler, embedder, str(epochs), str(every), str(history_epochs)],
-        capture_output=True,
-        text=True,
-        env=env,
-    )
+    name = run_name(sampler, embedder, history_epochs)
+    partial = None
+    if out is not None:
+        (out / "partial").mkdir(parents=True, exist_ok=True)
+        slug = re.sub(r"[^A-Za-z0-9]+", "-", name).strip("-")
+        partial = (out / "partial" / f"{slug}.jsonl").open("w")
+    cmd = [sys.executable, "-c", WORKER, sampler, embedder, str(epochs), str(every), str(history_epochs)]
+    lines = []
+    with subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env) as proc:
+        for line in proc.stdout:
+            if not line.startswith("{"):
+                continue
+            lines.append(json.loads(line))
+            if "epoch" in lines[-1]:
+                r = lines[-1]
+                print(f"  {name}: epoch {r['epoch']}, RSS {r['rss_mb']:.0f} MB, {r['seconds_per_epoch']:.3f} s/epoch")
+            if partial is not None:
+                partial.write(line)
+                partial.flush()
+        err = proc.stderr.read()
+    if partial is not None:
+        partial.close()
     if proc.returncode:
-        raise SystemExit(f"{sampler} ({embedder}) failed:\n{proc.stderr[-3000:]}")
-    lines = [json.loads(line) for line in proc.stdout.splitlines() if line.startswith("{")]
+        raise SystemExit(f"{sampler} ({embedder}) failed:\n{err[-3000:]}")
     return lines[:-1], lines[-1]
 
 
@@ -177,7 +201,7 @@ def main() -> None:
         print(f"{args.jobs} runs at once: each run's seconds are measured beside the others'")
     specs = [parse_spec(s) for s in args.runs]
     with concurrent.futures.ThreadPoolExecutor(max(args.jobs, 1)) as pool:  # each run is a subprocess
-        results = list(pool.map(lambda s: run(*s, args.epochs, args.every, args.default_caches), specs))
+        results = list(pool.map(lambda s: run(*s, args.epochs, args.every, args.default_caches, args.out), specs))
     summary, times, measured = [], [], {}
     for (sampler, embedder, history_epochs), (rows, meta) in zip(specs, results, strict=True):
         name = run_name(sampler, embedder, history_epochs)
