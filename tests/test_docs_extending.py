@@ -157,14 +157,15 @@ def cli(*args: str, cwd: pathlib.Path) -> subprocess.CompletedProcess:
 def test_own_sampler_page_from_the_cli_and_a_sweep(newest_module, backend):
     """The page's commands: a user's sampler by name with its own option, wrapped in GRIMGEP, in a
     new process; then a sweep of a user's experiment whose workers (spawned processes, Ray tasks)
-    import the module."""
-    out = cli(
-        "train", "tiny", "--imports", "newest", "--sampler.name", "grim-newest", "--sampler.options", "power", "3",
-        "--run-dir", "runs/cli", cwd=newest_module,
-    )  # fmt: skip
-    assert out.returncode == 0, out.stderr[-2000:]
-    stored = (newest_module / "runs" / "cli" / runs.CONFIG).read_text()
-    assert '"imports": [\n    "newest"\n  ]' in stored and '"power": "3"' in stored
+    import the module (the training through the CLI once: it needs no backend)."""
+    if backend == "local":
+        out = cli(
+            "train", "tiny", "--imports", "newest", "--sampler.name", "grim-newest", "--sampler.options", "power", "3",
+            "--run-dir", "runs/cli", cwd=newest_module,
+        )  # fmt: skip
+        assert out.returncode == 0, out.stderr[-2000:]
+        stored = (newest_module / "runs" / "cli" / runs.CONFIG).read_text()
+        assert '"imports": [\n    "newest"\n  ]' in stored and '"power": "3"' in stored
     out = cli("sweep", "newest-demo", "--imports", "newest", "--backend", backend, "--jobs", "1", "--out", "sw",
               cwd=newest_module)  # fmt: skip
     assert out.returncode == 0, out.stderr[-2000:]

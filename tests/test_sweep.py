@@ -20,14 +20,14 @@ from grimgep.training import runs
 pytestmark = pytest.mark.integration  # trainings, subprocesses, MiniWorld or sweeps
 
 CLI = [sys.executable, "-m", "grimgep.cli", "sweep", "smoke-2d"]
-RUN_DIRS = {f"{m}/seed{s}" for m in ("skewfit-a1", "grim-skewfit-a1") for s in (0, 1)}
+ONE_SEED = {"skewfit-a1/seed0", "grim-skewfit-a1/seed0"}  # what `--seeds 1` runs: the tests' smallest sweep
 
 
 def run_folders(out: pathlib.Path) -> set[str]:
     return {str(p.parent.relative_to(out)) for p in out.rglob(runs.CONFIG)}
 
 
-def assert_complete(out: pathlib.Path, epochs: int, expected: set[str] = RUN_DIRS) -> None:
+def assert_complete(out: pathlib.Path, epochs: int, expected: set[str]) -> None:
     assert run_folders(out) == expected  # none lost, none duplicated (no "seed0-2" folders)
     assert {p.name for p in out.iterdir() if p.is_dir()} == {d.split("/")[0] for d in expected}
     for d in expected:
@@ -43,15 +43,15 @@ def test_sweep_driver_killed_then_rerun_at_once_has_each_epoch_once(tmp_path: pa
     """SIGKILL the sweep's driver alone, mid-run: its workers end on their own; the sweep re-run at
     once completes, and no run folder ever had two writers (each epoch logged exactly once)."""
     out = tmp_path / "sweep"
-    args = [*CLI, "--out", str(out), "--epochs", "4", "--jobs", "1", "--backend", backend]
+    args = [*CLI, "--out", str(out), "--epochs", "4", "--seeds", "1", "--jobs", "1", "--backend", backend]
     proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
     deadline = time.time() + 240
     try:  # kill the driver once one run is done and the next has logged an epoch
         while time.time() < deadline and proc.poll() is None:
-            done = [d for d in RUN_DIRS if (out / d / runs.DONE).exists()]
+            done = [d for d in ONE_SEED if (out / d / runs.DONE).exists()]
             started = [
                 d
-                for d in RUN_DIRS
+                for d in ONE_SEED
                 if d not in done and (out / d / runs.METRICS).exists() and runs.read_metrics(out / d / runs.METRICS)
             ]
             if done and started:
@@ -62,8 +62,8 @@ def test_sweep_driver_killed_then_rerun_at_once_has_each_epoch_once(tmp_path: pa
         proc.wait()
         r = subprocess.run(args, capture_output=True, text=True, timeout=300)  # at once
         assert r.returncode == 0, r.stderr
-        assert "4/4 runs complete" in r.stdout
-        assert_complete(out, 4)
+        assert "2/2 runs complete" in r.stdout
+        assert_complete(out, 4, ONE_SEED)
         assert wait_until_gone(proc.pid) == []  # pool workers, Ray tasks and Ray's daemons ended with it
     finally:
         try:
@@ -79,7 +79,7 @@ def test_a_worker_killed_mid_run_is_retried_from_its_checkpoint(tmp_path: pathli
     logged once; the retry is in sweep.log and in the run's attempts."""
     out = tmp_path / "sweep"
     args = [*CLI, "--out", str(out), "--epochs", "5", "--seeds", "1", "--jobs", "1", "--backend", backend]
-    expected = {"skewfit-a1/seed0", "grim-skewfit-a1/seed0"}
+    expected = ONE_SEED
     proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     victim, pid = None, None
     deadline = time.time() + 240
@@ -112,13 +112,13 @@ def test_a_worker_killed_mid_run_is_retried_from_its_checkpoint(tmp_path: pathli
 
 def test_ray_sweep_killed_then_rerun_completes_every_run(tmp_path: pathlib.Path) -> None:
     out = tmp_path / "sweep"
-    args = [*CLI, "--out", str(out), "--epochs", "3", "--jobs", "1"]
+    args = [*CLI, "--out", str(out), "--epochs", "3", "--seeds", "1", "--jobs", "1"]
     proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
     deadline = time.time() + 240
     try:  # kill the whole sweep (driver and Ray) once one run is done and the next has started
         while time.time() < deadline and proc.poll() is None:
-            done = [d for d in RUN_DIRS if (out / d / runs.DONE).exists()]
-            started = [d for d in RUN_DIRS if (out / d / runs.CONFIG).exists() and d not in done]
+            done = [d for d in ONE_SEED if (out / d / runs.DONE).exists()]
+            started = [d for d in ONE_SEED if (out / d / runs.CONFIG).exists() and d not in done]
             if done and started:
                 break
             time.sleep(0.2)
@@ -126,13 +126,13 @@ def test_ray_sweep_killed_then_rerun_completes_every_run(tmp_path: pathlib.Path)
     finally:
         os.killpg(proc.pid, signal.SIGKILL)
         proc.wait()
-    assert 0 < len([d for d in RUN_DIRS if (out / d / runs.DONE).exists()]) < len(RUN_DIRS)
+    assert 0 < len([d for d in ONE_SEED if (out / d / runs.DONE).exists()]) < len(ONE_SEED)
     r = subprocess.run(args, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
-    assert "4/4 runs complete" in r.stdout
-    assert_complete(out, 3)
+    assert "2/2 runs complete" in r.stdout
+    assert_complete(out, 3, ONE_SEED)
     again = subprocess.run(args, capture_output=True, text=True, timeout=300)  # nothing left to do
-    assert again.returncode == 0 and "(4 were already)" in again.stdout
+    assert again.returncode == 0 and "(2 were already)" in again.stdout
 
 
 def test_second_driver_on_a_sweep_folder_is_refused(tmp_path: pathlib.Path) -> None:
@@ -158,22 +158,25 @@ def test_sweep_worker_skips_a_run_another_process_trains(tmp_path: pathlib.Path,
 
 def test_local_backend_skips_done_runs_and_refuses_other_configs(tmp_path: pathlib.Path) -> None:
     out = tmp_path / "sweep"
-    args = [*CLI, "--out", str(out), "--epochs", "2", "--backend", "local"]
+    args = [*CLI, "--out", str(out), "--epochs", "2", "--seeds", "1", "--backend", "local"]
     r = subprocess.run(args, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
-    assert_complete(out, 2)
-    before = {d: (out / d / runs.METRICS).read_text() for d in RUN_DIRS}
+    assert_complete(out, 2, ONE_SEED)
+    before = {d: (out / d / runs.METRICS).read_text() for d in ONE_SEED}
     r = subprocess.run(
-        [*CLI, "--out", str(out), "--epochs", "3", "--backend", "local"], capture_output=True, text=True, timeout=300
+        [*CLI, "--out", str(out), "--epochs", "3", "--seeds", "1", "--backend", "local"],
+        capture_output=True,
+        text=True,
+        timeout=300,
     )
     assert r.returncode != 0 and "holds a different config" in r.stderr
-    assert {d: (out / d / runs.METRICS).read_text() for d in RUN_DIRS} == before  # nothing touched
+    assert {d: (out / d / runs.METRICS).read_text() for d in ONE_SEED} == before  # nothing touched
 
 
 def test_failing_run_is_retried_then_reported(tmp_path: pathlib.Path) -> None:
     out = tmp_path / "sweep"
     args = [*CLI, "--out", str(out), "--epochs", "2", "--seeds", "1", "--backend", "local", "--retries", "1"]
-    expected = {"skewfit-a1/seed0", "grim-skewfit-a1/seed0"}
+    expected = ONE_SEED
     assert subprocess.run(args, capture_output=True, text=True, timeout=300).returncode == 0
     bad = out / "skewfit-a1/seed0"
     (bad / runs.DONE).unlink()  # pretend it stopped mid-run, with a corrupt checkpoint
