@@ -34,6 +34,7 @@ import pathlib
 import re
 import subprocess
 import sys
+import tempfile
 
 import numpy as np
 
@@ -147,18 +148,22 @@ def run(
         partial = (out / "partial" / f"{slug}.jsonl").open("w")
     cmd = [sys.executable, "-c", WORKER, sampler, embedder, str(epochs), str(every), str(history_epochs)]
     lines = []
-    with subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env) as proc:
-        for line in proc.stdout:
-            if not line.startswith("{"):
-                continue
-            lines.append(json.loads(line))
-            if "epoch" in lines[-1]:
-                r = lines[-1]
-                print(f"  {name}: epoch {r['epoch']}, RSS {r['rss_mb']:.0f} MB, {r['seconds_per_epoch']:.3f} s/epoch")
-            if partial is not None:
-                partial.write(line)
-                partial.flush()
-        err = proc.stderr.read()
+    # stderr into a file, not a pipe: a pipe nobody reads until stdout ends would block a chatty worker
+    with tempfile.TemporaryFile("w+") as stderr:
+        with subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=stderr, text=True, env=env) as proc:
+            for line in proc.stdout:
+                if not line.startswith("{"):
+                    continue
+                r = json.loads(line)
+                lines.append(r)
+                if "epoch" in r:
+                    rss, sec = r["rss_mb"], r["seconds_per_epoch"]
+                    print(f"  {name}: epoch {r['epoch']}, RSS {rss:.0f} MB, {sec:.3f} s/epoch")
+                if partial is not None:
+                    partial.write(line)
+                    partial.flush()
+        stderr.seek(0)
+        err = stderr.read()
     if partial is not None:
         partial.close()
     if proc.returncode:
