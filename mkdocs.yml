@@ -25,6 +25,12 @@ validation:
   anchors: warn
 hooks:
   - docs/hooks/site_hooks.py
+extra:
+  # the offline plugin's Web Worker shim for search on file://, from docs/ rather than a CDN, so
+  # that search works with no network too (the plugin adds its CDN one only where none named
+  # iframe-worker is listed here)
+  polyfills:
+    - javascripts/iframe-worker-1.0.4-shim.js
 markdown_extensions:
   - admonition
   - tables
@@ -34,6 +40,10 @@ markdown_extensions:
   - pymdownx.highlight
 plugins:
   - search
+  # search from site/index.html opened as a file, no server: the index inlined into
+  # search/search_index.js, and page URLs as files (reference/api.html, not reference/api/),
+  # since this plugin turns use_directory_urls off
+  - offline
   - mkdocstrings:
       handlers:
         python:
