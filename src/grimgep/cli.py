@@ -430,8 +430,21 @@ SUBCOMMANDS = {
 }
 
 
+def version() -> str:
+    """``grimgep X.Y.Z``: the installed distribution's version (``importlib.metadata``)."""
+    from importlib import metadata
+
+    try:
+        return f"grimgep {metadata.version('grimgep')}"
+    except metadata.PackageNotFoundError:  # sources on sys.path without an install
+        return "grimgep unknown (not installed: pip install -e .)"
+
+
 def main(argv: list[str] | None = None) -> None:
     argv = sys.argv[1:] if argv is None else argv
+    if argv and argv[0] in ("--version", "-V"):
+        print(version())
+        return None
     commands = {
         "train": "train one agent (presets: " + ", ".join(config_mod.PRESETS) + ")",
         "sweep": "an experiment's methods x seeds, on Ray or a local pool (" + ", ".join(experiments.EXPERIMENTS) + ")",
@@ -454,7 +467,7 @@ def main(argv: list[str] | None = None) -> None:
             return rollout.main(cfg)
         except user_errors() as e:
             raise SystemExit(f"grimgep rollout: error: {e}") from None
-    print("usage: grimgep {" + ",".join(commands) + "} [--help]\n")
+    print("usage: grimgep {" + ",".join(commands) + "} [--help]\n       grimgep --version\n")
     for k, v in commands.items():
         print(f"  {k:10s} {v}")
     if argv and argv[0] not in ("-h", "--help"):
