@@ -11,6 +11,10 @@ STAMP := $(VENV)/.grimgep-installed
 
 # Debian packages for headless OpenGL (EGL + Mesa llvmpipe) used by Explore3D's MiniWorld renderer.
 GL_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri libglu1-mesa libgl1 libfreetype6 libfontconfig1
+# Debian's Chromium, for the test that opens the built site from disk (tests/test_site_offline.py);
+# installed by `make test` only, so `make run` does not wait for it.
+BROWSER_PACKAGES := chromium
+BROWSER_STAMP := $(VENV)/.grimgep-browser
 
 $(STAMP): pyproject.toml Makefile
 	@if command -v apt-get >/dev/null && ! dpkg -s $(GL_PACKAGES) >/dev/null 2>&1; then \
@@ -26,13 +30,21 @@ $(STAMP): pyproject.toml Makefile
 
 setup: $(STAMP)
 
-## The main job on its built-in default.
+$(BROWSER_STAMP): $(STAMP)
+	@if command -v apt-get >/dev/null && ! dpkg -s $(BROWSER_PACKAGES) >/dev/null 2>&1; then \
+		echo "installing $(BROWSER_PACKAGES) for the offline-site test"; \
+		SUDO=$$( [ "$$(id -u)" = 0 ] || echo sudo ); \
+		$$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq $(BROWSER_PACKAGES) >/dev/null; \
+	fi
+	touch $(BROWSER_STAMP)
+
+## The main job on its built-in default (`grimgep train` with no preset is `demo`).
 run: setup
-	$(VENV)/bin/grimgep train quick
+	$(VENV)/bin/grimgep train demo
 
 ## What CI runs: lint and format check, the documentation site (strict), then both tiers of the
 ## fast suite (unit + integration).
-test: lint docs
+test: lint docs $(BROWSER_STAMP)
 	$(PY) -m pytest -q
 
 ## The documentation site into site/ (mkdocs-material, mkdocstrings), strict: a broken link, a

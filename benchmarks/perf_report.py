@@ -146,7 +146,7 @@ def report(paths: list[pathlib.Path], start_room: str | None, last: int, rooms: 
     if start_room is None:
         raise SystemExit(f"perf_report: no start room known for {first.cfg.env_id}; give --start-room")
     epoch = analysis.table_epoch(groups)
-    sets = first.cfg.test_sets  # every test set, the table's (the first) included
+    sets = first.test_sets  # every test set, the table's (the first) included
     perf_keys = [(f"perf_{ts}", f"best_{ts}") for ts in sets]  # per set: (at the table epoch, best up to it)
 
     per_run: dict = {}  # method -> list of dicts, seed order

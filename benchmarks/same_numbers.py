@@ -150,6 +150,7 @@ def same(a: str, b: str) -> bool:
 def compare(ref: pathlib.Path, new: pathlib.Path) -> list[str]:
     """Every difference between the two folders' metrics.csv files, as lines (empty: identical)."""
     problems, n_values = [], 0
+    new_columns: set[str] = set()
     names = sorted(p.parent.name for p in ref.glob("*/metrics.csv"))
     if not names:
         return [f"{ref} holds no */metrics.csv"]
@@ -160,12 +161,12 @@ def compare(ref: pathlib.Path, new: pathlib.Path) -> list[str]:
             continue
         (h_ref, rows_ref), (h_new, rows_new) = read(ref / name / "metrics.csv"), read(path)
         cols_ref, cols_new = result_columns(h_ref), result_columns(h_new)
-        if cols_ref != cols_new:
-            problems.append(
-                f"{name}: columns differ: only in reference {sorted(set(cols_ref) - set(cols_new))}, "
-                f"only in new {sorted(set(cols_new) - set(cols_ref))}"
-            )
+        lost, added = sorted(set(cols_ref) - set(cols_new)), sorted(set(cols_new) - set(cols_ref))
+        if lost:
+            problems.append(f"{name}: columns only in the reference {lost}")
             continue
+        if added:  # new log columns: nothing the reference can check, nothing it loses
+            new_columns.update(added)
         if len(rows_ref) != len(rows_new):
             problems.append(f"{name}: {len(rows_ref)} rows in the reference, {len(rows_new)} in new")
             continue
@@ -184,6 +185,8 @@ def compare(ref: pathlib.Path, new: pathlib.Path) -> list[str]:
         f"compared {len(names)} runs: {n_values} metrics.csv values (all columns but wall times) and "
         f"{n_lines} clusters.jsonl lines (every value but timings)"
     )
+    if new_columns:
+        print(f"columns new since the reference, not compared: {', '.join(sorted(new_columns))}")
     return problems
 
 

@@ -30,10 +30,15 @@ def write_run(
     tv: np.ndarray,
     eval_every: int = 5,
     labels: bool = False,
+    extra: dict[str, np.ndarray] | None = None,
+    **cfg_fields,
 ) -> None:
-    """A run folder: config.json of ``method``/``seed``, metrics.csv with the given columns."""
+    """A run folder: config.json of ``method``/``seed`` (and ``cfg_fields``), metrics.csv with the
+    given columns (``extra``: more columns, (epochs,) each)."""
     path.mkdir(parents=True)
-    cfg = dataclasses.replace(method.apply(config.tiny()), seed=seed, epochs=len(tv), eval_every=eval_every)
+    cfg = dataclasses.replace(
+        method.apply(config.tiny()), seed=seed, epochs=len(tv), eval_every=eval_every, **cfg_fields
+    )
     config.save(cfg, path / runs.CONFIG)
     w = runs.MetricsWriter(path / runs.METRICS)
     for e in range(1, len(tv) + 1):
@@ -50,6 +55,7 @@ def write_run(
         row.update({"goal_room_start": rest, "goal_room_object": rest, "goal_room_tv": rest + tv[e - 1]})
         if labels:  # the multi-label shares (here the TV share twice the exclusive one, capped)
             row.update({f"goal_share_{c}": (min(1.0, 2 * tv[e - 1]) if c == "tv_on" else rest) for c in CATS})
+        row.update({k: float(v[e - 1]) for k, v in (extra or {}).items()})
         w.write(row)
 
 
@@ -526,3 +532,60 @@ def test_perf_report_finds_the_clusters_outside_the_start_room(tmp_path) -> None
     assert lines[-1] == (
         f"| grim-skewfit-a0.25 | 0 | 2 of 2 | 1 | 5 to 7 | 0.500 to 0.900 | 0.950 | 0.750 | {(1 + 5 / 12) / 2:.3f} |"
     )
+
+
+def test_finer_measures_and_floors_in_the_table(tmp_path):
+    """The table's second part: each finer column at the epoch over seeds, Welch p against the
+    reference; the floors of the 3D test set beside it, for runs of the env they were computed on."""
+    from grimgep.envs.explore3d_floors import load_floors
+
+    cb, grim = Method("countbased", -1.0), Method("grim-countbased", -1.0)
+    at = {  # (method, seed) -> the values at epoch 10
+        (cb, 0): (0.2, 0.1, 3.0, 0.01),
+        (cb, 1): (0.4, 0.3, 2.0, 0.03),
+        (cb, 2): (0.3, 0.2, 2.5, 0.02),
+        (grim, 0): (0.5, 0.6, 1.0, 0.20),
+        (grim, 1): (0.7, 0.4, 1.5, 0.10),
+        (grim, 2): (0.6, 0.5, 0.5, 0.30),
+    }
+    names = ("eval_objects_room_gallery", "eval_objects_in_goal_room", "eval_objects_distance", "stored_outside_start")
+    for (m, seed), vals in at.items():
+        extra = {n: np.full(10, v) for n, v in zip(names, vals)}
+        write_run(
+            tmp_path / m.key / f"seed{seed}",
+            m,
+            seed,
+            np.zeros(10),
+            np.zeros(10),
+            extra=extra,
+            env_id="grimgep/Explore3D-v1",
+            test_sets=("objects",),
+        )
+    groups = analysis.group_by_method(analysis.find_runs([tmp_path]))
+    columns = analysis.measure_columns(groups, "objects")
+    assert columns == list(names)  # rooms, then the outcomes, then where the agent went
+    rows = {r.method: r for r in analysis.measure_rows(groups, 10, columns)}
+    for i, n in enumerate(names):
+        a = np.array([at[(grim, s)][i] for s in range(3)])
+        b = np.array([at[(cb, s)][i] for s in range(3)])
+        np.testing.assert_allclose(rows[grim].values[n], a)
+        assert rows[grim].p[n] == pytest.approx(stats.ttest_ind(a, b, equal_var=False).pvalue)
+        assert math.isnan(rows[cb].p[n])
+    md = analysis.measures_markdown(list(rows.values()), 10)
+    line = next(x for x in md.splitlines() if x.startswith("| GRIM-CountBased"))
+    assert "0.600 ± 0.100" in line and "1.00 ± 0.50" in line  # the gallery score; the distance in 2 digits
+    floors = analysis.floors_for(groups, "objects")
+    assert floors == load_floors()
+    text = analysis.floors_markdown(floors)
+    assert f"{floors.floors['best_single_pose']:.3f}" in text and f"{floors.floors['best_in_tv_room']:.3f}" in text
+    assert analysis.floors_for(groups, "other") is None  # another test set: not these floors
+    from grimgep.suite import plots
+
+    written = plots.plot_all(groups, tmp_path / "fig", window=1)
+    assert tmp_path / "fig" / "measures.png" in written and (tmp_path / "fig" / "measures.png").stat().st_size > 1000
+    # a 2D sweep has no floors and no finer columns but where the agent went
+    two_d = tmp_path / "2d"
+    write_run(two_d / cb.key / "seed0", cb, 0, np.zeros(10), np.zeros(10), extra={"stored_outside_start": np.ones(10)})
+    groups_2d = analysis.group_by_method(analysis.find_runs([two_d]))
+    assert analysis.floors_for(groups_2d, "object") is None
+    assert analysis.measure_columns(groups_2d, "object") == ["stored_outside_start"]

@@ -1,6 +1,7 @@
 """Explore3D tests. MiniWorld allows one env per process: one module-scoped env here, and the
 end-to-end run in a subprocess."""
 
+import json
 import math
 import os
 import subprocess
@@ -327,9 +328,7 @@ def test_tiny_grim_countbased_pretrained_run_on_explore3d(tmp_path):
         "train",
         "tiny",
         "--env-id",
-        "grimgep/Explore3D-v1",
-        "--test-sets",
-        "objects",
+        "grimgep/Explore3D-v1",  # no --test-sets: the env's own ("objects"), not PlaygroundRGB's
         "--sampler.name",
         "grim-countbased",
         "--grim.clustering.embedder",
@@ -350,6 +349,16 @@ def test_tiny_grim_countbased_pretrained_run_on_explore3d(tmp_path):
 
     rows = runs.read_metrics(tmp_path / "run" / runs.METRICS)
     assert [r["epoch"] for r in rows] == ["1", "2"] and rows[-1]["test_objects"] != ""
+    assert json.loads((tmp_path / "run" / runs.CONFIG).read_text())["test_sets"] == ["objects"]
+    last = rows[-1]  # the finer measures of the evaluation and of where the agent went
+    for room in ("tv_room", "gallery", "office"):  # every room holds test goals; none stands in a doorway
+        assert 0 <= float(last[f"eval_objects_room_{room}"]) <= 1
+    assert "eval_objects_room_doorway" not in last
+    assert 0 <= float(last["eval_objects_in_goal_room"]) <= 1 and float(last["eval_objects_distance"]) >= 0
+    assert 0 <= float(last["eval_objects_heading_deg"]) <= 180
+    for r in rows:
+        for col in ("stored_outside_start", "stored_episodes_left_start", "episodes_left_start"):
+            assert 0 <= float(r[col]) <= 1, col
     assert 0 < float(rows[-1]["grim_room_purity"]) <= 1  # cluster quality from the 3D ground truth
     for r in rows:  # the goals' rooms: one room (or the doorway) per goal
         shares = [float(r[f"goal_room_{room}"]) for room in ("tv_room", "gallery", "office", "doorway")]

@@ -123,7 +123,7 @@ def test_loop_on_a_foreign_env_with_a_protocol_only_sampler_inside_grimgep(tmp_p
     assert [int(r["grim_active"]) for r in rows] == [0, 1, 1, 1, 1]  # fitted after epoch 1, explores from 2
     assert [float(r["uniform_seen"]) for r in rows] == [1, 2, 3, 4, 5]  # the inner sampler's reports, merged
     (trainer_inner,) = made
-    assert trainer_inner.calls["begin"] == [1, 1, 2, 3, 4, 5] and trainer_inner.calls["end"] == [1, 2, 3, 4, 5]
+    assert trainer_inner.calls["begin"] == [1, 2, 3, 4, 5] and trainer_inner.calls["end"] == [1, 2, 3, 4, 5]
     assert trainer_inner.calls["goals"] == 1  # epoch 1's goals are the inner sampler's; later GRIMGEP's
     assert trainer_inner.calls["refresh"] >= 2  # after the warm-up's VAE training and each epoch's
     lines = runs.read_jsonl(tmp_path / "run" / runs.CLUSTERS)
@@ -200,3 +200,57 @@ def assert_same_tensors(a, b, where="sac"):
 
 GT_PREFIXES = ("test_", "goal_frac_", "goal_share_", "goal_room_")  # ground-truth columns
 GT_QUALITY = ("grim_tv_isolation", "grim_room_purity", "grim_tv_clusters")
+
+
+class RecordingGoals(UniformGoals):
+    """:class:`UniformGoals` that records every protocol call, in order, with its epoch argument."""
+
+    def __init__(self, space):
+        super().__init__(space)
+        self.log: list[tuple] = []
+
+    def begin_epoch(self, epoch):
+        self.log.append(("begin_epoch", epoch))
+
+    def add_states(self, flat_idx, images):
+        self.log.append(("add_states",))
+        super().add_states(flat_idx, images)
+
+    def refresh(self, ctx):
+        self.log.append(("refresh", ctx.epoch))
+
+    def sample_goals(self, n, rng):
+        self.log.append(("sample_goals",))
+        return self.sample(n, rng)
+
+    def end_epoch(self, outcome):
+        self.log.append(("end_epoch", outcome.epoch))
+        return EpochReport({})
+
+
+@pytest.mark.parametrize("inside_grimgep", [False, True])
+def test_the_sampler_hears_begin_epoch_once_per_epoch_first_and_in_order(tmp_path, inside_grimgep):
+    """The documented call order (docs/extending/sampler.md): ``begin_epoch(k)`` first in epoch k,
+    once (the warm-up is the start of epoch 1), ``end_epoch(k)`` last; over 3 epochs."""
+    made: list = []
+
+    def factory(ctx: SamplerContext):
+        inner = RecordingGoals(ctx.space)
+        made.append(inner)
+        if not inside_grimgep:
+            return inner
+        return Grimgep(inner, ctx.cfg.grim, ctx.space, ctx.image_shape, device=ctx.device, seed=ctx.seed)
+
+    cfg = dataclasses.replace(loop_config(start_exploration=1), epochs=3)
+    train(cfg, tmp_path / "run", env=dotworld, sampler=factory, progress=False)
+    (log,) = [m.log for m in made]
+    epochs = [c for c in log if c[0] in ("begin_epoch", "end_epoch")]
+    assert epochs == [(f, k) for k in (1, 2, 3) for f in ("begin_epoch", "end_epoch")]
+    assert log[0] == ("begin_epoch", 1)  # before the warm-up's states
+    # between begin_epoch(k) and end_epoch(k): the states and refreshes of epoch k only
+    for k in (1, 2, 3):
+        inside = log[log.index(("begin_epoch", k)) + 1 : log.index(("end_epoch", k))]
+        assert ("add_states",) in inside and all(c[0] in ("add_states", "refresh", "sample_goals") for c in inside)
+        assert all(c[1] == k for c in inside if c[0] == "refresh")
+    # the inner sampler draws epoch 1's goals itself; GRIMGEP draws later ones through its own masked sampling
+    assert log.count(("sample_goals",)) == (1 if inside_grimgep else 3)

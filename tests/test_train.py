@@ -36,8 +36,12 @@ def test_tiny_end_to_end_each_sampler(tmp_path, sampler):
         "q_loss",
         "policy_loss",
         "entropy_coef",
+        "stored_outside_start",
+        "stored_episodes_left_start",
+        "episodes_left_start",
     ):
         assert rows[-1][col] != "", col
+    assert not any(k.startswith("eval_") for k in rows[-1])  # PlaygroundRGB does not describe its outcomes
     fracs = sum(float(rows[-1][f"goal_frac_{c}"]) for c in ("start", "object", "tv_off", "tv_on"))
     assert fracs == pytest.approx(1.0)
     for r in rows:  # in 2D the labels are the one-hot categories: the shares equal the fractions
@@ -49,10 +53,12 @@ def test_tiny_end_to_end_each_sampler(tmp_path, sampler):
         assert float(r["goal_room_object"]) == pytest.approx(frac["object"])
         assert float(r["goal_room_tv"]) == pytest.approx(frac["tv_off"] + frac["tv_on"])
     assert (tmp_path / "run" / runs.DONE).exists() and (tmp_path / "run" / runs.CHECKPOINT).exists()
-    # the stored config is the given one with `auto` precision resolved for this machine
+    # the stored config is the given one with `auto` precision resolved for this machine, and the
+    # test sets (None: the env's) resolved to every set PlaygroundRGB offers, in its order
     resolved = resolve_precision(cfg.precision, "cpu")[0]
-    assert resolved in (Precision.fp32, Precision.bf16)
-    assert config_mod.load(tmp_path / "run" / runs.CONFIG) == dataclasses.replace(cfg, precision=resolved)
+    assert resolved in (Precision.fp32, Precision.bf16) and cfg.test_sets is None
+    stored = dataclasses.replace(cfg, precision=resolved, test_sets=("object", "start"))
+    assert config_mod.load(tmp_path / "run" / runs.CONFIG) == stored
     assert set(res.last_test) == {"object", "start"}
 
 
@@ -96,6 +102,20 @@ def test_resume_after_crash_reproduces_uninterrupted_run(tmp_path, monkeypatch):
     resumed = runs.read_metrics(tmp_path / "b" / runs.METRICS)
     assert [int(r["epoch"]) for r in resumed] == [1, 2, 3, 4]
     assert strip(resumed) == strip(full)
+
+
+def test_test_sets_follow_the_env_unless_given():
+    assert config_mod.resolve_test_sets(None, ("object", "start")) == ("object", "start")
+    assert config_mod.resolve_test_sets(None, ("objects",)) == ("objects",)
+    assert config_mod.resolve_test_sets(None, None) == ()  # an env without test goals
+    assert config_mod.resolve_test_sets(("start",), ("object", "start")) == ("start",)
+    assert config_mod.resolve_test_sets((), ("object", "start")) == ()  # asked for no evaluation
+    # a resumed run given no --test-sets keeps the ones it stored; other ones are a difference
+    stored = dataclasses.replace(tiny(), test_sets=("object", "start"))
+    assert config_mod.differences(stored, tiny()) == {}
+    assert config_mod.differences(stored, dataclasses.replace(tiny(), test_sets=("start",))) == {
+        "test_sets": (["object", "start"], ["start"])
+    }
 
 
 def test_config_validation_errors():

@@ -54,10 +54,10 @@ def train_main(argv: list[str]) -> None:
         name: (fn.__doc__.strip().splitlines()[0], TrainCommand(config=fn())) for name, fn in config_mod.PRESETS.items()
     }
     if not argv or argv[0].startswith("-") and argv[0] not in ("-h", "--help"):
-        argv = ["quick", *argv]  # the default preset
+        argv = [config_mod.DEFAULT_PRESET, *argv]
     cmd = tyro.extras.overridable_config_cli(presets, args=argv, prog="grimgep train")
     cfg = cmd.config
-    preset = argv[0] if argv and argv[0] in presets else "quick"
+    preset = argv[0] if argv and argv[0] in presets else config_mod.DEFAULT_PRESET
     if cmd.resume and cmd.run_dir is None:
         raise SystemExit("grimgep train: error: --resume needs the --run-dir of the run to continue")
     run_dir = cmd.run_dir or fresh_dir(pathlib.Path("runs") / f"{preset}-{cfg.sampler.name}-seed{cfg.seed}")
@@ -257,8 +257,15 @@ def table_main(argv: list[str]) -> None:
         raise SystemExit(f"grimgep table: error: {e}") from None
     texts = {}
     if cmd.format in ("markdown", "both"):
-        first = next(iter(groups.values()))[0].cfg.test_sets[0]
-        texts["table.md"] = analysis.to_markdown(rows, epoch, cmd.p, cmd.test_set or first)
+        test_set = cmd.test_set or next(iter(groups.values()))[0].test_sets[0]
+        md = analysis.to_markdown(rows, epoch, cmd.p, test_set)
+        floors = analysis.floors_for(groups, test_set)
+        if floors is not None:
+            md += "\n" + analysis.floors_markdown(floors)
+        columns = analysis.measure_columns(groups, test_set)
+        if columns:
+            md += "\n" + analysis.measures_markdown(analysis.measure_rows(groups, epoch, columns), epoch, cmd.p)
+        texts["table.md"] = md
     if cmd.format in ("latex", "both"):
         texts["table.tex"] = analysis.to_latex(rows, epoch, cmd.p)
     print("\n".join(texts.values()), end="")

@@ -39,6 +39,7 @@ from pyglet import gl  # noqa: E402
 
 from grimgep.envs import check_action  # noqa: E402
 from grimgep.envs import explore3d_assets as assets  # noqa: E402
+from grimgep.envs.protocol import GoalOutcomes  # noqa: E402
 
 #: What MiniWorld prints for each frame buffer whose sample count the GL driver lacks.
 MSAA_FALLBACK = "Falling back to num_samples="
@@ -472,6 +473,21 @@ class Explore3DEnv(mw.MiniWorldEnv):
         vis_f = self.visibility_of_states(finals)
         return f1_batch(vis_g, vis_f)
 
+    def goal_outcomes(self, goals, finals) -> GoalOutcomes:
+        """Rooms of each goal and final pose, the distance between them (metres, on the floor) and
+        the heading error (degrees): :class:`grimgep.envs.protocol.OutcomeDescriber`."""
+        g_pos, f_pos = (np.array([s["pos"] for s in states], np.float64).reshape(-1, 3) for states in (goals, finals))
+        g_dir, f_dir = (np.array([s["dir"] for s in states], np.float64) for states in (goals, finals))
+        distance, heading = pose_errors(g_pos[:, [0, 2]], g_dir, f_pos[:, [0, 2]], f_dir)
+        rooms = self.room_names
+        return GoalOutcomes(
+            rooms,
+            np.array([rooms.index(self.room_of(p)) for p in g_pos], np.int64),
+            np.array([rooms.index(self.room_of(p)) for p in f_pos], np.int64),
+            distance,
+            heading,
+        )
+
     def evaluate_pair(self, goal: dict, final: dict) -> float:
         """Single-pair version of :meth:`evaluate`."""
         g, f = self.visibility_of_states([goal, final])
@@ -593,6 +609,16 @@ def labels_of_counts(counts: dict[str, int], tv_on: bool, min_pixels: int) -> np
     out[LABELS.index("tv_on")] = tv_seen and bool(tv_on)
     out[LABELS.index("tv_off")] = tv_seen and not tv_on
     return out
+
+
+def pose_errors(
+    goal_xz: np.ndarray, goal_dir: np.ndarray, final_xz: np.ndarray, final_dir: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Distances (G,) between final and goal floor positions (G, 2), and heading errors (G,) in
+    degrees in [0, 180] between final and goal directions (G,) in radians (any multiple of 2 pi apart: 0)."""
+    distance = np.linalg.norm(np.asarray(final_xz, np.float64) - np.asarray(goal_xz, np.float64), axis=1)
+    turn = np.mod(np.asarray(final_dir, np.float64) - np.asarray(goal_dir, np.float64), 2 * np.pi)  # [0, 2 pi)
+    return distance, np.degrees(np.minimum(turn, 2 * np.pi - turn))
 
 
 def f1_score(goal_vis: frozenset[str], final_vis: frozenset[str]) -> float:

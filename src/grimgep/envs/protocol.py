@@ -17,6 +17,7 @@ Both grimgep envs offer both. :class:`GroundTruthEnv` is the two together.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from typing import Any, ClassVar, Protocol, runtime_checkable
 
@@ -52,7 +53,8 @@ class Annotator(Protocol):
     label_names: ClassVar[tuple[str, ...]]
     """Goal labels, several per state (what an image shows); the categories for envs with one per state."""
     room_names: ClassVar[tuple[str, ...]]
-    """Rooms a state can lie in (cluster-quality logging; may be empty)."""
+    """Rooms a state can lie in (cluster-quality logging; may be empty); the first is the start room,
+    where every episode starts (the logs' share of states and episodes outside it)."""
     distractor_label: ClassVar[str | None]
     """The label marking a distractor state (``"tv_on"`` in both grimgep envs): cluster quality
     measures how well the clusters isolate it. None: no distractor, no quality columns."""
@@ -67,6 +69,31 @@ class Annotator(Protocol):
     def ground_truth(self, categories: np.ndarray, vectors: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Stored states' ``categories`` (n,) int (-1: not computed) and ``vectors`` (n, gt_dim) ->
         category indices (n,), labels (n, len(label_names)) bool and room indices (n,)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class GoalOutcomes:
+    """Where test episodes ended, against their goals: finer measures than the score, for logs."""
+
+    room_names: tuple[str, ...]
+    """Rooms the indices below name (the first is where episodes start)."""
+    goal_room: np.ndarray
+    """(G,) int: room index of each goal's state."""
+    final_room: np.ndarray
+    """(G,) int: room index of each episode's final state."""
+    distance: np.ndarray
+    """(G,) float: distance from each final position to its goal's (the env's units: metres in 3D)."""
+    heading_error: np.ndarray
+    """(G,) float: absolute difference of final and goal headings, in degrees, in [0, 180]."""
+
+
+@runtime_checkable
+class OutcomeDescriber(Protocol):
+    """An :class:`Evaluator` that also says where each test episode ended relative to its goal
+    (Explore3D: rooms, distance, heading); the loop logs these beside the score."""
+
+    def goal_outcomes(self, goals: Sequence[Any], finals: Sequence[Any]) -> GoalOutcomes:
+        """Rooms, distances and heading errors of each (goal, final state) pair."""
 
 
 class GroundTruthEnv(Evaluator, Annotator, Protocol):

@@ -122,7 +122,8 @@ class GoalSampler(Protocol):
     (HER and VAE batches, any time), :meth:`end_epoch`."""
 
     def begin_epoch(self, epoch: int) -> None:
-        """Epoch ``epoch`` (1-based, the number the logs give it) starts; the warm-up is the start of epoch 1."""
+        """Epoch ``epoch`` (1-based, the number the logs give it) starts; called once per epoch, first
+        (the warm-up is the start of epoch 1: its call comes before the warm-up's states)."""
 
     def add_states(self, flat_idx: np.ndarray, images: np.ndarray) -> None:
         """New states (n, H, W, 3) were written at ``flat_idx`` (n,), replacing what was there."""

@@ -31,6 +31,11 @@ class RunData:
     epochs: np.ndarray  # (E,) int, 1-based
     columns: dict[str, np.ndarray]  # name -> (E,) float, NaN where not logged
 
+    @property
+    def test_sets(self) -> tuple[str, ...]:
+        """The test sets the run evaluated, the headline first: its ``test_<set>`` columns, in order."""
+        return tuple(c[5:] for c in self.columns if c.startswith("test_") and c != "test_success")
+
     def column(self, name: str) -> np.ndarray:
         if name not in self.columns:
             raise KeyError(f"{self.path}/{runs.METRICS} has no column {name!r}; it has {sorted(self.columns)}")
@@ -276,10 +281,10 @@ def check_test_set(groups: dict[experiments.Method, list[RunData]], test_set: st
         return
     for rs in groups.values():
         for r in rs:
-            if test_set not in r.cfg.test_sets:
+            if test_set not in r.test_sets:
                 raise ValueError(
                     f"unknown test set {test_set!r}: {r.path} evaluated "
-                    f"{', '.join(map(repr, r.cfg.test_sets))} (--test-set)"
+                    f"{', '.join(map(repr, r.test_sets))} (--test-set)"
                 )
 
 
@@ -328,6 +333,107 @@ def table_rows(
         ci = stratified_bootstrap_ci(perf, np.random.default_rng(0))
         rows.append(TableRow(m, len(perf), perf, tv, ref, p_perf, p_tv, float(iqm(perf)), ci))
     return rows
+
+
+#: Where the agent went (logged every epoch; :meth:`grimgep.training.ground_truth.StoredGroundTruth.where_stored`).
+WHERE_COLUMNS = ("stored_outside_start", "stored_episodes_left_start")
+#: Finer measures of a test set's evaluation, after ``eval_<set>_`` (:func:`grimgep.training.collect.outcome_columns`).
+OUTCOME_SUFFIXES = ("in_goal_room", "distance", "heading_deg")
+
+
+@dataclasses.dataclass
+class MeasureRow:
+    """One method's finer measures at the table's epoch: column -> (S,) values over seeds, and
+    the Welch p of each against the reference method."""
+
+    method: experiments.Method
+    values: dict[str, np.ndarray]
+    p: dict[str, float]
+
+
+def measure_columns(groups: dict[experiments.Method, list[RunData]], test_set: str) -> list[str]:
+    """The finer columns every run logged: score by goal room, share ending in the goal's room,
+    distance and heading error of ``test_set``, and where the agent went."""
+    shared = None
+    for rs in groups.values():
+        for r in rs:
+            shared = set(r.columns) if shared is None else shared & set(r.columns)
+    shared = shared or set()
+    prefix = f"eval_{test_set}_"
+    rooms = sorted(c for c in shared if c.startswith(prefix + "room_"))
+    outcomes = [prefix + s for s in OUTCOME_SUFFIXES if prefix + s in shared]
+    return rooms + outcomes + [c for c in WHERE_COLUMNS if c in shared]
+
+
+def measure_rows(groups: dict[experiments.Method, list[RunData]], epoch: int, columns: list[str]) -> list[MeasureRow]:
+    """Per method: each of ``columns`` at ``epoch`` over its seeds, Welch p against its reference."""
+    values = {
+        m: {c: np.array([r.column(c)[np.nonzero(r.epochs == epoch)[0][0]] for r in rs]) for c in columns}
+        for m, rs in groups.items()
+    }
+    rows = []
+    for m, v in values.items():
+        ref = values.get(m.reference) if m.reference is not None else None
+        p = {c: float(welch_p(v[c][:, None], ref[c][:, None])[0]) if ref else math.nan for c in columns}
+        rows.append(MeasureRow(m, v, p))
+    return rows
+
+
+def floors_for(groups: dict[experiments.Method, list[RunData]], test_set: str):
+    """The floors of ``test_set`` computed from the env (``grimgep.envs.explore3d_floors``) when every
+    run evaluated it on the env, image size and test set they were computed for; else None."""
+    cfgs = [r.cfg for rs in groups.values() for r in rs]
+    if not cfgs or any(c.env_id != "grimgep/Explore3D-v1" for c in cfgs):
+        return None
+    from grimgep.envs.explore3d_floors import load_floors
+
+    floors = load_floors()
+    if floors.test_set != test_set or any((c.image_size, c.image_size) != tuple(floors.obs_shape) for c in cfgs):
+        return None
+    return floors
+
+
+def measures_markdown(rows: list[MeasureRow], epoch: int, alpha: float = 0.05) -> str:
+    """The finer measures as a Markdown table: mean ± std, and p against the reference."""
+    if not rows or not rows[0].values:
+        return ""
+    columns = list(rows[0].values)
+    head = [c.removeprefix("eval_") for c in columns]
+    lines = [
+        f"| Approach (epoch {epoch}) | " + " | ".join(head) + " |",
+        "|---|" + "---:|" * len(columns),
+    ]
+    for r in rows:
+        cells = []
+        for c in columns:
+            m, sd = _pm(r.values[c], 2 if c.endswith(("_distance", "_heading_deg")) else 3)
+            p = r.p[c]
+            cells.append(f"{m} ± {sd}" + ("" if math.isnan(p) else f" (p {_p(p)}{' *' * (p < alpha)})"))
+        lines.append(f"| {r.method.label} | " + " | ".join(cells) + " |")
+    lines += [
+        "",
+        "room_R: mean score of the goals lying in room R; in_goal_room: share of test episodes ending in "
+        "their goal's room; distance (m) and heading_deg: from each final pose to its goal's; "
+        "stored_outside_start / stored_episodes_left_start: share of stored states outside the start room, "
+        "and of stored episodes that left it. p: Welch against the method in the table's `vs`.",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def floors_markdown(floors) -> str:
+    """One paragraph: the floors of the test set, over all goals and by goal room."""
+    from grimgep.envs.explore3d_floors import FLOOR_NAMES
+
+    labels = {"start": "the start pose", "best_single_pose": "the best single final pose (goal ignored)"}
+    parts = []
+    for name in FLOOR_NAMES:
+        label = labels.get(name, f"the best pose per goal within {name.removeprefix('best_in_')}")
+        rooms = ", ".join(f"{g} {v:.3f}" for g, v in floors.by_goal_room[name].items())
+        parts.append(f"{label} {floors.floors[name]:.3f} ({rooms})")
+    return (
+        f"Floors of `{floors.test_set}`, computed from the env without training (docs/environments.md; "
+        "by goal room in brackets): " + "; ".join(parts) + ".\n"
+    )
 
 
 def _pm(x: np.ndarray, digits: int = 3) -> tuple[str, str]:

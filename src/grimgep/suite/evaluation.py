@@ -15,14 +15,7 @@ from PIL import Image
 
 from grimgep.training import config as config_mod
 from grimgep.training import runs
-
-
-@dataclasses.dataclass
-class TestSetResult:
-    name: str
-    success: np.ndarray  # (G,) per-goal score (0/1 in 2D, F1 in 3D)
-    goal_images: np.ndarray  # (G, H, W, 3) uint8
-    final_images: np.ndarray  # (G, H, W, 3) uint8, the last observation of each episode
+from grimgep.training.collect import TestSetResult
 
 
 def evaluate_checkpoint(
@@ -54,7 +47,7 @@ def evaluate_checkpoint(
         trainer.load_state_dict(snapshot)
         out = []
         for name, goals in tqdm(trainer.test_goals.items(), desc="eval", unit="set", disable=not progress):
-            out.append(TestSetResult(name, *trainer.evaluate_set(name, goals)))
+            out.append(trainer.evaluate_set(name, goals))
         return snapshot.epoch, out
 
 

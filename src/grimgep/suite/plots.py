@@ -169,15 +169,19 @@ def plot_all(
     colors = _colors(groups)
     first = next(iter(groups.values()))[0]
     written = []
-    perf_sets = [c for c in first.columns if c.startswith("test_") and c != "test_success"]
-    cols = [("test_success", f"test performance ({first.cfg.test_sets[0]})", 1.0, "success")]
+    perf_sets = [f"test_{t}" for t in first.test_sets]
+    headline = first.test_sets[0] if first.test_sets else ""
+    cols = [("test_success", f"test performance ({headline})", 1.0, "success")]
     cols += [(c, f"test performance ({c[5:]})", 1.0, "success") for c in perf_sets[1:]]
     tv_col = analysis.tv_column(first.columns)
     if tv_col in first.columns:
         cols.append((tv_col, "sampled goals showing the active TV", 100.0, "% of goals"))
     fig, axes = plt.subplots(1, len(cols), figsize=(4.2 * len(cols), 3.4), squeeze=False)
+    floors = analysis.floors_for(groups, headline)
     for ax, (c, t, s, yl) in zip(axes[0], cols, strict=True):
         panel(ax, groups, c, t, window, p, colors, s, yl, stat)
+        if c == "test_success" and floors is not None:
+            floor_lines(ax, floors)
     written += _finish(
         fig,
         axes[0, 0],
@@ -186,6 +190,7 @@ def plot_all(
         "performance",
         overwrite,
     )
+    written += measures_figure(groups, headline, floors, out, window, p, colors, stat, overwrite)
 
     prefix, cats = categories_of(groups)
     shares = [("categories", prefix, cats, "goals", "showing each category")]
@@ -239,6 +244,53 @@ def plot_all(
             overwrite,
         )
     return written
+
+
+#: Floors drawn on performance panels (dashed, grey): (floor name, label).
+FLOOR_LINES = (
+    ("start", "start pose"),
+    ("best_single_pose", "best single pose"),
+    ("best_in_tv_room", "best in TV room"),
+)
+
+
+def floor_lines(ax, floors, goal_room: str | None = None) -> None:
+    """The test set's floors (:func:`grimgep.suite.analysis.floors_for`) as labelled dashed lines."""
+    for k, (name, label) in enumerate(FLOOR_LINES):
+        y = floors.floor(name, goal_room)
+        ax.axhline(y, color="0.4", ls=(0, (2 + 2 * k, 2)), lw=0.8, zorder=1)
+        ax.annotate(label, (1.0, y), xycoords=("axes fraction", "data"), ha="right", va="bottom", fontsize=6)
+
+
+def measures_figure(groups, test_set, floors, out, window, p, colors, stat, overwrite) -> list[pathlib.Path]:
+    """``measures.{png,pdf}``: the finer measures every run logged (:func:`analysis.measure_columns`),
+    score by goal room with the floors of that room's goals, where the episodes ended, where the
+    agent went; nothing when the runs logged none."""
+    columns = analysis.measure_columns(groups, test_set)
+    columns += [c for c in ("episodes_left_start",) if all(c in r.columns for rs in groups.values() for r in rs)]
+    if not columns:
+        return []
+    plt = _pyplot()
+    ncol = min(4, len(columns))
+    nrow = -(-len(columns) // ncol)
+    fig, axes = plt.subplots(nrow, ncol, figsize=(3.6 * ncol, 3.0 * nrow), squeeze=False)
+    room_prefix = f"eval_{test_set}_room_"
+    for k, c in enumerate(columns):
+        ax = axes[k // ncol, k % ncol]
+        panel(ax, groups, c, c.removeprefix("eval_"), window, p, colors, 1.0, "", stat)
+        if floors is not None and c.startswith(room_prefix):
+            floor_lines(ax, floors, c.removeprefix(room_prefix))
+    for k in range(len(columns), nrow * ncol):
+        axes[k // ncol, k % ncol].axis("off")
+    return _finish(
+        fig,
+        axes[0, 0],
+        f"finer measures ({test_set}: by goal room, where test episodes ended) and where the agent went; "
+        f"{window}-epoch smoothing; dashed: floors of the test set",
+        out,
+        "measures",
+        overwrite,
+    )
 
 
 def _category_colors(categories: list[str]) -> dict[str, tuple]:

@@ -20,7 +20,7 @@ import gymnasium as gym
 import numpy as np
 
 from grimgep.envs.adapters import resize_image
-from grimgep.envs.protocol import Evaluator
+from grimgep.envs.protocol import Evaluator, GoalOutcomes, OutcomeDescriber
 from grimgep.training.ground_truth import StepRecord, StoredGroundTruth
 
 #: ``policy(obs (n, H, W, 3) uint8) -> (latents (n, L), actions (n, A))``; None: uniform random actions.
@@ -117,6 +117,20 @@ class Rollouts:
         return Episodes(obs_seq, act_seq, lat, lengths, terminated, rec, finals)
 
 
+@dataclasses.dataclass
+class TestSetResult:
+    """One test set's evaluation: per-goal scores, the goal images and final frames, and, where the
+    env describes them (:class:`~grimgep.envs.protocol.OutcomeDescriber`), where each episode ended."""
+
+    __test__ = False  # not a pytest class
+
+    name: str
+    success: np.ndarray  # (G,) per-goal score (0/1 in 2D, F1 in 3D)
+    goal_images: np.ndarray  # (G, H, W, 3) uint8
+    final_images: np.ndarray  # (G, H, W, 3) uint8, the last observation of each episode
+    outcomes: GoalOutcomes | None = None  # rooms, distances, heading errors of the G episodes
+
+
 class Evaluation:
     """The deterministic policy on the env's fixed test goals, ``eval_parallel`` goals at a time."""
 
@@ -138,20 +152,38 @@ class Evaluation:
             self._goal_images[key] = np.stack(images)
         return self._goal_images[key]
 
-    def evaluate_set(
-        self, name: str, goals: list, goal_policy: Callable[[np.ndarray], Policy]
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Per-goal scores (G,), goal images (G, H, W, 3) and final frames (G, H, W, 3) of one test set.
-
-        ``goal_policy(goal_images)`` gives the deterministic policy towards those goals.
-        """
+    def evaluate_set(self, name: str, goals: list, goal_policy: Callable[[np.ndarray], Policy]) -> TestSetResult:
+        """One test set: ``goal_policy(goal_images)`` gives the deterministic policy towards those goals."""
         n = self.rollouts.n
-        scores, goal_imgs, finals = [], [], []
+        scores, goal_imgs, finals, final_states = [], [], [], []
         for i in range(0, len(goals), n):
             chunk = goals[i : i + n]
             images = self.goal_images(name, i, chunk + [chunk[-1]] * (n - len(chunk)))  # padded to n
             ep = self.rollouts.run(goal_policy(images), np.arange(n) + 10_000)
+            final_states += ep.final_states[: len(chunk)]
             scores.append(self.evaluator.evaluate(chunk, ep.final_states[: len(chunk)]))
             goal_imgs.append(images[: len(chunk)])
             finals.append(ep.last_obs[: len(chunk)])
-        return np.concatenate(scores).astype(float), np.concatenate(goal_imgs), np.concatenate(finals)
+        outcomes = None
+        if isinstance(self.evaluator, OutcomeDescriber):
+            outcomes = self.evaluator.goal_outcomes(goals, final_states)
+        scores_g = np.concatenate(scores).astype(float)
+        return TestSetResult(name, scores_g, np.concatenate(goal_imgs), np.concatenate(finals), outcomes)
+
+
+def outcome_columns(res: TestSetResult) -> dict[str, float]:
+    """The finer ``metrics.csv`` columns of one test set's evaluation (``eval_<set>_*``): the mean
+    score by the goal's room (rooms holding goals only), the share of episodes ending in the goal's
+    room, the mean final distance and heading error (degrees). ``{}`` without outcomes."""
+    o = res.outcomes
+    if o is None:
+        return {}
+    out = {}
+    for i, room in enumerate(o.room_names):
+        in_room = o.goal_room == i
+        if in_room.any():
+            out[f"eval_{res.name}_room_{room}"] = float(res.success[in_room].mean())
+    out[f"eval_{res.name}_in_goal_room"] = float(np.mean(o.final_room == o.goal_room))
+    out[f"eval_{res.name}_distance"] = float(o.distance.mean())
+    out[f"eval_{res.name}_heading_deg"] = float(o.heading_error.mean())
+    return out

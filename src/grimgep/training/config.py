@@ -94,9 +94,10 @@ class TrainConfig:
     register envs (`gymnasium.register`) and goal samplers (`grimgep.imgep.samplers.register_sampler`)."""
     image_size: int = 48
     """Observation height and width."""
-    test_sets: tuple[str, ...] = ("object", "start")
-    """Test sets of the env to evaluate on, the first the headline `test_success` (an env offering no test
-    goals, `grimgep.envs.protocol.Evaluator`, is not evaluated; empty: no evaluation)."""
+    test_sets: tuple[str, ...] | None = None
+    """Test sets of the env to evaluate on, the first the headline `test_success`. None (the default): every
+    test set the env offers, in its order (a new run stores them in its config.json); empty: no evaluation.
+    An env offering no test goals (`grimgep.envs.protocol.Evaluator`) is not evaluated."""
     seed: int = 0
     """Seed of everything (numpy generator, torch generators, env resets)."""
     epochs: int = 1000
@@ -203,6 +204,14 @@ class TrainConfig:
         self.her.validate()
 
 
+def resolve_test_sets(requested: tuple[str, ...] | None, offered: tuple[str, ...] | None) -> tuple[str, ...]:
+    """The test sets a run evaluates on: ``requested``, or every set the env ``offered`` (in its order)
+    when ``requested`` is None; ``()`` when the env offers none (``offered`` None: no evaluator)."""
+    if requested is not None:
+        return tuple(requested)
+    return tuple(offered or ())
+
+
 def paper() -> TrainConfig:
     """The paper's values (RIG / Skew-Fit Visual Door hyperparameters): a GPU config."""
     return TrainConfig()
@@ -242,6 +251,12 @@ def quick() -> TrainConfig:
     )
 
 
+def demo() -> TrainConfig:
+    """The main job (`make run`, bare `grimgep train`): `quick`'s agent for 20 epochs, minutes on a 2-core CPU."""
+    # quick's Start-room success passes 0.8 by epoch 10 (docs/training.md); 20 epochs show it with margin
+    return dataclasses.replace(quick(), epochs=20)
+
+
 def tiny() -> TrainConfig:
     """Seconds-long config for tests and smoke runs (learns nothing)."""
     return TrainConfig(
@@ -266,7 +281,9 @@ def tiny() -> TrainConfig:
     )
 
 
-PRESETS = {"paper": paper, "quick": quick, "tiny": tiny}
+PRESETS = {"paper": paper, "quick": quick, "demo": demo, "tiny": tiny}
+#: The preset of a bare `grimgep train` (and `make run`).
+DEFAULT_PRESET = "demo"
 
 
 #: Fields added after runs were already stored: a ``config.json`` without them was written by
@@ -316,10 +333,12 @@ def flatten(d: dict, prefix: str = "") -> dict[str, Any]:
 def differences(a: TrainConfig, b: TrainConfig) -> dict[str, tuple[Any, Any]]:
     """``{dotted field: (value in a, value in b)}`` of the fields a run reads (:func:`used_fields`)."""
     fa, fb = flatten(used_fields(to_dict(a))), flatten(used_fields(to_dict(b)))
-    # a run started with precision `auto` stores what it resolved to; `auto` asks for exactly that
+    # a new run stores what precision `auto` and test sets None resolved to; they ask for exactly that
     for x, y in ((fa, fb), (fb, fa)):
         if x.get("precision") == Precision.auto:
             x["precision"] = y.get("precision")
+        if "test_sets" in x and x["test_sets"] is None:
+            x["test_sets"] = y.get("test_sets")
     return {k: (fa.get(k), fb.get(k)) for k in sorted(set(fa) | set(fb)) if fa.get(k) != fb.get(k)}
 
 

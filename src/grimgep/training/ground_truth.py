@@ -93,6 +93,10 @@ class StoredGroundTruth:
         self._rooms = np.zeros(capacity, np.int64)  # (capacity,)
         self._known = np.zeros(capacity, bool)  # (capacity,) labels and room computed for the current state
         self.n_states = 0  # stored states are the flat indices 0 .. n_states - 1
+        # rooms known at collection, without rendering: from the vectors (Explore3D's positions) or
+        # from the categories stored at collection (gt_dim 0); None: only the costly path knows them
+        self._cheap_rooms = hasattr(env, "rooms_of_vectors") or self.gt_dim == 0
+        self._room_now = np.zeros(capacity, np.int16) if self._cheap_rooms and self.room_names else None
 
     # -- collection ----------------------------------------------------------------------------
     def step_record(self, n: int, T: int) -> StepRecord:
@@ -116,6 +120,33 @@ class StoredGroundTruth:
         self._known[flat_idx] = False
         if len(flat_idx):
             self.n_states = max(self.n_states, int(flat_idx.max()) + 1)
+        self._note_rooms(flat_idx)
+
+    def _note_rooms(self, flat_idx: np.ndarray) -> None:
+        if self._room_now is None or not len(flat_idx):
+            return
+        if hasattr(self.env, "rooms_of_vectors"):
+            rooms = self.env.rooms_of_vectors(self._vectors[flat_idx])
+        else:
+            rooms = self.env.ground_truth(self._cats[flat_idx], self._vectors[flat_idx])[2]
+        self._room_now[flat_idx] = rooms
+
+    def where_stored(self, states_per_episode: int, new_idx: np.ndarray) -> dict[str, float]:
+        """Where the agent went, for the logs (``{}`` for an env whose rooms cost a render): the share
+        of stored states outside the start room (``room_names[0]``), of stored episodes with any state
+        outside it, and of the episodes just stored at ``new_idx`` (n * states_per_episode,) that left it."""
+        if self._room_now is None:
+            return {}
+        outside = self._room_now[: self.n_states] != 0  # (n_states,) laid out episode by episode
+        n_ep = self.n_states // states_per_episode
+        new = self._room_now[new_idx].reshape(-1, states_per_episode) != 0  # (n, T+1)
+        return {
+            "stored_outside_start": float(outside.mean()) if self.n_states else float("nan"),
+            "stored_episodes_left_start": float(outside[: n_ep * states_per_episode].reshape(n_ep, -1).any(1).mean())
+            if n_ep
+            else float("nan"),
+            "episodes_left_start": float(new.any(1).mean()) if len(new) else float("nan"),
+        }
 
     # -- queries -------------------------------------------------------------------------------
     def _fill(self, flat_idx: np.ndarray) -> None:
@@ -176,6 +207,7 @@ class StoredGroundTruth:
         self._cats[:n], self._vectors[:n] = d["categories"], d["vectors"]
         self._known[:] = False
         self.n_states = n
+        self._note_rooms(np.arange(n))
 
     @staticmethod
     def from_old_buffer(buffer: dict) -> dict:

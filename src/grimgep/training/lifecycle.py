@@ -45,11 +45,12 @@ def _env_facts(env_id: str, image_size: int, max_episode_steps: int, imports: tu
 
 def check_runnable(
     cfg: config_mod.TrainConfig, env: EnvFactory | None = None, sampler: SamplerFactory | None = None
-) -> None:
+) -> tuple[str, ...]:
     """Everything a run needs that can be checked before anything is written or started: the
     config's values, the env (built once: pixels, an episode limit, the test sets it offers), the
     buffer against one epoch's episodes, the device, and a backbone file. Raises ``ValueError``
-    saying what to change."""
+    saying what to change. Returns the test sets the run evaluates on
+    (:func:`grimgep.training.config.resolve_test_sets`: every set the env offers unless given)."""
     cfg.validate(sampler_by_name=sampler is None)
     if env is None:  # a sweep checks many runs of one env: build it once
         facts = _env_facts(cfg.env_id, cfg.image_size, cfg.max_episode_steps, tuple(cfg.imports))
@@ -57,7 +58,7 @@ def check_runnable(
         facts = _facts_of(env_source(cfg.env_id, cfg.image_size, cfg.max_episode_steps, cfg.imports, env))
     T, test_set_names, probe_ok = facts
     if test_set_names is not None and cfg.ground_truth:
-        bad = [t for t in cfg.test_sets if t not in test_set_names]
+        bad = [t for t in cfg.test_sets or () if t not in test_set_names]
         if bad:
             raise ValueError(
                 f"unknown test set{'s' * (len(bad) > 1)} {', '.join(map(repr, bad))} of {cfg.env_id}; "
@@ -84,6 +85,7 @@ def check_runnable(
         check_backbone(
             clustering.backbone, device, clustering.backbone_runtime, clustering.backbone_input or cfg.image_size
         )
+    return config_mod.resolve_test_sets(cfg.test_sets, test_set_names if cfg.ground_truth else ())
 
 
 #: Options a resumed run may be given with other values than it was started with: how long it
@@ -184,12 +186,12 @@ def train(
                 else f"run folder {run_dir}: no checkpoint yet, starting from the beginning"
             )
             return Trainer(cfg, run_dir, progress, env=env, sampler=sampler).run(checkpoint)
-    check_runnable(cfg, env, sampler)
-    # `auto` is decided here, once: the run's config.json stores the precision it trains with
+    test_sets = check_runnable(cfg, env, sampler)
+    # `auto` and the env's test sets are decided here, once: the run's config.json stores them
     precision, why = resolve_precision(cfg.precision, str(pick_device(cfg.device)))
     if precision != cfg.precision:
         say(f"precision {cfg.precision} -> {precision} ({why}; stored in the run's {runs.CONFIG})")
-        cfg = dataclasses.replace(cfg, precision=precision)
+    cfg = dataclasses.replace(cfg, precision=precision, test_sets=test_sets)
     if not runs.is_empty_run_dir(run_dir):
         if not overwrite:
             raise runs.RunExistsError(

@@ -44,7 +44,8 @@ from grimgep.imgep.vae import VAETrainer, to_float
 from grimgep.perf import resolve_precision, torch_dtype
 from grimgep.training import config as config_mod
 from grimgep.training import runs
-from grimgep.training.collect import Episodes, Evaluation, Rollouts
+from grimgep.training.collect import Episodes, Evaluation, Rollouts, TestSetResult, outcome_columns
+from grimgep.training.eta import EpochEta, clock
 from grimgep.training.ground_truth import StoredGroundTruth
 from grimgep.training.probe import GroundTruthProbe
 from grimgep.training.snapshot import Snapshot
@@ -114,6 +115,7 @@ class Collected:
     episodes: Episodes
     sampler_seconds: float  # seconds in the goal sampler's add_states
     goal_rooms: np.ndarray | None = None  # (n,) room index of each goal's state (ground truth, for logs)
+    flat_idx: np.ndarray | None = None  # (n * (T+1),) where the episodes' states were stored
 
 
 @dataclasses.dataclass
@@ -168,7 +170,10 @@ class Trainer:
         self.tool_env = self._tool.unwrapped  # its own API (ground truth)
         for note in notes:
             self.say(f"env {self.source.name}: {note}")
-        self.evaluator = evaluator_of(self.tool_env) if cfg.ground_truth and cfg.test_sets else None
+        offered = evaluator_of(self.tool_env) if cfg.ground_truth else None
+        #: the test sets evaluated: every one the env offers unless the config names them
+        self.test_sets = config_mod.resolve_test_sets(cfg.test_sets, offered and tuple(offered.test_set_names))
+        self.evaluator = offered if self.test_sets else None
         annotator = annotator_of(self.tool_env) if cfg.ground_truth else None
         image_shape = (cfg.image_size, cfg.image_size, 3)
         act_dim = self._tool.action_space.shape[0]
@@ -191,7 +196,7 @@ class Trainer:
         if self.evaluator is None:
             if not cfg.ground_truth:
                 why_not = "ground-truth logging is off"
-            elif not cfg.test_sets:
+            elif offered is not None:
                 why_not = "no test sets"
             else:
                 why_not = "the env offers no test goals (grimgep.envs.protocol.Evaluator)"
@@ -206,8 +211,9 @@ class Trainer:
         if self.evaluator is not None:
             self.eval_envs = make_vector_env(self.source.make, n_eval, own)
             eval_rollouts = Rollouts(self.eval_envs, self.T, L, self.encode, evaluator=self.evaluator)
-            self.evaluation = Evaluation(eval_rollouts, self.evaluator, cfg.test_sets)
+            self.evaluation = Evaluation(eval_rollouts, self.evaluator, self.test_sets)
         self.epoch = 0  # epochs completed
+        self.begun = 0  # the last epoch told to the sampler by begin_epoch (once per epoch)
         self.wall_offset = 0.0  # wall time of earlier sessions of this run
 
     @property
@@ -258,9 +264,9 @@ class Trainer:
     def seeds(self, n: int) -> np.ndarray:
         return self.rng.integers(2**31 - 1, size=n)
 
-    def store(self, ep: Episodes, goal_images: np.ndarray) -> float:
+    def store(self, ep: Episodes, goal_images: np.ndarray) -> tuple[np.ndarray, float]:
         """Write the episodes into the buffer (their ground truth beside it) and tell the sampler;
-        returns the seconds the sampler's ``add_states`` took."""
+        returns their flat state indices (n * (T+1),) and the seconds the sampler's ``add_states`` took."""
         lat = ep.latents
         if lat is None:
             lat = self.encode(ep.obs.reshape(-1, *ep.obs.shape[2:])).reshape(*ep.obs.shape[:2], -1)
@@ -271,7 +277,7 @@ class Trainer:
             self.truth.store(flat, ep.truth)
         t0 = time.perf_counter()
         self.sampler.add_states(flat, ep.obs.reshape(-1, *ep.obs.shape[2:]))
-        return time.perf_counter() - t0
+        return flat, time.perf_counter() - t0
 
     # -- learning ------------------------------------------------------------------------------
     def train_vae(self, n_batches: int, bar: str | None = None) -> dict[str, float]:
@@ -314,19 +320,12 @@ class Trainer:
         return self.sac.update_many(batches()) if n_updates else None
 
     # -- evaluation ----------------------------------------------------------------------------
-    def evaluate(self, frames: dict | None = None) -> dict[str, float]:
-        """Mean score of the deterministic policy on each test set (fixed env seeds); {} without an
-        evaluator. ``frames``, when given, receives each set's first goal images and final frames."""
-        out = {}
-        for name, goals in self.test_goals.items():
-            scores, goal_images, finals = self.evaluate_set(name, goals)
-            out[name] = float(scores.mean())
-            if frames is not None:
-                frames[name] = (goal_images[:EVAL_FRAMES], finals[:EVAL_FRAMES])
-        return out
+    def evaluate(self) -> dict[str, TestSetResult]:
+        """The deterministic policy on each test set (fixed env seeds); {} without an evaluator."""
+        return {name: self.evaluate_set(name, goals) for name, goals in self.test_goals.items()}
 
-    def evaluate_set(self, name: str, goals: list) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Per-goal scores (G,), goal images (G, H, W, 3) and final frames (G, H, W, 3) of one test set."""
+    def evaluate_set(self, name: str, goals: list) -> TestSetResult:
+        """One test set: per-goal scores, goal images and final frames, and where the episodes ended."""
         if self.evaluation is None:
             raise ValueError(
                 f"{self.source.name} offers no test goals (grimgep.envs.protocol.Evaluator): nothing to evaluate"
@@ -384,13 +383,19 @@ class Trainer:
         episodes = -(-self.cfg.warmup_steps // self.T)
         batches = range(0, episodes, n)
         self.say(f"warm-up: {len(batches) * n} random episodes ({len(batches)} x {n} envs)")
-        self.sampler.begin_epoch(1)
+        self.begin_epoch(1)  # the warm-up's states are epoch 1's first
         for _ in tqdm(batches, desc="warm-up", unit="batch", disable=not self.progress):
             ep = self.collector.run(None, self.seeds(n), self.rng)
             self.store(ep, goal_images=ep.last_obs)
         self.say(f"reward VAE pre-training: {self.cfg.vae_schedule.warmup} batches")
         self.train_vae(self.cfg.vae_schedule.warmup, bar="VAE pre-training")
         self.refresh_sampler(1)
+
+    def begin_epoch(self, epoch: int) -> None:
+        """Tell the sampler that epoch ``epoch`` starts, once: the warm-up already began epoch 1."""
+        if epoch != self.begun:
+            self.sampler.begin_epoch(epoch)
+            self.begun = epoch
 
     def collect(self) -> Collected:
         """Phase 1-2: the epoch's exploration goals from the sampler, one episode each, stored."""
@@ -406,8 +411,8 @@ class Trainer:
                 cats, labels = self.truth.categories_of(goal_idx), self.truth.labels_of(goal_idx)
                 rooms = self.truth.rooms_of(goal_idx) if self.truth.room_names else None
         ep = self.collector.run(self.goal_policy(goal_images, deterministic=False), self.seeds(n))
-        seconds = self.store(ep, goal_images)
-        return Collected(goal_idx, goal_images, cats, labels, ep, seconds, rooms)
+        flat, seconds = self.store(ep, goal_images)
+        return Collected(goal_idx, goal_images, cats, labels, ep, seconds, rooms, flat)
 
     def train_reward_vae(self, epoch: int) -> dict[str, float]:
         """Phase 3-4: the reward VAE's batches of this epoch; then, as rlkit, the cached latents
@@ -457,7 +462,7 @@ class Trainer:
         """Phase 9: the epoch's ``metrics.csv`` row (times added by :meth:`run_epoch`)."""
         row: dict[str, Any] = {"epoch": self.epoch, "env_steps": self.env_steps}
         if self.evaluation is not None:
-            for k, name in enumerate(self.cfg.test_sets):
+            for k, name in enumerate(self.test_sets):
                 v = test.get(name, float("nan"))
                 if k == 0:
                     row["test_success"] = v
@@ -470,6 +475,8 @@ class Trainer:
         if got.goal_rooms is not None:
             for i, r in enumerate(self.truth.room_names):
                 row[f"goal_room_{r}"] = float(np.mean(got.goal_rooms == i))  # where the goal's agent stands
+        if self.truth is not None:  # where the agent went: stored states and episodes outside the start room
+            row.update(self.truth.where_stored(self.T + 1, got.flat_idx))
         row.update({f"vae_{k}": v for k, v in vae_stats.items()})
         for k in ("q_loss", "policy_loss", "alpha", "entropy", "q_mean"):
             row[k if k != "alpha" else "entropy_coef"] = getattr(sac_stats, k) if sac_stats else float("nan")
@@ -486,7 +493,7 @@ class Trainer:
             clock.append(time.perf_counter())
             return clock[-1] - clock[-2]
 
-        self.sampler.begin_epoch(epoch)
+        self.begin_epoch(epoch)
         got = self.collect()  # sample goals, roll out, store
         t_roll = lap()
         vae_stats = self.train_reward_vae(epoch)  # train the reward VAE, refresh the sampler
@@ -500,9 +507,14 @@ class Trainer:
         self.epoch = epoch
         due = epoch % self.cfg.eval_every == 0 or epoch == self.cfg.epochs
         frames: dict[str, tuple[np.ndarray, np.ndarray]] = {}
-        test = self.evaluate(frames if self.cfg.tensorboard else None) if due else {}  # fixed test goals
+        results = self.evaluate() if due else {}  # fixed test goals
+        test = {name: float(r.success.mean()) for name, r in results.items()}
+        if self.cfg.tensorboard:
+            frames = {name: (r.goal_images[:EVAL_FRAMES], r.final_images[:EVAL_FRAMES]) for name, r in results.items()}
         t_eval = lap()
         row = self.epoch_row(got, vae_stats, sac_stats, report, quality, test)
+        for r in results.values():
+            row.update(outcome_columns(r))
         # time_sampler: the goal sampler's own work (add_states during the rollout, end_epoch);
         # time_log: ground truth for the logs (cluster composition and quality)
         row.update(
@@ -543,9 +555,19 @@ class Trainer:
 
     def _epochs(self, metrics, clusters_log, categories, tb, start) -> RunResult:
         last_test: dict[str, float] = {}
-        bar = tqdm(total=self.cfg.epochs, initial=self.epoch, desc="epochs", unit="ep", disable=not self.progress)
+        # the ETA is priced phase by phase (grimgep.training.eta), not tqdm's mean seconds per epoch
+        bar = tqdm(
+            total=self.cfg.epochs,
+            initial=self.epoch,
+            desc="epochs",
+            unit="ep",
+            disable=not self.progress,
+            bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} [{elapsed}{postfix}]",
+        )
+        eta = EpochEta(self.cfg)
         while self.epoch < self.cfg.epochs:
             log = self.run_epoch()
+            eta.observe(self.epoch, log.row)
             row = log.row
             wall = self.wall_offset + time.perf_counter() - start
             row = {"epoch": row.pop("epoch"), "env_steps": row.pop("env_steps"), "wall_time": wall, **row}
@@ -557,7 +579,16 @@ class Trainer:
                 tb.epoch(self.epoch, row, log.goal_images, log.eval_frames, probs)
             if not np.isnan(row.get("test_success", np.nan)):
                 last_test = {k[5:]: row[k] for k in row if k.startswith("test_") and k != "test_success"}
-                bar.set_postfix({k: f"{v:.2f}" for k, v in last_test.items()})
+            left = eta.seconds_left(self.epoch)
+            bar.set_postfix_str(
+                ", ".join(
+                    [
+                        f"<{clock(left)} left" if left is not None else "",
+                        *(f"{k}={v:.2f}" for k, v in last_test.items()),
+                    ]
+                ),
+                refresh=False,
+            )
             if self.epoch % self.cfg.checkpoint_every == 0 or self.epoch == self.cfg.epochs:
                 runs.save_checkpoint(self.run_dir, self.state_dict(wall))
             bar.update(1)
