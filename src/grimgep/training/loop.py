@@ -583,7 +583,7 @@ class Trainer:
             bar.set_postfix_str(
                 ", ".join(
                     [
-                        f"<{clock(left)} left" if left is not None else "",
+                        f"{clock(left)} left" if left is not None else "",
                         *(f"{k}={v:.2f}" for k, v in last_test.items()),
                     ]
                 ),
