@@ -7,7 +7,7 @@ PIP := $(PY) -m pip
 TORCH ?= torch==2.13.0
 STAMP := $(VENV)/.grimgep-installed
 
-.PHONY: setup run test test-unit lint docs docs-serve test-slow bench clean-venv
+.PHONY: setup run test test-unit lint docs docs-serve test-slow bench wheel-check clean-venv
 
 # Debian packages for headless OpenGL (EGL + Mesa llvmpipe) used by Explore3D's MiniWorld renderer.
 GL_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri libglu1-mesa libgl1 libfreetype6 libfontconfig1
@@ -43,9 +43,10 @@ run: setup
 	$(VENV)/bin/grimgep train demo
 
 ## What CI runs: lint and format check, the documentation site (strict), then both tiers of the
-## fast suite (unit + integration).
+## fast suite (unit + integration) on two pytest-xdist workers (tests/conftest.py: the sweep tests
+## run one after another on one of them).
 test: lint docs $(BROWSER_STAMP)
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n 2 --dist loadgroup
 
 ## The documentation site into site/ (mkdocs-material, mkdocstrings), strict: a broken link, a
 ## missing page or reference, or a docstring that does not render fails the build.
@@ -62,6 +63,11 @@ test-unit: setup
 lint: setup
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
+
+## The wheel builds and installs into a new virtual environment (CPU torch first), where
+## `grimgep --version` and `grimgep train tiny` run from outside the checkout (CI runs it).
+wheel-check:
+	bash benchmarks/wheel_check.sh
 
 ## Slow learning checks, marked `slow`.
 test-slow: setup

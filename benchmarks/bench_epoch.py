@@ -55,7 +55,7 @@ def main() -> None:
     cfg.eval_every = 10**9
     cfg.eval_parallel = 1  # evaluation is not timed: one eval env (a MiniWorld env is a process of ~300 MB)
     precisions = args.precision or [str(cfg.precision)]
-    phases = ("time_rollout", "time_vae", "time_sac", "time_sampler", "time_log")
+    phases = ("time_rollout", "time_vae", "time_refresh", "time_sac", "time_sampler", "time_log")
     times: dict[str, list[dict[str, float]]] = {pr: [] for pr in precisions}
     with contextlib.ExitStack() as stack:
         trainers = {}
@@ -82,7 +82,8 @@ def main() -> None:
                 times[pr].append({"epoch": total, **{k: row[k] for k in phases}})
                 print(
                     f"preset {args.preset}, sampler {args.sampler}, {tr.device}, {tr.precision}, epoch {row['epoch']}: "
-                    f"{total:.1f} s (rollout {row['time_rollout']:.1f}, VAE+refresh {row['time_vae']:.1f}, SAC "
+                    f"{total:.1f} s (rollout {row['time_rollout']:.1f}, VAE {row['time_vae']:.1f}, refresh "
+                    f"{row['time_refresh']:.1f}, SAC "
                     f"{row['time_sac']:.1f}, goal sampler {row['time_sampler']:.1f}, ground-truth logging "
                     f"{row['time_log']:.1f}); the goal sampler's share of the epoch without logging: "
                     f"{row['time_sampler'] / work:.1%}",

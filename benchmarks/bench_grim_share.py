@@ -43,7 +43,7 @@ import warnings
 
 import numpy as np
 
-PHASES = ("time_rollout", "time_vae", "time_sac", "time_sampler")
+PHASES = ("time_rollout", "time_vae", "time_refresh", "time_sac", "time_sampler")
 PARTS = ("add_states", "embedder_train", "embed_stored", "gmm_fit", "predict", "alp")
 PRESETS = ("repro-2d", "repro-3d")
 

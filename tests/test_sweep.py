@@ -65,6 +65,8 @@ def test_sweep_driver_killed_then_rerun_at_once_has_each_epoch_once(tmp_path: pa
         assert "2/2 runs complete" in r.stdout
         assert_complete(out, 4, ONE_SEED)
         assert wait_until_gone(proc.pid) == []  # pool workers, Ray tasks and Ray's daemons ended with it
+        again = subprocess.run(args, capture_output=True, text=True, timeout=300)  # nothing left to do
+        assert again.returncode == 0 and "(2 were already)" in again.stdout
     finally:
         try:
             os.killpg(proc.pid, signal.SIGKILL)  # whatever is left of the killed sweep
@@ -108,31 +110,6 @@ def test_a_worker_killed_mid_run_is_retried_from_its_checkpoint(tmp_path: pathli
     if backend == "local":
         assert f"WorkerLost: the worker process (pid {pid}) ended without a result (killed by SIGKILL)" in log
     assert log.count(f"run {victim} done (attempt 2, 5 epochs)") == 1
-
-
-def test_ray_sweep_killed_then_rerun_completes_every_run(tmp_path: pathlib.Path) -> None:
-    out = tmp_path / "sweep"
-    args = [*CLI, "--out", str(out), "--epochs", "3", "--seeds", "1", "--jobs", "1"]
-    proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
-    deadline = time.time() + 240
-    try:  # kill the whole sweep (driver and Ray) once one run is done and the next has started
-        while time.time() < deadline and proc.poll() is None:
-            done = [d for d in ONE_SEED if (out / d / runs.DONE).exists()]
-            started = [d for d in ONE_SEED if (out / d / runs.CONFIG).exists() and d not in done]
-            if done and started:
-                break
-            time.sleep(0.2)
-        assert proc.poll() is None, "the sweep ended before it could be interrupted: " + proc.stderr.read().decode()
-    finally:
-        os.killpg(proc.pid, signal.SIGKILL)
-        proc.wait()
-    assert 0 < len([d for d in ONE_SEED if (out / d / runs.DONE).exists()]) < len(ONE_SEED)
-    r = subprocess.run(args, capture_output=True, text=True, timeout=300)
-    assert r.returncode == 0, r.stderr
-    assert "2/2 runs complete" in r.stdout
-    assert_complete(out, 3, ONE_SEED)
-    again = subprocess.run(args, capture_output=True, text=True, timeout=300)  # nothing left to do
-    assert again.returncode == 0 and "(2 were already)" in again.stdout
 
 
 def test_second_driver_on_a_sweep_folder_is_refused(tmp_path: pathlib.Path) -> None:

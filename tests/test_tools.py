@@ -36,7 +36,7 @@ def grim_run(tmp_path_factory) -> pathlib.Path:
     def recording(self, name, goals):
         out = original(self, name, goals)
         if self.epoch == cfg.epochs:
-            TRAINING_EVAL[name] = (out[0], out[2])
+            TRAINING_EVAL[name] = (out.success, out.final_images)
         return out
 
     with pytest.MonkeyPatch.context() as mp:

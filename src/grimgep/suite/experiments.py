@@ -10,9 +10,11 @@ alone by :func:`method_of`, so analysis never needs more than the run folders.
 from __future__ import annotations
 
 import dataclasses
+import functools
 from collections.abc import Callable
 
 from grimgep.grim.config import AlpEstimator, ClusteringConfig, ClusterSampling, GrimConfig
+from grimgep.perf import Precision
 from grimgep.training import config as config_mod
 from grimgep.training.config import GRIM_PREFIX, SamplerName, TrainConfig
 
@@ -257,6 +259,26 @@ PERF_2D_EPOCHS = 60
 PERF_3D_EPOCHS = 100
 
 
+#: The paper's horizon: Table 1 is measured at epoch 1000, after a 10,000-step random warm-up.
+HORIZON_EPOCHS = 1000
+HORIZON_WARMUP = 10_000
+
+
+def explore3d_horizon(sac_updates: int) -> TrainConfig:
+    """`perf-3d` at the paper's horizon: :data:`HORIZON_EPOCHS` epochs after the paper's
+    :data:`HORIZON_WARMUP`-step random warm-up, rlkit's 100,000-state replay buffer,
+    ``sac_updates`` SAC updates of batch 256 per epoch, and float32 (bf16 is fast on AMX CPUs only,
+    so a sweep resumed on another machine keeps its numbers and its pace)."""
+    return dataclasses.replace(
+        explore3d_perf_3d(),
+        epochs=HORIZON_EPOCHS,
+        warmup_steps=HORIZON_WARMUP,
+        buffer_capacity=100_000,
+        sac_updates_per_epoch=sac_updates,
+        precision=Precision.fp32,
+    )
+
+
 def playground_smoke() -> TrainConfig:
     """Seconds per run: for tests of the sweep machinery (learns nothing)."""
     return dataclasses.replace(config_mod.tiny(), torch_threads=1)
@@ -354,6 +376,17 @@ EXPERIMENTS: dict[str, Experiment] = {
             explore3d_perf_3d,
             PERF_METHODS,
             seeds=5,
+        ),
+        *(
+            Experiment(
+                f"horizon-pilot-{u}",
+                f"the horizon pilot: CountBased on Explore3D-v1 at the paper's warm-up and horizon, {u} SAC "
+                "updates per epoch, fp32, one seed (GRIM-CountBased beside it for the phase benchmark)",
+                functools.partial(explore3d_horizon, u),
+                (Method("countbased", -1.0), Method("grim-countbased", -1.0)),
+                seeds=1,
+            )
+            for u in (200, 1000)
         ),
         Experiment(
             "smoke-2d",

@@ -15,7 +15,7 @@ from grimgep.training.config import TrainConfig
 
 #: Phase -> the ``metrics.csv`` time columns it sums (the rest of an epoch is per epoch).
 PHASE_COLUMNS = {
-    "vae": ("time_vae",),
+    "vae": ("time_vae", "time_refresh"),
     "sac": ("time_sac",),
     "eval": ("time_eval",),
     "epoch": ("time_rollout", "time_sampler", "time_log"),

@@ -288,10 +288,12 @@ class Trainer:
         batches = (flat_obs[np.sort(self.sampler.sample(bs, self.rng))] for _ in range(n_batches))
         if bar is not None:
             batches = tqdm(batches, total=n_batches, desc=bar, unit="batch", disable=not self.progress)
-        stats = self.vae.train_batches(batches)
-        if n_batches:
-            self.buffer.refresh_latents(self.encode)
-        return stats
+        return self.vae.train_batches(batches)
+
+    def refresh(self, epoch: int) -> None:
+        """After the reward VAE changed: the buffer's cached latents, then the sampler's priorities."""
+        self.buffer.refresh_latents(self.encode)
+        self.refresh_sampler(epoch)
 
     def refresh_sampler(self, epoch: int) -> None:
         self.sampler.refresh(
@@ -389,6 +391,8 @@ class Trainer:
             self.store(ep, goal_images=ep.last_obs)
         self.say(f"reward VAE pre-training: {self.cfg.vae_schedule.warmup} batches")
         self.train_vae(self.cfg.vae_schedule.warmup, bar="VAE pre-training")
+        if self.cfg.vae_schedule.warmup:
+            self.buffer.refresh_latents(self.encode)
         self.refresh_sampler(1)
 
     def begin_epoch(self, epoch: int) -> None:
@@ -414,14 +418,16 @@ class Trainer:
         flat, seconds = self.store(ep, goal_images)
         return Collected(goal_idx, goal_images, cats, labels, ep, seconds, rooms, flat)
 
-    def train_reward_vae(self, epoch: int) -> dict[str, float]:
+    def train_reward_vae(self, epoch: int) -> tuple[dict[str, float], float]:
         """Phase 3-4: the reward VAE's batches of this epoch; then, as rlkit, the cached latents
-        and the sampler's priorities are refreshed when the VAE has changed."""
+        and the sampler's priorities are refreshed when the VAE has changed. Returns the VAE's
+        statistics and the seconds of the refresh."""
         n_vae = self.cfg.vae_schedule.batches(epoch)
         stats = self.train_vae(n_vae)
+        t0 = time.perf_counter()
         if n_vae:
-            self.refresh_sampler(epoch)
-        return stats
+            self.refresh(epoch)
+        return stats, time.perf_counter() - t0
 
     def end_sampler_epoch(self, got: Collected, epoch: int) -> EpochReport:
         """Phase 6: the sampler learns from the epoch's (goal, last state) pairs (GRIMGEP: refit
@@ -496,8 +502,8 @@ class Trainer:
         self.begin_epoch(epoch)
         got = self.collect()  # sample goals, roll out, store
         t_roll = lap()
-        vae_stats = self.train_reward_vae(epoch)  # train the reward VAE, refresh the sampler
-        t_vae = lap()
+        vae_stats, t_refresh = self.train_reward_vae(epoch)  # train the reward VAE, refresh the sampler
+        t_vae = lap() - t_refresh
         sac_stats = self.train_sac(self.cfg.sac_updates_per_epoch)  # SAC with HER
         t_sac = lap()
         report = self.end_sampler_epoch(got, epoch)  # the sampler's own learning (GRIMGEP's update)
@@ -520,6 +526,7 @@ class Trainer:
         row.update(
             time_rollout=t_roll - got.sampler_seconds,
             time_vae=t_vae,
+            time_refresh=t_refresh,
             time_sac=t_sac,
             time_sampler=report.seconds + got.sampler_seconds,
             time_log=t_log,
