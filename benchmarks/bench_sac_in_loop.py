@@ -24,17 +24,7 @@ import torch
 from grimgep.imgep.sac import SAC, SACBatch
 from grimgep.training import config as config_mod
 from grimgep.training import runs
-from grimgep.training.loop import Trainer
-
-
-def as_batch(b) -> SACBatch:
-    return SACBatch(
-        obs=torch.from_numpy(b.obs),
-        actions=torch.from_numpy(b.actions),
-        rewards=torch.from_numpy(b.rewards),
-        next_obs=torch.from_numpy(b.next_obs),
-        dones=None if b.dones is None else torch.from_numpy(b.dones),
-    )
+from grimgep.training.loop import Trainer, sac_batch
 
 
 def main() -> None:
@@ -68,7 +58,7 @@ def main() -> None:
             fresh.update_many(iter(batches))
             times["alone"].append(time.perf_counter() - t0)
             t0 = time.perf_counter()
-            her = [as_batch(tr.buffer.sample_her(bs, tr.rng, cfg.her, tr.sampler.sample)) for _ in range(n)]
+            her = [sac_batch(tr.buffer.sample_her(bs, tr.rng, cfg.her, tr.sampler.sample)) for _ in range(n)]
             times["HER draws"].append(time.perf_counter() - t0)
             t0 = time.perf_counter()
             tr.sac.update_many(iter(her))

@@ -259,18 +259,7 @@ def test_resume_with_warm_start_reproduces(tmp_path, monkeypatch):
         train(cfg, tmp_path / "b", progress=False)
     monkeypatch.setattr(Trainer, "run_epoch", original)
     train(cfg, tmp_path / "b", resume=True, progress=False)
-    drop = (
-        "wall_time",
-        "time_rollout",
-        "time_vae",
-        "time_refresh",
-        "time_sac",
-        "time_sampler",
-        "time_log",
-        "time_eval",
-    )
-    a = [{k: v for k, v in r.items() if k not in drop} for r in runs.read_metrics(tmp_path / "a" / runs.METRICS)]
-    b = [{k: v for k, v in r.items() if k not in drop} for r in runs.read_metrics(tmp_path / "b" / runs.METRICS)]
+    a, b = (runs.results_only(runs.read_metrics(tmp_path / d / runs.METRICS)) for d in "ab")
     assert a == b
     la = runs.read_jsonl(tmp_path / "a" / runs.CLUSTERS)
     lb = runs.read_jsonl(tmp_path / "b" / runs.CLUSTERS)

@@ -29,7 +29,7 @@ from grimgep.envs.adapters import EnvFactory
 from grimgep.envs.protocol import annotator_of, evaluator_of
 from grimgep.grim.config import ClusterSampling
 from grimgep.grim.wrapper import Grimgep
-from grimgep.imgep.buffer import EpisodeBuffer
+from grimgep.imgep.buffer import EpisodeBuffer, HERBatch
 from grimgep.imgep.sac import SAC, SACBatch
 from grimgep.imgep.samplers import (
     EpochOutcome,
@@ -94,6 +94,17 @@ def build_sampler(ctx: SamplerContext) -> GoalSampler:
         return inner
     mode = ClusterSampling(cfg.cluster_sampling)
     return Grimgep(inner, cfg.grim, ctx.space, ctx.image_shape, mode, ctx.device, cfg.seed)
+
+
+def sac_batch(b: HERBatch) -> SACBatch:
+    """A buffer's HER batch as SAC's tensors (sharing the arrays' memory)."""
+    return SACBatch(
+        obs=torch.from_numpy(b.obs),
+        actions=torch.from_numpy(b.actions),
+        rewards=torch.from_numpy(b.rewards),
+        next_obs=torch.from_numpy(b.next_obs),
+        dones=None if b.dones is None else torch.from_numpy(b.dones),
+    )
 
 
 @dataclasses.dataclass
@@ -311,13 +322,7 @@ class Trainer:
         def batches():
             for _ in range(n_updates):
                 b = self.buffer.sample_her(self.cfg.sac.batch_size, self.rng, self.cfg.her, self.sampler.sample)
-                yield SACBatch(
-                    obs=torch.from_numpy(b.obs),
-                    actions=torch.from_numpy(b.actions),
-                    rewards=torch.from_numpy(b.rewards),
-                    next_obs=torch.from_numpy(b.next_obs),
-                    dones=None if b.dones is None else torch.from_numpy(b.dones),
-                )
+                yield sac_batch(b)
 
         return self.sac.update_many(batches()) if n_updates else None
 

@@ -293,6 +293,17 @@ def read_metrics(path: pathlib.Path) -> list[dict[str, str]]:
         return list(csv.DictReader(f))
 
 
+def is_timing(column: str) -> bool:
+    """Whether a ``metrics.csv`` column measures time (``wall_time``, ``time_*``), not a result:
+    what two runs that compute the same may differ in."""
+    return column == "wall_time" or column.startswith("time_")
+
+
+def results_only(rows: list[dict[str, str]]) -> list[dict[str, str]]:
+    """``metrics.csv`` rows without their timing columns (:func:`is_timing`)."""
+    return [{k: v for k, v in r.items() if not is_timing(k)} for r in rows]
+
+
 def read_complete_metrics(path: pathlib.Path) -> tuple[list[dict[str, str]], bool]:
     """The rows of a ``metrics.csv`` that may be being written: ``(rows, partial)``. A last line
     without its newline, or with fewer fields than the header, is a row still being written; it is
