@@ -183,7 +183,8 @@ class Trainer:
             self.say(f"env {self.source.name}: {note}")
         offered = evaluator_of(self.tool_env) if cfg.ground_truth else None
         #: the test sets evaluated: every one the env offers unless the config names them
-        self.test_sets = config_mod.resolve_test_sets(cfg.test_sets, offered and tuple(offered.test_set_names))
+        names = None if offered is None else tuple(offered.test_set_names)
+        self.test_sets = config_mod.resolve_test_sets(cfg.test_sets, names)
         self.evaluator = offered if self.test_sets else None
         annotator = annotator_of(self.tool_env) if cfg.ground_truth else None
         image_shape = (cfg.image_size, cfg.image_size, 3)
