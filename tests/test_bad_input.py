@@ -720,3 +720,45 @@ def test_the_checkers_fail_on_good_input_and_on_vague_messages(capsys):
     with pytest.raises(AssertionError, match="does not name the problem"):
         check_refused("vague", 2, "error: no", "unknown env id")
     assert len({c[0] for c in CLI_CASES + ENV_CASES + API_CASES}) == len(CLI_CASES + ENV_CASES + API_CASES)
+
+
+def negated_flags() -> list[tuple[str, str]]:
+    """``(--no-flag, dotted field)`` of every negatable option of ``grimgep train``, from tyro's parser."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        parser = cli.tyro.extras.get_parser(cli.TrainCommand, default=cli.TrainCommand(config=config_mod.tiny()))
+    return sorted(
+        (opt, a.dest.removeprefix("config.").replace("-", "_"))
+        for a in parser._actions
+        for opt in a.option_strings
+        if opt.startswith("--no-") and a.dest.startswith("config.")
+    )
+
+
+def test_every_negatable_train_option_is_found():
+    assert {f for _, f in negated_flags()} >= {"tensorboard", "ground_truth", "probe"}
+
+
+@pytest.mark.integration
+@pytest.mark.parametrize(("flag", "field"), negated_flags())
+def test_a_negated_flag_on_resume_is_applied_or_refused_never_ignored(tmp_path, capsys, flag, field):
+    """A run started with ``--X``, resumed with ``--no-X``: a resumable option (``tensorboard``) is
+    applied, saved and said; any other is refused naming it. Never silently kept as it was."""
+    from grimgep.training.lifecycle import RESUMABLE
+
+    run = tmp_path / "run"
+    code, text = run_cli([*TINY, "--epochs", "1", "--" + flag.removeprefix("--no-"), "--run-dir", str(run)], capsys)
+    assert code == 0, text
+    assert getattr(config_mod.load(run / runs.CONFIG), field) is True
+    code, text = run_cli([*TINY, "--resume", "--run-dir", str(run), "--epochs", "2", flag], capsys)
+    if field in RESUMABLE:
+        assert code == 0, text
+        assert f"{field} True -> False" in text
+        assert getattr(config_mod.load(run / runs.CONFIG), field) is False
+        if field == "tensorboard":  # the resumed epoch wrote no second event file
+            assert len(list((run / "tb").glob("events.out.tfevents.*"))) == 1
+    else:
+        assert code != 0 and f"{field}: run has True, given False" in text, text
+        assert getattr(config_mod.load(run / runs.CONFIG), field) is True

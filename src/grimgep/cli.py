@@ -49,6 +49,20 @@ def user_errors(*extra: type[BaseException]) -> tuple[type[BaseException], ...]:
     return (ValueError, FileExistsError, FileNotFoundError, RunLockedError, MissingExtraError, DiskFullError, *extra)
 
 
+def typed_config_fields(default: TrainCommand, argv: list[str]) -> set[str]:
+    """The dotted ``TrainConfig`` fields (``sampler.name``, ``tensorboard``) that the options in
+    ``argv`` set, negated flags (``--no-tensorboard``) and ``--opt=value`` included, read from the
+    option table of tyro's own parser for ``grimgep train``."""
+    import warnings
+
+    with warnings.catch_warnings():  # get_parser is tyro's one public route to its option table
+        warnings.simplefilter("ignore", DeprecationWarning)
+        parser = tyro.extras.get_parser(TrainCommand, default=default)
+    dest = {opt: a.dest for a in parser._actions for opt in a.option_strings if a.dest.startswith("config.")}
+    names = {dest.get(tok.split("=", 1)[0]) for tok in argv if tok.startswith("--")}
+    return {n.removeprefix("config.").replace("-", "_") for n in names if n is not None}
+
+
 def train_main(argv: list[str]) -> None:
     presets = {
         name: (fn.__doc__.strip().splitlines()[0], TrainCommand(config=fn())) for name, fn in config_mod.PRESETS.items()
@@ -73,7 +87,7 @@ def train_main(argv: list[str]) -> None:
     try:
         if cmd.resume and (run_dir / runs.CONFIG).exists():
             # the options typed on this command line, over the stored config (train() refuses most changes)
-            typed = {tok[2:].split("=")[0].replace("-", "_") for tok in argv if tok.startswith("--")}
+            typed = typed_config_fields(presets[preset][1], argv[1:] if argv[0] in presets else argv)
             given = {k: v for k, v in config_mod.flatten(config_mod.to_dict(cfg)).items() if k in typed}
             cfg = config_mod.with_overrides(config_mod.load(run_dir / runs.CONFIG), given)
         result = train(cfg, run_dir, resume=cmd.resume, overwrite=cmd.overwrite)
