@@ -578,6 +578,8 @@ def test_finer_measures_and_floors_in_the_table(tmp_path):
     assert floors == load_floors()
     text = analysis.floors_markdown(floors)
     assert f"{floors.floors['best_single_pose']:.3f}" in text and f"{floors.floors['best_in_tv_room']:.3f}" in text
+    # 6 of the 20 goals lie in the TV room (3 + 3 in the test set's order): never leaving it ends 0.30 there
+    assert floors.in_start_room_share == pytest.approx(6 / 20) and "ends 0.30 of the test episodes" in text
     assert analysis.floors_for(groups, "other") is None  # another test set: not these floors
     from grimgep.suite import plots
 

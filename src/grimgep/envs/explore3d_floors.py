@@ -193,6 +193,15 @@ class TestFloors:
     per_goal: dict[str, tuple[float, ...]]  #: floor -> F1 of each goal
     schema: int = SCHEMA
 
+    @property
+    def in_start_room_share(self) -> float:
+        """The ``in_goal_room`` measure of a policy that never leaves the start room (the env's first
+        room, where every episode starts, as the logs' ``stored_outside_start`` counts it): the share
+        of the goals that lie there."""
+        from grimgep.envs.explore3d import ROOMS
+
+        return float(np.mean([r == ROOMS[0] for r in self.goal_rooms]))
+
     def floor(self, name: str, goal_room: str | None = None) -> float:
         """A floor's mean F1, over every goal or over the goals of ``goal_room``."""
         if name not in self.floors:

@@ -46,6 +46,36 @@ def cluster_probabilities(
     return (1 - uniform_share) * w / w.sum() + uniform_share * uniform
 
 
+#: A cluster's ALP is estimable once its history holds two epochs (:func:`grimgep.grim.alp.alp_of_history`).
+ESTIMABLE_LENGTH = 2
+
+
+def fair_start_clusters(
+    lengths: np.ndarray,  # (C,) history length (epochs with attempts, in the window) of every cluster
+    available: np.ndarray,  # (C,) bool: the cluster holds at least one stored state
+    quota: int,
+    rng: np.random.Generator,
+) -> np.ndarray:
+    """The clusters owed an exploration goal this epoch under the fair start (``GrimConfig.fair_start_goals``).
+
+    They are the available clusters whose ALP cannot be estimated yet (a history of fewer than
+    :data:`ESTIMABLE_LENGTH` epochs), fewest entries first, ties in random order, at most ``quota``
+    of them and each once: one goal per epoch adds one entry, so a cluster owed a goal in two
+    consecutive epochs has its first ALP after them. Returns cluster indices (q,), ``q <= quota``;
+    empty when every available cluster is estimable. Example: lengths ``[0, 3, 1, 0]``, all available,
+    quota 2: clusters 0 and 3 in random order; quota 3: those two, then 2.
+    """
+    available = checks.vector("available", available, dtype=bool)
+    lengths = checks.indices("lengths", lengths, np.iinfo(np.int64).max, length=len(available))
+    if not isinstance(quota, (int, np.integer)) or quota < 0:
+        raise ValueError(f"quota must be an int >= 0, got {quota!r}")
+    owed = np.flatnonzero(available & (lengths < ESTIMABLE_LENGTH))  # (m,)
+    if quota == 0 or not len(owed):
+        return np.zeros(0, np.int64)
+    order = np.lexsort((rng.random(len(owed)), lengths[owed]))  # by length, then a random tie-break
+    return owed[order[:quota]].astype(np.int64)
+
+
 def masked_distribution(prior: np.ndarray, p_imgep: np.ndarray) -> np.ndarray:
     """``p(g) = prior(g) p_imgep(g) / sum_g prior(g) p_imgep(g)`` over the stored states."""
     prior = checks.weights("prior", prior)

@@ -118,6 +118,12 @@ class GrimConfig:
     shorter history than under the paper's rule."""
     alp_estimator: AlpEstimator = AlpEstimator.paper
     """`paper` (|difference of the half-means|) or `denoised` (that less its noise estimate, floored at 0)."""
+    fair_start_goals: int = 0
+    """Fair start for new clusters (beyond the paper; 0, the default, is the paper's rule): up to this many of
+    each epoch's exploration goals go, one each, to the clusters whose ALP cannot be estimated yet (fewer than
+    two epochs of attempts in their history), fewest attempts first; the bandit draws the others. Under the
+    paper's rule such a cluster has ALP 0 and only the uniform share (0.2 / 25 = 0.008 of a goal), so a cluster
+    of rare states is refitted away before it is ever estimated. HER and VAE goals keep the bandit's draw."""
     clustering: ClusteringConfig = dataclasses.field(default_factory=ClusteringConfig)
     """Embedder and GMM."""
 
@@ -131,6 +137,10 @@ class GrimConfig:
         check_bandit(self.temperature, self.uniform_share)
         if self.window < 2:
             raise ValueError(f"grim window must be >= 2 (ALP compares two halves of it), got {self.window}")
+        if not isinstance(self.fair_start_goals, int) or self.fair_start_goals < 0:
+            raise ValueError(
+                f"grim fair_start_goals must be an int >= 0 (0: the paper's rule), got {self.fair_start_goals!r}"
+            )
         if self.history_epochs != 0 and self.history_epochs < self.window:
             raise ValueError(
                 f"grim history_epochs must be 0 (keep every pair, the paper's rule) or at least the window "

@@ -39,6 +39,7 @@ from grimgep.grim.clustering import (
 )
 from grimgep.grim.config import AlpEstimator, ClusterSampling, GrimConfig
 from grimgep.imgep.samplers import EpochReport, GoalSampler, categorical_sample, check_sampler
+from grimgep.imgep.vae import LATENT_CHUNK
 
 #: Permutations in the shuffled-epochs noise estimate written to ``clusters.jsonl``.
 SHUFFLES = 64
@@ -98,6 +99,39 @@ class PerformanceHistory:
         self.goals, self.lasts, self.epochs = d["goals"].copy(), d["lasts"].copy(), d["epochs"].copy()
         self.goal_cache = None if d["goal_cache"] is None else d["goal_cache"].copy()
         self.n = len(self.epochs)
+
+
+class ChunkedLatents:
+    """The reward VAE's latents of a growing image array (the history's goals or last states), by
+    whole chunks of :data:`~grimgep.imgep.vae.LATENT_CHUNK`, kept while the VAE stays the same.
+
+    ``encode`` itself works in chunks of that size, so a whole chunk's latents are the same bits
+    whether it is encoded alone or inside the full array, and the last, partial chunk is encoded
+    at its own size each time, as the full array's call would: the result equals
+    ``encode(images[:n])`` exactly. The VAE counts as the same while ``encode`` of a fixed probe
+    image gives the same bits (any change of its weights changes them)."""
+
+    def __init__(self):
+        self.chunks: list[np.ndarray] = []  # (LATENT_CHUNK, latent) each, for images[k * C : (k + 1) * C]
+        self.probe: np.ndarray | None = None  # encode(the first image alone) when the chunks were computed
+
+    def __call__(self, encode: Callable[[np.ndarray], np.ndarray], images: np.ndarray, n: int) -> np.ndarray:
+        """Latents (n, latent) of ``images[:n]``."""
+        if n == 0:
+            return encode(images[:0])
+        probe = encode(images[:1])
+        if self.probe is None or not np.array_equal(probe, self.probe):
+            self.chunks, self.probe = [], probe
+        C = LATENT_CHUNK
+        while len(self.chunks) < n // C:
+            k = len(self.chunks)
+            self.chunks.append(encode(images[k * C : (k + 1) * C]))
+        tail = encode(images[(n // C) * C : n]) if n % C else None
+        parts = self.chunks[: n // C] + ([] if tail is None else [tail])
+        return np.concatenate(parts) if len(parts) > 1 else parts[0]
+
+    def clear(self) -> None:
+        self.chunks, self.probe = [], None
 
 
 def add_draws(counts: np.ndarray, clusters: np.ndarray, k: int) -> np.ndarray:
@@ -171,6 +205,8 @@ class Grimgep:
         check_embedder(embedder, "GRIMGEP's embedder")
         self.embedder = embedder
         self.history = PerformanceHistory(image_shape)
+        # the history's latents under the current reward VAE: unchanged pairs are not re-encoded each epoch
+        self.goal_latents, self.last_latents = ChunkedLatents(), ChunkedLatents()
         self.candidates = np.asarray(space.candidates, bool)
         if self.candidates.shape != (capacity,):
             raise ValueError(f"candidates must be a bool mask of shape ({capacity},), got {self.candidates.shape}")
@@ -181,6 +217,7 @@ class Grimgep:
         self.exploring = False  # epoch > space.start_exploration
         self.probs: np.ndarray | None = None  # (K,) bandit probabilities
         self.alp: np.ndarray | None = None  # (K,)
+        self.history_lengths = np.zeros(0, np.int64)  # (K,) epochs in each cluster's history, at the last update
         self.gmm = None
         self.sampled = np.zeros(0, np.int64)  # (K,) draws of each cluster since the last update (all uses)
         self._cdf: tuple | None = None  # (p_imgep object, labels version, ClusterCDF) cache
@@ -210,7 +247,14 @@ class Grimgep:
 
     def sample_goals(self, n: int, rng: np.random.Generator) -> np.ndarray:
         clusters = None
-        if self.active:
+        if self.active and self.cfg.fair_start_goals:
+            owed = bandit.fair_start_clusters(
+                self.history_lengths, self.sizes > 0, min(self.cfg.fair_start_goals, n), rng
+            )
+            drawn = categorical_sample(self.probs, n - len(owed), rng)
+            clusters = np.concatenate([owed, drawn])
+            idx = self.states_in(self.inner.goal_probs(), clusters, rng)
+        elif self.active:
             idx, clusters = self.sample_masked(self.inner.goal_probs(), n, rng)
         else:
             idx = self.inner.sample_goals(n, rng)  # the inner sampler may remember its goals
@@ -228,7 +272,9 @@ class Grimgep:
         t0 = time.perf_counter()
         self.history.add(outcome.goal_images, outcome.last_images, outcome.epoch, cache)
         if self.cfg.history_epochs:  # keep epochs epoch - history_epochs + 1 .. epoch
-            self.history.forget_before(outcome.epoch - self.cfg.history_epochs + 1)
+            if self.history.forget_before(outcome.epoch - self.cfg.history_epochs + 1):
+                self.goal_latents.clear()  # the pairs moved: every chunk holds other images now
+                self.last_latents.clear()
         stats = self.update(outcome.images, outcome.reward_encode, outcome.rng)
         stats["exploration_clusters"] = [] if clusters is None else clusters.tolist()
         metrics = {
@@ -330,8 +376,8 @@ class Grimgep:
         if h.n:
             goal_x = self.embedder.embed_goals(h.goals[: h.n], None if h.goal_cache is None else h.goal_cache[: h.n])
             goal_clusters = self.gmm.predict(goal_x)
-            z_goal = reward_encode(h.goals[: h.n])
-            z_last = reward_encode(h.lasts[: h.n])
+            z_goal = self.goal_latents(reward_encode, h.goals, h.n)  # = reward_encode(h.goals[: h.n])
+            z_last = self.last_latents(reward_encode, h.lasts, h.n)
             perf = -np.linalg.norm(z_last - z_goal, axis=1)
             values, lengths = alp_math.cluster_histories(perf, goal_clusters, h.epochs[: h.n], K, self.cfg.window)
             alp_paper = alp_math.alp_from_histories(values, lengths)  # (K,)
@@ -349,6 +395,7 @@ class Grimgep:
             self.alp, sizes > 0, self.cfg.temperature, self.cfg.uniform_share, self.mode
         )
         lap("alp")
+        self.history_lengths = np.asarray(lengths, np.int64)
         self.time_add_states = 0.0
         stats = {
             "n_clusters": K,
@@ -376,6 +423,10 @@ class Grimgep:
         ``p_imgep=None`` means uniform. Returns (flat state indices (n,), clusters (n,)).
         """
         clusters = categorical_sample(self.probs, n, rng)
+        return self.states_in(p_imgep, clusters, rng), clusters
+
+    def states_in(self, p_imgep: np.ndarray | None, clusters: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """One state per entry of ``clusters`` (n,), from p_imgep masked to that cluster (None: uniform)."""
         cached = self._cdf
         if cached is None or cached[0] is not p_imgep or cached[1] != self._version:
             K = len(self.sizes)
@@ -385,7 +436,7 @@ class Grimgep:
             self._cdf = cached = (p_imgep, self._version, bandit.prepare_cluster_cdf(p, labels, K + 1))
         idx = bandit.sample_from_cluster_cdf(cached[2], clusters, rng)
         self.sampled = add_draws(self.sampled, clusters, len(self.probs))
-        return idx, clusters
+        return idx
 
     def state_dict(self) -> dict:
         return {
@@ -400,12 +451,15 @@ class Grimgep:
             "gmm": estimator_arrays(self.gmm),
             "sampled_counts": self.sampled,
             "n_stored": self.n_stored,
+            "history_lengths": self.history_lengths,
         } | ({"gmm_warm": {str(k): v for k, v in self.gmm_warm.items()}} if self.gmm_warm else {})
 
     def load_state_dict(self, d: dict) -> None:
         self.inner.load_state_dict(d["inner"])
         self.embedder.load_state_dict(d["embedder"])
         self.history.load_state_dict(d["history"])
+        self.goal_latents.clear()
+        self.last_latents.clear()
         self.labels, self.sizes, self.fitted = d["labels"], d["sizes"], bool(d["fitted"])
         self.probs, self.alp = d["probs"], d["alp"]
         if "sampled_counts" in d:
@@ -415,3 +469,5 @@ class Grimgep:
         self.gmm = estimator_from_arrays(GaussianMixture, d["gmm"])
         self.gmm_warm = {int(k): v for k, v in d.get("gmm_warm", {}).items()}
         self.n_stored = int(d.get("n_stored", int(self.sizes.sum())))
+        # checkpoints before 0.5 did not keep them: the fair start then owes nothing until the next update
+        self.history_lengths = np.asarray(d.get("history_lengths", np.full(len(self.sizes), 2)), np.int64)

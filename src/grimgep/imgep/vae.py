@@ -43,6 +43,11 @@ def to_float(images: np.ndarray | torch.Tensor, device: torch.device) -> torch.T
     return x.permute(0, 3, 1, 2).float().div_(255.0)
 
 
+#: Images per forward pass of :meth:`ConvVAE.latent_means`. A latent depends on the batch it is computed
+#: in, in its last bits (oneDNN picks kernels by batch size), so callers that cache latents chunk by it.
+LATENT_CHUNK = 2048
+
+
 class ConvVAE(nn.Module):
     def __init__(self, cfg: VAEConfig, image_shape: tuple[int, int, int] = (48, 48, 3)):
         super().__init__()
@@ -113,7 +118,7 @@ class ConvVAE(nn.Module):
         return total, {"recon": rec.detach(), "kl": kl.detach()}
 
     @torch.no_grad()
-    def latent_means(self, images: np.ndarray, device: torch.device, batch: int = 2048) -> np.ndarray:
+    def latent_means(self, images: np.ndarray, device: torch.device, batch: int = LATENT_CHUNK) -> np.ndarray:
         """uint8 images (N, H, W, 3) -> latent means (N, latent) float32, in chunks."""
         out = np.empty((len(images), self.cfg.latent_dim), np.float32)
         for i in range(0, len(images), batch):

@@ -98,7 +98,15 @@ def method_order(m: experiments.Method) -> tuple:
     """Sort key: each underlying method, then its GRIM-LP and GRIM-UNI versions next to it."""
     names = list(experiments.SAMPLER_NAMES)
     rank = names.index(m.underlying) if m.underlying in names else len(names)
-    return (rank, m.underlying, -m.alpha, m.grim, m.cluster_sampling is ClusterSampling.uni, m.alp_estimator != "paper")
+    return (
+        rank,
+        m.underlying,
+        -m.alpha,
+        m.grim,
+        m.cluster_sampling is ClusterSampling.uni,
+        m.alp_estimator != "paper",
+        m.fair_start,
+    )
 
 
 def group_by_method(data: list[RunData]) -> dict[experiments.Method, list[RunData]]:
@@ -432,7 +440,8 @@ def floors_markdown(floors) -> str:
         parts.append(f"{label} {floors.floors[name]:.3f} ({rooms})")
     return (
         f"Floors of `{floors.test_set}`, computed from the env without training (docs/environments.md; "
-        "by goal room in brackets): " + "; ".join(parts) + ".\n"
+        "by goal room in brackets): " + "; ".join(parts) + ". A policy that never leaves the start room "
+        f"ends {floors.in_start_room_share:.2f} of the test episodes in their goal's room (in_goal_room).\n"
     )
 
 

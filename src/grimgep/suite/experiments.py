@@ -34,6 +34,8 @@ class Method:
     """GRIMGEP's cluster bandit: `lp` (ALP) or `uni` (GRIM-UNI ablation)."""
     alp_estimator: AlpEstimator = AlpEstimator.paper
     """GRIMGEP's ALP: the paper's, or `denoised` (less its noise estimate, floored at 0)."""
+    fair_start: int = 0
+    """GRIMGEP's fair start for new clusters (``GrimConfig.fair_start_goals``); 0: the paper's rule."""
     name: SamplerName = dataclasses.field(init=False, compare=False, repr=False)
     """``sampler`` parsed once, at construction."""
 
@@ -45,6 +47,8 @@ class Method:
             self.grim and self.cluster_sampling is ClusterSampling.lp
         ):
             raise ValueError(f"alp_estimator {self.alp_estimator} needs a GRIM-LP method, not {self.sampler!r}")
+        if self.fair_start and not (self.grim and self.cluster_sampling is ClusterSampling.lp):
+            raise ValueError(f"fair_start {self.fair_start} needs a GRIM-LP method, not {self.sampler!r}")
 
     @property
     def grim(self) -> bool:
@@ -64,6 +68,8 @@ class Method:
             name += f" (α={self.alpha:g})"
         if self.alp_estimator is AlpEstimator.denoised:
             name += ", noise-aware ALP"
+        if self.fair_start:
+            name += f", fair start ({self.fair_start})"
         return name
 
     @property
@@ -78,6 +84,8 @@ class Method:
             key += f"-a{abs(self.alpha):g}"
         if self.alp_estimator is AlpEstimator.denoised:
             key += "-denoised"
+        if self.fair_start:
+            key += f"-fair{self.fair_start}"
         return key
 
     @property
@@ -91,7 +99,7 @@ class Method:
 
     def apply(self, cfg: TrainConfig) -> TrainConfig:
         sampler = dataclasses.replace(cfg.sampler, name=self.sampler, alpha=self.alpha)
-        grim = dataclasses.replace(cfg.grim, alp_estimator=self.alp_estimator)
+        grim = dataclasses.replace(cfg.grim, alp_estimator=self.alp_estimator, fair_start_goals=self.fair_start)
         return dataclasses.replace(cfg, sampler=sampler, cluster_sampling=self.cluster_sampling, grim=grim)
 
 
@@ -100,8 +108,9 @@ def method_of(cfg: TrainConfig) -> Method:
     name = SamplerName.parse(cfg.sampler.name)
     alpha = -1.0 if name.underlying == "onlinerig" else float(cfg.sampler.alpha)
     mode = ClusterSampling(cfg.cluster_sampling) if name.grim else ClusterSampling.lp
-    estimator = AlpEstimator(cfg.grim.alp_estimator) if name.grim and mode is ClusterSampling.lp else AlpEstimator.paper
-    return Method(cfg.sampler.name, alpha, mode, estimator)
+    lp = name.grim and mode is ClusterSampling.lp
+    estimator = AlpEstimator(cfg.grim.alp_estimator) if lp else AlpEstimator.paper
+    return Method(cfg.sampler.name, alpha, mode, estimator, int(cfg.grim.fair_start_goals) if lp else 0)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -279,6 +288,25 @@ def explore3d_horizon(sac_updates: int) -> TrainConfig:
     )
 
 
+def explore3d_horizon_probe(sac_updates: int) -> TrainConfig:
+    """:func:`explore3d_horizon` with the learnability probe's oracle goals (``TrainConfig.probe``):
+    the ceiling of the horizon experiment, what the same agent learns when goal choice is perfect."""
+    return dataclasses.replace(explore3d_horizon(sac_updates), probe=True)
+
+
+#: SAC updates per epoch of `horizon-3d`, chosen by the horizon pilot (``docs/horizon``).
+HORIZON_UPDATES = 200
+
+#: `horizon-3d`'s methods, in the order they run: the CountBased pair, the paper's GRIM-UNI ablation,
+#: then the fair start for new clusters (beyond the paper, 2 goals an epoch at most).
+HORIZON_METHODS = (
+    Method("countbased", -1.0),
+    Method("grim-countbased", -1.0),
+    Method("grim-countbased", -1.0, ClusterSampling.uni),
+    Method("grim-countbased", -1.0, fair_start=2),
+)
+
+
 def playground_smoke() -> TrainConfig:
     """Seconds per run: for tests of the sweep machinery (learns nothing)."""
     return dataclasses.replace(config_mod.tiny(), torch_threads=1)
@@ -387,6 +415,26 @@ EXPERIMENTS: dict[str, Experiment] = {
                 seeds=1,
             )
             for u in (200, 1000)
+        ),
+        *(
+            Experiment(
+                f"horizon-probe-{u}",
+                f"the horizon experiment's ceiling: the learnability probe's oracle goals (OnlineRIG's agent) on "
+                f"Explore3D-v1 at the paper's warm-up and horizon, {u} SAC updates per epoch, fp32, one seed",
+                functools.partial(explore3d_horizon_probe, u),
+                (Method("onlinerig"),),
+                seeds=1,
+            )
+            for u in (200, 1000)
+        ),
+        Experiment(
+            "horizon-3d",
+            "Table 1's CountBased comparison at the paper's horizon: CountBased, GRIM-CountBased, GRIM-UNI-CountBased "
+            f"and GRIM-CountBased with the fair start for new clusters on Explore3D-v1, 1000 epochs after the "
+            f"paper's warm-up, {HORIZON_UPDATES} SAC updates per epoch, fp32, 4 seeds",
+            functools.partial(explore3d_horizon, HORIZON_UPDATES),
+            HORIZON_METHODS,
+            seeds=4,
         ),
         Experiment(
             "smoke-2d",

@@ -280,6 +280,16 @@ def measures_figure(groups, test_set, floors, out, window, p, colors, stat, over
         panel(ax, groups, c, c.removeprefix("eval_"), window, p, colors, 1.0, "", stat)
         if floors is not None and c.startswith(room_prefix):
             floor_lines(ax, floors, c.removeprefix(room_prefix))
+        if floors is not None and c == f"eval_{test_set}_in_goal_room":  # the share a policy never leaving reaches
+            ax.axhline(floors.in_start_room_share, color="0.4", ls=(0, (2, 2)), lw=0.8, zorder=1)
+            ax.annotate(
+                "never leaving the start room",
+                (1.0, floors.in_start_room_share),
+                xycoords=("axes fraction", "data"),
+                ha="right",
+                va="bottom",
+                fontsize=6,
+            )
     for k in range(len(columns), nrow * ncol):
         axes[k // ncol, k % ncol].axis("off")
     return _finish(
