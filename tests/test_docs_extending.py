@@ -64,8 +64,8 @@ def test_own_embedder_is_an_embedder_and_embeds_grid_colours(colours_module):
     img[0, :2, :2] = 255  # the top-left cell of the 4 x 4 grid white, all else black
     x = emb.embed_new(np.array([0]), img)
     assert x.shape == (1, 48) and x[0, :3].tolist() == [1.0, 1.0, 1.0] and x[0, 3:].sum() == 0
-    with pytest.raises(ValueError, match="already registered"):
-        clustering.register_embedder("grid-colours", colours.GridColours)
+    clustering.register_embedder("grid-colours", colours.GridColours)  # the module imported again: replaced
+    assert clustering.EMBEDDER_NAMES.count("grid-colours") == 1
 
 
 def test_an_embedder_lacking_methods_is_refused():

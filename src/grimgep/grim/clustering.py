@@ -335,6 +335,8 @@ def backbone_features(
 EmbedderFactory = Callable[[ClusteringConfig, int, tuple, torch.device, int], Embedder]
 
 EMBEDDERS: dict[str, EmbedderFactory] = {"vae": VAEEmbedder, "pretrained": PretrainedEmbedder}
+#: The embedders grimgep ships (:func:`register_embedder` refuses their names).
+BUILTIN_EMBEDDERS: tuple[str, ...] = tuple(EMBEDDERS)
 
 #: What GRIMGEP calls on an embedder (checked when one is built or given).
 EMBEDDER_METHODS = (
@@ -363,15 +365,17 @@ def check_embedder(embedder, what: str = "the embedder") -> None:
 def register_embedder(name: str, factory: EmbedderFactory) -> None:
     """Make ``--grim.clustering.embedder NAME`` build embedders with ``factory(cfg, capacity,
     image_shape, device, seed)``. Call it at import of a module that runs name with ``--imports``
-    (sweep workers import it too). A name already taken is refused."""
+    (sweep workers import it too). The registries' rule (:data:`~grimgep.imgep.config.REGISTRY_RULE`):
+    a built-in name (`vae`, `pretrained`) is refused, one of yours registered again is replaced."""
     if not isinstance(name, str) or not name or name.startswith("grim-"):
         raise ValueError(f"an embedder's name must be a non-empty string not starting with 'grim-', got {name!r}")
-    if name in EMBEDDERS:
-        raise ValueError(f"embedder {name!r} is already registered")
+    if name in BUILTIN_EMBEDDERS:
+        raise ValueError(f"{name!r} is a built-in embedder; register yours under another name")
     if not callable(factory):
         raise TypeError(f"register_embedder({name!r}, ...): the factory must be callable, got {factory!r}")
     EMBEDDERS[name] = factory
-    EMBEDDER_NAMES.append(name)
+    if name not in EMBEDDER_NAMES:
+        EMBEDDER_NAMES.append(name)
 
 
 def estimator_arrays(est) -> dict | None:

@@ -136,8 +136,15 @@ class HERConfig:
             raise ValueError(f"HER fractions rollout/buffer/future must be >= 0 and sum to 1, got {fr}")
 
 
-#: The underlying samplers grimgep ships (:func:`grimgep.imgep.samplers.register_sampler` adds more).
-BUILTIN_SAMPLERS = ("onlinerig", "skewfit", "countbased")
+#: The underlying samplers grimgep ships, name -> the label figures and tables print: the one table of
+#: sampler names (:data:`grimgep.imgep.samplers.SAMPLERS` builds them; ``register_sampler`` adds yours).
+SAMPLER_LABELS: dict[str, str] = {"onlinerig": "OnlineRIG", "skewfit": "Skew-Fit", "countbased": "CountBased"}
+BUILTIN_SAMPLERS: tuple[str, ...] = tuple(SAMPLER_LABELS)
+
+#: The rule every registry of grimgep follows (samplers, embedders, experiments): a built-in name is
+#: refused; a name of yours registered again replaces the earlier entry, so importing a module twice
+#: (a sweep worker, a notebook cell run again) is harmless.
+REGISTRY_RULE = "built-in names are refused; registering one of your names again replaces it"
 
 
 @dataclasses.dataclass

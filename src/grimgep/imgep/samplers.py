@@ -50,7 +50,7 @@ import numpy as np
 import torch
 
 from grimgep import checks
-from grimgep.imgep.config import SamplerConfig
+from grimgep.imgep.config import BUILTIN_SAMPLERS, SamplerConfig
 
 
 @dataclasses.dataclass(frozen=True)
@@ -476,11 +476,8 @@ def settings_from_options(cls: type, options: dict[str, str], name: str) -> Any:
 
 
 #: Name -> entry of the underlying samplers (``--sampler.name``); :func:`register_sampler` adds yours.
-SAMPLERS: dict[str, SamplerEntry] = {
-    "onlinerig": SamplerEntry(OnlineRIG),
-    "skewfit": SamplerEntry(SkewFit),
-    "countbased": SamplerEntry(CountBased),
-}
+_BUILTIN_CLASSES = {"onlinerig": OnlineRIG, "skewfit": SkewFit, "countbased": CountBased}
+SAMPLERS: dict[str, SamplerEntry] = {name: SamplerEntry(_BUILTIN_CLASSES[name]) for name in BUILTIN_SAMPLERS}
 
 #: Entry-point group of installed packages' samplers: ``name = "module:factory"`` (its settings
 #: class, if any, is the factory's ``settings`` attribute).
@@ -490,9 +487,8 @@ ENTRY_POINT_GROUP = "grimgep.samplers"
 def register_sampler(name: str, factory: Callable[[Any, GoalSpace], GoalSampler], settings: type | None = None) -> None:
     """Make ``name`` (and ``grim-NAME``) a goal sampler of ``--sampler.name``. ``factory(settings, space)``
     builds it; ``settings``: a dataclass filled from ``--sampler.options`` (None: :class:`SamplerConfig`).
-    Registering a name again replaces it (a module imported twice); the built-in names cannot be replaced."""
-    from grimgep.imgep.config import BUILTIN_SAMPLERS
-
+    The registries' rule (:data:`~grimgep.imgep.config.REGISTRY_RULE`): a built-in name is refused,
+    one of yours registered again is replaced."""
     if not name or name.startswith("grim-") or not name.replace("_", "").replace("-", "").isalnum():
         raise ValueError(f"sampler name {name!r}: use letters, digits, - and _, not starting with 'grim-'")
     if name in BUILTIN_SAMPLERS:

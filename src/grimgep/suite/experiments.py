@@ -14,12 +14,13 @@ import functools
 from collections.abc import Callable
 
 from grimgep.grim.config import AlpEstimator, ClusteringConfig, ClusterSampling, GrimConfig
+from grimgep.imgep.config import SAMPLER_LABELS
 from grimgep.perf import Precision
 from grimgep.training import config as config_mod
 from grimgep.training.config import GRIM_PREFIX, SamplerName, TrainConfig
 
 #: Display names of the underlying samplers.
-SAMPLER_NAMES = {"onlinerig": "OnlineRIG", "skewfit": "Skew-Fit", "countbased": "CountBased"}
+SAMPLER_NAMES = SAMPLER_LABELS  # the labels of the built-in samplers (one table: grimgep.imgep.config)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -453,7 +454,9 @@ BUILTIN_EXPERIMENTS: tuple[str, ...] = tuple(EXPERIMENTS)
 
 def register_experiment(exp: Experiment) -> None:
     """Make ``exp`` a preset of ``grimgep sweep`` (from a module given to ``--imports``); its
-    methods may name samplers registered the same way. A built-in name cannot be replaced."""
+    methods may name samplers registered the same way. The registries' rule
+    (:data:`~grimgep.imgep.config.REGISTRY_RULE`): a built-in name is refused, one of yours
+    registered again is replaced."""
     if exp.name in BUILTIN_EXPERIMENTS:
         raise ValueError(f"{exp.name!r} is a built-in experiment; register yours under another name")
     EXPERIMENTS[exp.name] = exp
