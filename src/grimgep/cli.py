@@ -9,7 +9,8 @@ import dataclasses
 import os
 import pathlib
 import sys
-from typing import Annotated, Literal
+from collections.abc import Callable
+from typing import Annotated, Literal, NamedTuple
 
 import tyro
 
@@ -73,7 +74,7 @@ def train_main(argv: list[str]) -> None:
     cfg = cmd.config
     preset = argv[0] if argv and argv[0] in presets else config_mod.DEFAULT_PRESET
     if cmd.resume and cmd.run_dir is None:
-        raise SystemExit("grimgep train: error: --resume needs the --run-dir of the run to continue")
+        raise ValueError("--resume needs the --run-dir of the run to continue")
     run_dir = cmd.run_dir or fresh_dir(pathlib.Path("runs") / f"{preset}-{cfg.sampler.name}-seed{cfg.seed}")
     print(
         f"grimgep train: {'resuming' if cmd.resume else 'preset ' + repr(preset) + ','} run folder {run_dir}",
@@ -84,15 +85,12 @@ def train_main(argv: list[str]) -> None:
     from grimgep.training.lifecycle import train
 
     tune_malloc()  # process-wide allocator settings of the training process (grimgep.perf)
-    try:
-        if cmd.resume and (run_dir / runs.CONFIG).exists():
-            # the options typed on this command line, over the stored config (train() refuses most changes)
-            typed = typed_config_fields(presets[preset][1], argv[1:] if argv[0] in presets else argv)
-            given = {k: v for k, v in config_mod.flatten(config_mod.to_dict(cfg)).items() if k in typed}
-            cfg = config_mod.with_overrides(config_mod.load(run_dir / runs.CONFIG), given)
-        result = train(cfg, run_dir, resume=cmd.resume, overwrite=cmd.overwrite)
-    except user_errors() as e:
-        raise SystemExit(f"grimgep train: error: {e}") from None
+    if cmd.resume and (run_dir / runs.CONFIG).exists():
+        # the options typed on this command line, over the stored config (train() refuses most changes)
+        typed = typed_config_fields(presets[preset][1], argv[1:] if argv[0] in presets else argv)
+        given = {k: v for k, v in config_mod.flatten(config_mod.to_dict(cfg)).items() if k in typed}
+        cfg = config_mod.with_overrides(config_mod.load(run_dir / runs.CONFIG), given)
+    result = train(cfg, run_dir, resume=cmd.resume, overwrite=cmd.overwrite)
     tests = ", ".join(f"{k} {v:.3f}" for k, v in result.last_test.items()) or "not evaluated"
     print(
         f"done: {result.epochs_done} epochs in {result.wall_time:.0f} s; test success: {tests}; run folder: {run_dir}"
@@ -141,30 +139,24 @@ def sweep_main(argv: list[str]) -> None:
     from grimgep.suite import sweep
 
     cmd = tyro.cli(SweepCommand, args=argv, prog="grimgep sweep")
-    try:
-        from grimgep.envs import import_modules
+    from grimgep.envs import import_modules
 
-        import_modules(cmd.imports)
-        exp = experiments.get(cmd.experiment)
-    except ValueError as e:
-        raise SystemExit(f"grimgep sweep: error: {e}") from None
+    import_modules(cmd.imports)
+    exp = experiments.get(cmd.experiment)
     out = cmd.out or pathlib.Path("sweeps") / exp.name
-    try:
-        result = sweep.run_sweep(
-            exp,
-            out,
-            seeds=cmd.seeds,
-            epochs=cmd.epochs,
-            backend=cmd.backend,
-            address=cmd.address,
-            jobs=cmd.jobs,
-            retries=cmd.retries,
-            imports=cmd.imports,
-            tensorboard=cmd.tensorboard,
-            methods=cmd.methods,
-        )
-    except user_errors(FileExistsError) as e:
-        raise SystemExit(f"grimgep sweep: error: {e}") from None
+    result = sweep.run_sweep(
+        exp,
+        out,
+        seeds=cmd.seeds,
+        epochs=cmd.epochs,
+        backend=cmd.backend,
+        address=cmd.address,
+        jobs=cmd.jobs,
+        retries=cmd.retries,
+        imports=cmd.imports,
+        tensorboard=cmd.tensorboard,
+        methods=cmd.methods,
+    )
     n = len(result.done) + len(result.failed) + len(result.locked)
     print(
         f"sweep {exp.name}: {len(result.done)}/{n} runs complete ({len(result.skipped)} were already), "
@@ -190,10 +182,7 @@ def _say_skipped(command: str, notes: list[str]) -> None:
 def _check_out(paths: list[pathlib.Path], overwrite: bool) -> None:
     from grimgep.training.runs import refuse_existing
 
-    try:
-        refuse_existing(paths, overwrite)
-    except FileExistsError as e:
-        raise SystemExit(str(e)) from None
+    refuse_existing(paths, overwrite)  # FileExistsError: the user's to fix (main's wrapper prints it)
 
 
 @dataclasses.dataclass
@@ -221,15 +210,12 @@ def plot_main(argv: list[str]) -> None:
 
     cmd = tyro.cli(PlotCommand, args=argv, prog="grimgep plot")
     if not 0 < cmd.p < 1:
-        raise SystemExit(f"grimgep plot: error: --p must be in (0, 1), got {cmd.p}")
-    try:
-        notes: list[str] = []
-        groups = analysis.group_by_method(analysis.find_runs(cmd.paths, notes))
-        _say_skipped("plot", notes)
-        out = cmd.out or cmd.paths[0] / "figures"
-        written = plots.plot_all(groups, out, window=cmd.smooth, p=cmd.p, overwrite=cmd.overwrite, stat=cmd.stat)
-    except user_errors(KeyError) as e:
-        raise SystemExit(f"grimgep plot: error: {e}") from None
+        raise ValueError(f"--p must be in (0, 1), got {cmd.p}")
+    notes: list[str] = []
+    groups = analysis.group_by_method(analysis.find_runs(cmd.paths, notes))
+    _say_skipped("plot", notes)
+    out = cmd.out or cmd.paths[0] / "figures"
+    written = plots.plot_all(groups, out, window=cmd.smooth, p=cmd.p, overwrite=cmd.overwrite, stat=cmd.stat)
     n = sum(len(v) for v in groups.values())
     print(f"{n} runs of {len(groups)} methods; wrote " + ", ".join(map(str, written)))
 
@@ -260,15 +246,12 @@ def table_main(argv: list[str]) -> None:
 
     cmd = tyro.cli(TableCommand, args=argv, prog="grimgep table")
     if not 0 < cmd.p < 1:
-        raise SystemExit(f"grimgep table: error: --p must be in (0, 1), got {cmd.p}")
-    try:
-        notes: list[str] = []
-        groups = analysis.group_by_method(analysis.find_runs(cmd.paths, notes))
-        _say_skipped("table", notes)
-        epoch = cmd.epoch if cmd.epoch is not None else analysis.table_epoch(groups, cmd.test_set)
-        rows = analysis.table_rows(groups, epoch, cmd.test_set)
-    except user_errors(KeyError) as e:
-        raise SystemExit(f"grimgep table: error: {e}") from None
+        raise ValueError(f"--p must be in (0, 1), got {cmd.p}")
+    notes: list[str] = []
+    groups = analysis.group_by_method(analysis.find_runs(cmd.paths, notes))
+    _say_skipped("table", notes)
+    epoch = cmd.epoch if cmd.epoch is not None else analysis.table_epoch(groups, cmd.test_set)
+    rows = analysis.table_rows(groups, epoch, cmd.test_set)
     texts = {}
     if cmd.format in ("markdown", "both"):
         test_set = cmd.test_set or next(iter(groups.values()))[0].test_sets[0]
@@ -312,11 +295,8 @@ def gallery_main(argv: list[str]) -> None:
 
     cmd = tyro.cli(GalleryCommand, args=argv, prog="grimgep gallery")
     if cmd.per_cluster <= 0:
-        raise SystemExit("grimgep gallery: error: --per-cluster must be > 0")
-    try:
-        epoch, rows = gallery.cluster_rows(cmd.run_dir, cmd.per_cluster, cmd.seed)
-    except user_errors() as e:
-        raise SystemExit(f"grimgep gallery: error: {e}") from None
+        raise ValueError("--per-cluster must be > 0")
+    epoch, rows = gallery.cluster_rows(cmd.run_dir, cmd.per_cluster, cmd.seed)
     out = cmd.out or cmd.run_dir / f"gallery-epoch{epoch}.png"
     _check_out([out], cmd.overwrite)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -343,12 +323,9 @@ def bandit_main(argv: list[str]) -> None:
     from grimgep.suite import plots
 
     cmd = tyro.cli(BanditCommand, args=argv, prog="grimgep bandit")
-    try:
-        notes: list[str] = []
-        written = plots.bandit_figure(cmd.run_dir, cmd.out or cmd.run_dir, cmd.overwrite, notes)
-        _say_skipped("bandit", notes)
-    except user_errors() as e:
-        raise SystemExit(f"grimgep bandit: error: {e}") from None
+    notes: list[str] = []
+    written = plots.bandit_figure(cmd.run_dir, cmd.out or cmd.run_dir, cmd.overwrite, notes)
+    _say_skipped("bandit", notes)
     print("wrote " + ", ".join(map(str, written)))
 
 
@@ -372,10 +349,7 @@ def eval_main(argv: list[str]) -> None:
     from grimgep.suite import evaluation
 
     cmd = tyro.cli(EvalCommand, args=argv, prog="grimgep eval")
-    try:
-        epoch, results = evaluation.evaluate_checkpoint(cmd.run_dir, cmd.test_sets, cmd.device)
-    except user_errors() as e:
-        raise SystemExit(f"grimgep eval: error: {e}") from None
+    epoch, results = evaluation.evaluate_checkpoint(cmd.run_dir, cmd.test_sets, cmd.device)
     out = cmd.out or cmd.run_dir
     paths = [out / f"eval-epoch{epoch}-{r.name}.png" for r in results]
     _check_out(paths, cmd.overwrite)
@@ -404,14 +378,11 @@ def upgrade_main(argv: list[str]) -> None:
     for p in cmd.run_dirs:
         found = [p] if (p / runs.CONFIG).exists() else sorted(c.parent for c in p.rglob(runs.CONFIG))
         if not found:
-            raise SystemExit(f"grimgep upgrade: error: {p} holds no run folder (no {runs.CONFIG})")
+            raise FileNotFoundError(f"{p} holds no run folder (no {runs.CONFIG})")
         folders += found
-    try:
-        for run_dir in folders:
-            done = upgrade.upgrade_run(run_dir, cmd.trust)
-            print(f"{run_dir}: " + (", ".join(f"{d.name} upgraded" for d in done) if done else "nothing to upgrade"))
-    except user_errors() as e:
-        raise SystemExit(f"grimgep upgrade: error: {e}") from None
+    for run_dir in folders:
+        done = upgrade.upgrade_run(run_dir, cmd.trust)
+        print(f"{run_dir}: " + (", ".join(f"{d.name} upgraded" for d in done) if done else "nothing to upgrade"))
 
 
 @dataclasses.dataclass
@@ -432,23 +403,46 @@ def archive_main(argv: list[str]) -> None:
     from grimgep.suite import archive
 
     cmd = tyro.cli(ArchiveCommand, args=argv, prog="grimgep archive")
-    try:
-        rep = (archive.restore if cmd.restore else archive.archive)(cmd.source, cmd.dest)
-    except user_errors() as e:
-        raise SystemExit(f"grimgep archive: error: {e}") from None
+    rep = (archive.restore if cmd.restore else archive.archive)(cmd.source, cmd.dest)
     print(rep.summary())
 
 
-SUBCOMMANDS = {
-    "archive": archive_main,
-    "upgrade": upgrade_main,
-    "sweep": sweep_main,
-    "plot": plot_main,
-    "table": table_main,
-    "gallery": gallery_main,
-    "eval": eval_main,
-    "bandit": bandit_main,
-}
+def rollout_main(argv: list[str]) -> None:
+    rollout.main(tyro.cli(rollout.RolloutConfig, args=argv, prog="grimgep rollout"))
+
+
+class Subcommand(NamedTuple):
+    """One ``grimgep`` subcommand: what the usage line says of it, the function that runs it on its
+    arguments, and the exceptions besides :func:`user_errors` that are the user's to fix there."""
+
+    help: str
+    run: Callable[[list[str]], None]
+    user_errors: tuple[type[BaseException], ...] = ()
+
+
+def subcommands() -> dict[str, Subcommand]:
+    """Every subcommand, in the order of the usage text (presets and experiments read when asked)."""
+    return {
+        "train": Subcommand("train one agent (presets: " + ", ".join(config_mod.PRESETS) + ")", train_main),
+        "sweep": Subcommand(
+            "an experiment's methods x seeds, on Ray or a local pool (" + ", ".join(experiments.EXPERIMENTS) + ")",
+            sweep_main,
+        ),
+        "plot": Subcommand(
+            "figures (PNG, PDF) from run folders, Welch-test dots against references", plot_main, (KeyError,)
+        ),
+        "table": Subcommand("the paper's Table 1 (Markdown, LaTeX) from run folders", table_main, (KeyError,)),
+        "gallery": Subcommand("PNG grid of a GRIMGEP checkpoint's clusters", gallery_main),
+        "bandit": Subcommand(
+            "figure of a GRIMGEP run's cluster ALPs and bandit probabilities over epochs", bandit_main
+        ),
+        "eval": Subcommand("evaluate a checkpoint on the test goals; final frames next to goals (PNG)", eval_main),
+        "rollout": Subcommand("random-policy rollout: PNG strip and goal-category counts", rollout_main),
+        "upgrade": Subcommand("rewrite the checkpoints of run folders from before grimgep 0.2 (--trust)", upgrade_main),
+        "archive": Subcommand(
+            "a sweep's finished runs without checkpoints, to keep elsewhere; --restore brings them back", archive_main
+        ),
+    }
 
 
 def version() -> str:
@@ -466,31 +460,16 @@ def main(argv: list[str] | None = None) -> None:
     if argv and argv[0] in ("--version", "-V"):
         print(version())
         return None
-    commands = {
-        "train": "train one agent (presets: " + ", ".join(config_mod.PRESETS) + ")",
-        "sweep": "an experiment's methods x seeds, on Ray or a local pool (" + ", ".join(experiments.EXPERIMENTS) + ")",
-        "plot": "figures (PNG, PDF) from run folders, Welch-test dots against references",
-        "table": "the paper's Table 1 (Markdown, LaTeX) from run folders",
-        "gallery": "PNG grid of a GRIMGEP checkpoint's clusters",
-        "bandit": "figure of a GRIMGEP run's cluster ALPs and bandit probabilities over epochs",
-        "eval": "evaluate a checkpoint on the test goals; final frames next to goals (PNG)",
-        "rollout": "random-policy rollout: PNG strip and goal-category counts",
-        "upgrade": "rewrite the checkpoints of run folders from before grimgep 0.2 (--trust)",
-        "archive": "a sweep's finished runs without checkpoints, to keep elsewhere; --restore brings them back",
-    }
-    if argv and argv[0] == "train":
-        return train_main(argv[1:])
-    if argv and argv[0] in SUBCOMMANDS:
-        return SUBCOMMANDS[argv[0]](argv[1:])
-    if argv and argv[0] == "rollout":
-        cfg = tyro.cli(rollout.RolloutConfig, args=argv[1:], prog="grimgep rollout")
-        try:
-            return rollout.main(cfg)
-        except user_errors() as e:
-            raise SystemExit(f"grimgep rollout: error: {e}") from None
-    print("usage: grimgep {" + ",".join(commands) + "} [--help]\n       grimgep --version\n")
-    for k, v in commands.items():
-        print(f"  {k:10s} {v}")
+    table = subcommands()
+    if argv and argv[0] in table:
+        name, sub = argv[0], table[argv[0]]
+        try:  # the one place a user's error becomes a one-line message (GRIMGEP_TRACEBACK=1: the traceback)
+            return sub.run(argv[1:])
+        except user_errors(*sub.user_errors) as e:
+            raise SystemExit(f"grimgep {name}: error: {e}") from None
+    print("usage: grimgep {" + ",".join(table) + "} [--help]\n       grimgep --version\n")
+    for k, v in table.items():
+        print(f"  {k:10s} {v.help}")
     if argv and argv[0] not in ("-h", "--help"):
         print(f"\nunknown command {argv[0]!r}", file=sys.stderr)
         raise SystemExit(2)
