@@ -79,6 +79,10 @@ def clustering_vae_config() -> VAEConfig:
     )
 
 
+#: SAC implementations (``--sac.impl``).
+SAC_IMPLS = ("fused", "plain")
+
+
 @dataclasses.dataclass
 class SACConfig:
     """Hyper-parameters of :class:`SAC`."""
@@ -97,6 +101,10 @@ class SACConfig:
     """Target policy entropy of the automatic temperature tuning; None means ``-act_dim``."""
     init_log_alpha: float = 0.0
     """Initial value of ``log(alpha)``, the log entropy coefficient."""
+    impl: str = "fused"
+    """`fused`: the fast SAC (``grimgep.imgep.sac``, float32 or bf16); `plain`: the same losses written as
+    CleanRL writes them (``grimgep.imgep.sac_plain``: nn.Linear, autograd; float32 only), the reference
+    the fused one is tested against. Both start from the same weights for a seed."""
 
     def validate(self) -> None:
         """Raise ``ValueError`` naming the bad field and what to do about it."""
@@ -115,6 +123,8 @@ class SACConfig:
             raise ValueError(f"SACConfig.batch_size={self.batch_size}: the batch size must be a positive integer")
         if self.target_entropy is not None and not math.isfinite(self.target_entropy):
             raise ValueError(f"SACConfig.target_entropy={self.target_entropy}: give a finite float or None (-act_dim)")
+        if self.impl not in SAC_IMPLS:
+            raise ValueError(f"SACConfig.impl={self.impl!r}: choose one of {SAC_IMPLS}")
         if not math.isfinite(self.init_log_alpha):
             raise ValueError(f"SACConfig.init_log_alpha={self.init_log_alpha}: give a finite float, e.g. 0.0")
 

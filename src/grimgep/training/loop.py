@@ -31,6 +31,7 @@ from grimgep.grim.config import ClusterSampling
 from grimgep.grim.wrapper import Grimgep
 from grimgep.imgep.buffer import EpisodeBuffer, HERBatch
 from grimgep.imgep.sac import SAC, SACBatch
+from grimgep.imgep.sac_plain import PlainSAC
 from grimgep.imgep.samplers import (
     EpochOutcome,
     EpochReport,
@@ -192,7 +193,17 @@ class Trainer:
         L = cfg.vae.latent_dim
         # -- the algorithm's modules ----------------------------------------------------------
         self.vae = VAETrainer(cfg.vae, image_shape, self.device, seed=cfg.seed)
-        self.sac = SAC(2 * L, act_dim, cfg.sac, self.device, seed=cfg.seed, compute_dtype=torch_dtype(self.precision))
+        if cfg.sac.impl == "plain":
+            if self.precision != "fp32":
+                raise ValueError(
+                    f"--sac.impl plain runs in float32 only; this run resolved precision {self.precision}: "
+                    "add --precision fp32"
+                )
+            self.sac = PlainSAC(2 * L, act_dim, cfg.sac, self.device, seed=cfg.seed)
+        else:
+            self.sac = SAC(
+                2 * L, act_dim, cfg.sac, self.device, seed=cfg.seed, compute_dtype=torch_dtype(self.precision)
+            )
         what = "SAC's hidden layers in bfloat16" if self.precision == "bf16" else "float32 throughout"
         self.say(f"precision: {self.precision} ({what}{'; ' + why if why != 'as asked' else ''})")
         self.buffer = EpisodeBuffer(cfg.buffer_capacity, self.T, image_shape, act_dim, L)
