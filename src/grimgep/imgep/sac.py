@@ -147,9 +147,8 @@ def linear_relu(x: torch.Tensor, w: torch.Tensor, b: torch.Tensor) -> torch.Tens
     """``relu(x @ w + b)``: x (N, in), w (in, out), b (out,), all of one dtype -> (N, out).
 
     Without autograd, bfloat16 on CPU runs as one oneDNN call (bias and ReLU in the GEMM's
-    epilogue: measured 1.04 ms against 1.52 for ``baddbmm`` + ``relu_`` and 1.89 for ``bmm``
-    + ``add_`` + ``relu_``, two critics at 2048 x 400 -> 300, one thread); elsewhere
-    ``addmm`` + ``relu``, differentiable.
+    epilogue, faster than ``baddbmm`` + ``relu_``: ``docs/precision``); elsewhere ``addmm`` +
+    ``relu``, differentiable.
     """
     if (
         _LINEAR_POINTWISE is not None

@@ -231,9 +231,8 @@ def explore3d_repro_3d() -> TrainConfig:
     )
 
 
-#: Epochs of `repro-3d`. A 16-epoch pilot of both methods at once (2 runs, one thread each) took
-#: 66-76 s to start, 18 and 24 s per early epoch, 11.9 and 14.9 s per later one (CountBased,
-#: GRIM-CountBased): 5 seeds of 100 epochs come to about 124 minutes.
+#: Epochs of `repro-3d`: 5 seeds of both methods in about two hours of a 2-core CPU (the pilot's
+#: timings that sized it: ``docs/repro-3d``).
 REPRO_3D_EPOCHS = 100
 
 
@@ -262,9 +261,8 @@ def explore3d_perf_3d() -> TrainConfig:
 
 #: Epochs of `perf-2d` and `perf-3d`. The probe (``docs/probe``) passed the 3D target by epoch 30
 #: at this budget and kept rising to 100; in 2D no budget that fits learnt an Object-room goal, so
-#: the 2D sweep gets fewer epochs (its Start-room success passed 0.9 by epoch 60 on v2). One probe run
-#: took 25 to 27 s an epoch two at a time (float32 on an AVX2 CPU): 15 runs of each, about 9 hours
-#: of 2-core wall time there.
+#: the 2D sweep gets fewer epochs (its Start-room success passed 0.9 by epoch 60 on v2). The
+#: probe's epoch times that sized the sweeps: ``docs/probe``.
 PERF_2D_EPOCHS = 60
 PERF_3D_EPOCHS = 100
 
