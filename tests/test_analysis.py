@@ -463,11 +463,13 @@ def test_readers_of_a_live_sweep_use_what_is_complete_and_say_what_they_skipped(
 
 
 def _perf_report():
-    return bench_modules.load("perf_report")
+    from grimgep.suite import report
+
+    return report
 
 
 def test_perf_report_statements_match_the_logged_curves(sweep_dir, tmp_path) -> None:
-    """benchmarks/perf_report.py: the windows' shares, the last epoch's performance and the Welch p
+    """grimgep report (grimgep.suite.report): the windows' shares, the last epoch's performance and the Welch p
     against the reference, computed by hand from the curves the fixture wrote."""
     root, truth = sweep_dir
     text = _perf_report().report([root], None, 10)  # PlaygroundRGB: start room `start`
@@ -487,7 +489,7 @@ def test_perf_report_statements_match_the_logged_curves(sweep_dir, tmp_path) -> 
     assert f"| performance (start), epoch {EPOCHS} | " in text and cell in text
     lo, hi = analysis.stratified_bootstrap_ci(start[gs], np.random.default_rng(0))
     assert f"IQM {float(analysis.iqm(start[gs])):.3f} [{lo:.3f}, {hi:.3f}]" in text.split("performance (start) at")[1]
-    with pytest.raises(SystemExit, match="logs no goal_room_office"):
+    with pytest.raises(ValueError, match="logs no goal_room_office"):
         _perf_report().report([root], "office", 10)
     # --room object: the share of goals in the object room, (1 - tv) / 3 in the fixture
     text = _perf_report().report([root], None, 10, ("object",))
@@ -495,7 +497,7 @@ def test_perf_report_statements_match_the_logged_curves(sweep_dir, tmp_path) -> 
     p = stats.ttest_ind(obj[gs][:, -10:].mean(1), obj[base][:, -10:].mean(1), equal_var=False).pvalue
     cell = f"{obj[gs][:, -10:].mean(1).mean():.3f} ± {obj[gs][:, -10:].mean(1).std(ddof=1):.3f} (p {p:.2g}"
     assert "| goals in the object room, last 10 epochs | " in text and cell in text
-    with pytest.raises(SystemExit, match="give --room one of them"):
+    with pytest.raises(ValueError, match="give --room one of them"):
         _perf_report().report([root], None, 10, ("office",))
 
 
@@ -591,3 +593,15 @@ def test_finer_measures_and_floors_in_the_table(tmp_path):
     groups_2d = analysis.group_by_method(analysis.find_runs([two_d]))
     assert analysis.floors_for(groups_2d, "object") is None
     assert analysis.measure_columns(groups_2d, "object") == ["stored_outside_start"]
+
+
+def test_report_subcommand_prints_writes_and_refuses(sweep_dir, tmp_path, capsys) -> None:
+    from grimgep import cli
+
+    root, _ = sweep_dir
+    cli.main(["report", str(root), "--out", str(tmp_path / "o")])
+    assert "| measure |" in capsys.readouterr().out and (tmp_path / "o" / "statements.md").exists()
+    with pytest.raises(SystemExit, match="grimgep report: error: .*statements.md exists; pass --overwrite"):
+        cli.main(["report", str(root), "--out", str(tmp_path / "o")])
+    with pytest.raises(SystemExit, match="grimgep report: error: --last must be > 0, got 0"):
+        cli.main(["report", str(root), "--last", "0"])

@@ -407,6 +407,39 @@ def archive_main(argv: list[str]) -> None:
     print(rep.summary())
 
 
+@dataclasses.dataclass
+class ReportCommand:
+    """The paper's statements checked on a sweep's run folders: the TV share of goals, goals and stored
+    states outside the start room, test performance (mean ± std, Welch p against each method's reference,
+    IQM with its bootstrap interval), the clusters' TV isolation and room purity; then per seed."""
+
+    paths: Annotated[tuple[pathlib.Path, ...], tyro.conf.Positional]
+    """Sweep folders, method folders or run folders (searched recursively)."""
+    start_room: str | None = None
+    """The room every episode starts in (default from the env: `tv_room` for Explore3D, `start` for PlaygroundRGB)."""
+    room: tuple[str, ...] = ()
+    """Also the share of goals in these rooms (e.g. `object tv` in 2D)."""
+    last: int = 20
+    """Epochs of the late window."""
+    out: pathlib.Path | None = None
+    """Also write statements.md into this folder."""
+    overwrite: bool = False
+    """Replace an existing statements.md."""
+
+
+def report_main(argv: list[str]) -> None:
+    from grimgep.suite import report
+
+    cmd = tyro.cli(ReportCommand, args=argv, prog="grimgep report")
+    text = report.report(list(cmd.paths), cmd.start_room, cmd.last, cmd.room)
+    print(text, end="")
+    if cmd.out is not None:
+        _check_out([cmd.out / "statements.md"], cmd.overwrite)
+        cmd.out.mkdir(parents=True, exist_ok=True)
+        (cmd.out / "statements.md").write_text(text)
+        print(f"wrote {cmd.out / 'statements.md'}")
+
+
 def rollout_main(argv: list[str]) -> None:
     rollout.main(tyro.cli(rollout.RolloutConfig, args=argv, prog="grimgep rollout"))
 
@@ -432,6 +465,11 @@ def subcommands() -> dict[str, Subcommand]:
             "figures (PNG, PDF) from run folders, Welch-test dots against references", plot_main, (KeyError,)
         ),
         "table": Subcommand("the paper's Table 1 (Markdown, LaTeX) from run folders", table_main, (KeyError,)),
+        "report": Subcommand(
+            "the paper's statements checked on run folders (TV share, rooms, performance), per method and seed",
+            report_main,
+            (KeyError,),
+        ),
         "gallery": Subcommand("PNG grid of a GRIMGEP checkpoint's clusters", gallery_main),
         "bandit": Subcommand(
             "figure of a GRIMGEP run's cluster ALPs and bandit probabilities over epochs", bandit_main

@@ -1,6 +1,6 @@
-"""The paper's statements, checked on a performance sweep's run folders (issue 21's `perf-2d` / `perf-3d`).
+"""The paper's statements, checked on a sweep's run folders: ``grimgep report``.
 
-    python benchmarks/perf_report.py SWEEP [--start-room ROOM] [--room ROOM ...] [--last 20] [--out DOCS]
+    grimgep report SWEEP [--start-room ROOM] [--room ROOM ...] [--last 20] [--out DOCS]
 
 Reads run folders only (``metrics.csv``, ``config.json``; a sweep still running is read as far as
 it is complete, and what was skipped is said). For each method, mean ± std over seeds and the
@@ -16,7 +16,9 @@ two-sided Welch p against its reference (GRIM-X against X), of:
 * test performance on each test set at the last epoch every run evaluated, and the best over
   its evaluations (the paper: performance rises), with the interquartile mean and its 95% stratified-bootstrap
   interval at the last epoch (:func:`grimgep.suite.analysis.stratified_bootstrap_ci`);
-* the clusters' TV isolation and room purity (GRIM runs; means over epochs).
+* the clusters' TV isolation and room purity (GRIM runs; means over epochs);
+* where the agent went, when the runs logged it (runs from 0.4.2 on): the shares of stored states
+  and of stored episodes outside the start room at the table epoch.
 
 Then the same per seed. ``--out`` writes ``statements.md`` there (refusing to replace it unless
 ``--overwrite``); the text is always printed.
@@ -27,10 +29,8 @@ Explore3D (the agent starts at (3.0, 4.2), in the TV room), ``start`` for Playgr
 
 from __future__ import annotations
 
-import argparse
 import math
 import pathlib
-import sys
 
 import numpy as np
 
@@ -57,9 +57,8 @@ def room_share(r: analysis.RunData, room: str, option: str = "--start-room") -> 
     col = f"goal_room_{room}"
     rooms = sorted(c[len("goal_room_") :] for c in r.columns if c.startswith("goal_room_"))
     if col not in r.columns:
-        raise SystemExit(
-            f"perf_report: {r.path} logs no {col} (its rooms: {rooms or 'none; runs before 0.4.1'}); "
-            f"give {option} one of them"
+        raise ValueError(
+            f"{r.path} logs no {col} (its rooms: {rooms or 'none; runs before 0.4.1'}); give {option} one of them"
         )
     return r.column(col)
 
@@ -138,103 +137,88 @@ def fmt_p(p: float) -> str:
     return "" if math.isnan(p) else (f"{p:.2g}" + (" *" if p < 0.05 else ""))
 
 
-def report(paths: list[pathlib.Path], start_room: str | None, last: int, rooms: tuple[str, ...] = ()) -> str:
-    notes: list[str] = []
-    groups = analysis.group_by_method(analysis.find_runs(paths, notes))
-    first = next(iter(groups.values()))[0]
-    start_room = start_room or start_room_of(first.cfg.env_id)
-    if start_room is None:
-        raise SystemExit(f"perf_report: no start room known for {first.cfg.env_id}; give --start-room")
-    epoch = analysis.table_epoch(groups)
-    sets = first.test_sets  # every test set, the table's (the first) included
-    perf_keys = [(f"perf_{ts}", f"best_{ts}") for ts in sets]  # per set: (at the table epoch, best up to it)
+def run_measures(r: analysis.RunData, epoch: int, start_room: str, last: int, rooms: tuple[str, ...]) -> dict:
+    """One run's measures of the report (the keys of :func:`measure_names`), at the table ``epoch``."""
+    tv = r.column(analysis.tv_column(r.columns))
+    out = outside_share(r, start_room)
+    at = np.nonzero(r.epochs == epoch)[0][0]
+    upto = r.epochs <= epoch
+    row: dict = {"seed": r.cfg.seed, "epochs": int(r.epochs.max()), "wall": float(r.column("wall_time")[-1])}
+    for ts in r.test_sets:
+        curve = r.column(analysis.perf_column(ts))
+        row[f"perf_{ts}"], row[f"best_{ts}"] = float(curve[at]), float(np.nanmax(curve[upto]))
+    for room in rooms:
+        share = room_share(r, room, "--room")
+        row[f"in_{room}_all"] = window_mean(share[upto], r.epochs[upto], None)
+        row[f"in_{room}_last"] = window_mean(share[upto], r.epochs[upto], last)
+    for k, series in (("tv", tv), ("out", out)):  # over all epochs up to the table's, and the last `last`
+        row[f"{k}_all"] = window_mean(series[upto], r.epochs[upto], None)
+        row[f"{k}_last"] = window_mean(series[upto], r.epochs[upto], last)
+    for k, c in (("iso", "grim_tv_isolation"), ("purity", "grim_room_purity")):
+        row[k] = float(np.nanmean(r.columns[c])) if c in r.columns else math.nan
+    for k in ("stored_outside_start", "stored_episodes_left_start"):
+        row[k] = float(r.columns[k][at]) if k in r.columns else math.nan
+    return row
 
-    per_run: dict = {}  # method -> list of dicts, seed order
-    for m, rs in groups.items():
-        rows = []
-        for r in rs:
-            tv = r.column(analysis.tv_column(r.columns))
-            out = outside_share(r, start_room)
-            at = np.nonzero(r.epochs == epoch)[0][0]
-            upto = r.epochs <= epoch
-            perf = {}
-            for ts, (k_perf, k_best) in zip(sets, perf_keys):
-                curve = r.column(analysis.perf_column(ts))
-                perf[k_perf], perf[k_best] = float(curve[at]), float(np.nanmax(curve[upto]))
-            shares = {}
-            for room in rooms:
-                share = room_share(r, room, "--room")
-                shares[f"in_{room}_all"] = window_mean(share[upto], r.epochs[upto], None)
-                shares[f"in_{room}_last"] = window_mean(share[upto], r.epochs[upto], last)
-            rows.append(
-                {
-                    **perf,
-                    **shares,
-                    "seed": r.cfg.seed,
-                    "epochs": int(r.epochs.max()),
-                    "tv_all": window_mean(tv[upto], r.epochs[upto], None),
-                    "tv_last": window_mean(tv[upto], r.epochs[upto], last),
-                    "out_all": window_mean(out[upto], r.epochs[upto], None),
-                    "out_last": window_mean(out[upto], r.epochs[upto], last),
-                    "iso": float(np.nanmean(r.columns["grim_tv_isolation"]))
-                    if "grim_tv_isolation" in r.columns
-                    else math.nan,
-                    "purity": float(np.nanmean(r.columns["grim_room_purity"]))
-                    if "grim_room_purity" in r.columns
-                    else math.nan,
-                    "wall": float(r.column("wall_time")[-1]),
-                }
-            )
-        per_run[m] = rows
 
-    def col(m, k):
-        return np.array([row[k] for row in per_run[m]])
-
-    keys = [
-        *[(k, f"performance ({ts}), epoch {epoch}") for ts, (k, _) in zip(sets, perf_keys)],
-        *[(k, f"best performance ({ts}) over the evaluations") for ts, (_, k) in zip(sets, perf_keys)],
+def measure_names(sets, epoch: int, last: int, start_room: str, rooms: tuple[str, ...]) -> list[tuple[str, str]]:
+    """(key, what it is) of every measure of the summary table, in its order."""
+    return [
+        *[(f"perf_{ts}", f"performance ({ts}), epoch {epoch}") for ts in sets],
+        *[(f"best_{ts}", f"best performance ({ts}) over the evaluations") for ts in sets],
         ("tv_all", f"goals with the active TV, epochs 1-{epoch}"),
         ("tv_last", f"goals with the active TV, last {last} epochs"),
         ("out_all", f"goals outside the start room ({start_room}), epochs 1-{epoch}"),
         ("out_last", f"goals outside the start room, last {last} epochs"),
         *[(f"in_{room}_all", f"goals in the {room} room, epochs 1-{epoch}") for room in rooms],
         *[(f"in_{room}_last", f"goals in the {room} room, last {last} epochs") for room in rooms],
+        ("stored_outside_start", f"stored states outside the start room, epoch {epoch}"),
+        ("stored_episodes_left_start", f"stored episodes that left the start room, epoch {epoch}"),
         ("iso", "TV isolation of the clusters (mean over epochs)"),
         ("purity", "room purity of the clusters (mean over epochs)"),
     ]
+
+
+def summary_lines(per_run: dict, keys: list[tuple[str, str]]) -> list[str]:
+    """The table of every measure: mean ± std per method, Welch p against the method's reference."""
     lines = [
-        f"Runs: {sum(len(v) for v in per_run.values())} under {', '.join(map(str, paths))}; table epoch {epoch}; "
-        f"start room `{start_room}`. mean ± std over seeds (ddof=1); p: two-sided Welch test against the "
-        "method's reference (GRIM-X against X); * p < 0.05.",
-        "",
         "| measure | " + " | ".join(f"{m.label} ({len(per_run[m])} seeds)" for m in per_run) + " |",
         "|---|" + "---:|" * len(per_run),
     ]
     for k, name in keys:
+        cols = {m: np.array([row[k] for row in rows]) for m, rows in per_run.items()}
+        if all(np.all(np.isnan(x)) for x in cols.values()):
+            continue  # a measure these runs did not log
         cells = []
-        for m in per_run:
-            x = col(m, k)
+        for m, x in cols.items():
             cell = fmt(x)
             ref = m.reference if m.reference in per_run else None
-            p = float(analysis.welch_p(x[:, None], col(ref, k)[:, None])[0]) if ref is not None else math.nan
-            if cell != "-" and not math.isnan(p):
-                cell += f" (p {fmt_p(p)})"
-            cells.append(cell)
+            p = float(analysis.welch_p(x[:, None], cols[ref][:, None])[0]) if ref is not None else math.nan
+            cells.append(cell + (f" (p {fmt_p(p)})" if cell != "-" and not math.isnan(p) else ""))
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
-    for ts, (k, _) in zip(sets, perf_keys):
+    return lines
+
+
+def iqm_lines(per_run: dict, sets, epoch: int) -> list[str]:
+    lines = []
+    for ts in sets:
         lines += [
             "",
             f"Interquartile mean of the performance ({ts}) at epoch {epoch}, 95% stratified-bootstrap interval "
             "(2,000 repetitions, generator seeded 0):",
             "",
         ]
-        for m in per_run:
-            x = col(m, k)
+        for m, rows in per_run.items():
+            x = np.array([row[f"perf_{ts}"] for row in rows])
             lo, hi = analysis.stratified_bootstrap_ci(x, np.random.default_rng(0))
             lines.append(f"- {m.label}: IQM {float(analysis.iqm(x)):.3f} [{lo:.3f}, {hi:.3f}]")
+    return lines
+
+
+def per_seed_lines(per_run: dict, sets) -> list[str]:
     extra = "".join(f" | perf ({ts}) | best ({ts})" for ts in sets[1:])
-    cols = ["tv_all", "tv_last", "out_all", "out_last", *[k for pair in perf_keys for k in pair]]
-    lines += [
+    cols = ["tv_all", "tv_last", "out_all", "out_last", *[k for ts in sets for k in (f"perf_{ts}", f"best_{ts}")]]
+    lines = [
         "",
         f"| method | seed | epochs | TV, all | TV, last | outside start room, all | last | perf | best{extra} "
         "| TV isolation | room purity | wall time (s) |",
@@ -244,33 +228,34 @@ def report(paths: list[pathlib.Path], start_room: str | None, last: int, rooms: 
         for row in rows:
             v = [f"{row[k]:.3f}" if not math.isnan(row[k]) else "-" for k in (*cols, "iso", "purity")]
             lines.append(f"| {m.key} | {row['seed']} | {row['epochs']} | " + " | ".join(v) + f" | {row['wall']:.0f} |")
-    lines += outside_clusters(groups, start_room)
+    return lines
+
+
+def report(paths: list[pathlib.Path], start_room: str | None, last: int, rooms: tuple[str, ...] = ()) -> str:
+    """The statements' measures of the runs under ``paths`` (module docstring), as Markdown."""
+    if last <= 0:
+        raise ValueError(f"--last must be > 0, got {last}")
+    notes: list[str] = []
+    groups = analysis.group_by_method(analysis.find_runs(paths, notes))
+    first = next(iter(groups.values()))[0]
+    start_room = start_room or start_room_of(first.cfg.env_id)
+    if start_room is None:
+        raise ValueError(f"no start room known for {first.cfg.env_id}; give --start-room")
+    epoch = analysis.table_epoch(groups)
+    sets = first.test_sets  # every test set, the table's (the first) included
+    per_run = {m: [run_measures(r, epoch, start_room, last, rooms) for r in rs] for m, rs in groups.items()}
+    lines = [
+        f"Runs: {sum(len(v) for v in per_run.values())} under {', '.join(map(str, paths))}; table epoch {epoch}; "
+        f"start room `{start_room}`. mean ± std over seeds (ddof=1); p: two-sided Welch test against the "
+        "method's reference (GRIM-X against X); * p < 0.05.",
+        "",
+        *summary_lines(per_run, measure_names(sets, epoch, last, start_room, rooms)),
+        *iqm_lines(per_run, sets, epoch),
+        *per_seed_lines(per_run, sets),
+        *outside_clusters(groups, start_room),
+    ]
     for room in rooms:
         lines += room_clusters(groups, room)
     if notes:
         lines += ["", "Skipped or cut (a sweep still running):", ""] + [f"- {n}" for n in notes]
     return "\n".join(lines) + "\n"
-
-
-def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("paths", nargs="+", type=pathlib.Path, help="sweep, method or run folders")
-    ap.add_argument("--start-room", default=None, help="room the episodes start in (default: from the env)")
-    ap.add_argument("--room", action="append", default=[], help="also the share of goals in this room (repeatable)")
-    ap.add_argument("--last", type=int, default=20, help="epochs of the late window (default 20)")
-    ap.add_argument("--out", type=pathlib.Path, default=None, help="write statements.md into this folder")
-    ap.add_argument("--overwrite", action="store_true", help="replace an existing statements.md")
-    a = ap.parse_args(argv)
-    if a.last <= 0:
-        raise SystemExit(f"perf_report: --last must be > 0, got {a.last}")
-    text = report(a.paths, a.start_room, a.last, tuple(a.room))
-    sys.stdout.write(text)
-    if a.out is not None:
-        target = a.out / "statements.md"
-        runs.refuse_existing([target], a.overwrite)
-        a.out.mkdir(parents=True, exist_ok=True)
-        target.write_text(text)
-
-
-if __name__ == "__main__":
-    main()
