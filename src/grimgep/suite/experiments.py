@@ -287,14 +287,25 @@ def explore3d_horizon(sac_updates: int) -> TrainConfig:
     )
 
 
-def explore3d_horizon_probe(sac_updates: int) -> TrainConfig:
-    """:func:`explore3d_horizon` with the learnability probe's oracle goals (``TrainConfig.probe``):
-    the ceiling of the horizon experiment, what the same agent learns when goal choice is perfect."""
-    return dataclasses.replace(explore3d_horizon(sac_updates), probe=True)
-
-
 #: SAC updates per epoch of `horizon-3d`, chosen by the horizon pilot (``docs/horizon``).
 HORIZON_UPDATES = 200
+#: Epochs of `horizon-3d`: the longest horizon whose GRIM runs finish inside one 3-hour session of
+#: a 2-core machine, two runs at a time, on the slowest CPU measured (``docs/horizon``): a run in
+#: progress is lost with the machine, and a GRIM run's checkpoint (over 1 GB) cannot be kept.
+HORIZON_3D_EPOCHS = 750
+
+
+def explore3d_horizon_3d() -> TrainConfig:
+    """`horizon-3d`'s config: :func:`explore3d_horizon` at :data:`HORIZON_UPDATES` SAC updates per
+    epoch for :data:`HORIZON_3D_EPOCHS` epochs."""
+    return dataclasses.replace(explore3d_horizon(HORIZON_UPDATES), epochs=HORIZON_3D_EPOCHS)
+
+
+def explore3d_horizon_probe() -> TrainConfig:
+    """`horizon-3d`'s config with the learnability probe's oracle goals (``TrainConfig.probe``): the
+    experiment's ceiling, what the same agent learns when goal choice is perfect."""
+    return dataclasses.replace(explore3d_horizon_3d(), probe=True)
+
 
 #: `horizon-3d`'s methods, in the order they run: the CountBased pair, the paper's GRIM-UNI ablation,
 #: then the fair start for new clusters (beyond the paper, 2 goals an epoch at most).
@@ -415,23 +426,21 @@ EXPERIMENTS: dict[str, Experiment] = {
             )
             for u in (200, 1000)
         ),
-        *(
-            Experiment(
-                f"horizon-probe-{u}",
-                f"the horizon experiment's ceiling: the learnability probe's oracle goals (OnlineRIG's agent) on "
-                f"Explore3D-v1 at the paper's warm-up and horizon, {u} SAC updates per epoch, fp32, one seed",
-                functools.partial(explore3d_horizon_probe, u),
-                (Method("onlinerig"),),
-                seeds=1,
-            )
-            for u in (200, 1000)
+        Experiment(
+            "horizon-probe",
+            "horizon-3d's ceiling: the learnability probe's oracle goals (OnlineRIG's agent) at horizon-3d's "
+            "design, one seed",
+            explore3d_horizon_probe,
+            (Method("onlinerig"),),
+            seeds=1,
         ),
         Experiment(
             "horizon-3d",
-            "Table 1's CountBased comparison at the paper's horizon: CountBased, GRIM-CountBased, GRIM-UNI-CountBased "
-            f"and GRIM-CountBased with the fair start for new clusters on Explore3D-v1, 1000 epochs after the "
-            f"paper's warm-up, {HORIZON_UPDATES} SAC updates per epoch, fp32, 4 seeds",
-            functools.partial(explore3d_horizon, HORIZON_UPDATES),
+            "Table 1's CountBased comparison near the paper's horizon: CountBased, GRIM-CountBased, "
+            "GRIM-UNI-CountBased and GRIM-CountBased with the fair start for new clusters on Explore3D-v1, "
+            f"{HORIZON_3D_EPOCHS} epochs after the paper's warm-up, {HORIZON_UPDATES} SAC updates per epoch, fp32, "
+            "4 seeds",
+            explore3d_horizon_3d,
             HORIZON_METHODS,
             seeds=4,
         ),
