@@ -269,7 +269,7 @@ def test_bandit_figure_and_probability_by_majority(tmp_path) -> None:
             "composition": [[0.2, 0.5, 0.1, 0.2]],
         }
     )
-    epochs, summed = plots.probability_by_majority(runs.read_jsonl(run / runs.CLUSTERS))
+    epochs, summed = plots.probability_by_majority(runs.read_cluster_records(run / runs.CLUSTERS)[0])
     np.testing.assert_array_equal(epochs, [1, 2])
     np.testing.assert_allclose(summed, [[0.3, 0, 0, 0.7, 0], [0, 1.0, 0, 0, 0]])
     # a cluster none of the logged states fell in counts apart, not as the first category
@@ -326,6 +326,7 @@ def test_alp_noise_reads_the_logs_and_recomputes_the_noise_aware_bandit(tmp_path
         lines.append(
             {
                 "epoch": epoch,
+                "alp": [0.10, 0.30],
                 "alp_paper": [0.10, 0.30],
                 "alp_noise": [0.20, 0.05],
                 "alp_shuffled": [0.15, 0.10],
@@ -521,9 +522,9 @@ def test_perf_report_finds_the_clusters_outside_the_start_room(tmp_path) -> None
     write_run(run, m, 0, np.full(4, 0.5), np.full(4, 0.1))
     recs = [  # rooms (start, object, tv); cluster 1 of epoch 2 lies 75% in the object room
         {"epoch": 1, "rooms": ["start", "object", "tv"], "room_composition": [[1, 0, 0], [0.6, 0.4, 0]],
-         "sizes": [5, 7], "probs": [0.5, 0.5]},
+         "sizes": [5, 7], "probs": [0.5, 0.5], "alp": [0.0, 0.0]},
         {"epoch": 2, "rooms": ["start", "object", "tv"], "room_composition": [[1, 0, 0], [0.25, 0.75, 0]],
-         "sizes": [5, 7], "probs": [0.9, 0.1]},
+         "sizes": [5, 7], "probs": [0.9, 0.1], "alp": [0.2, 0.0]},
     ]  # fmt: skip
     (run / runs.CLUSTERS).write_text("".join(json.dumps(r) + "\n" for r in recs))
     groups = analysis.group_by_method(analysis.find_runs([tmp_path]))

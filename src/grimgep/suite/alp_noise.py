@@ -49,34 +49,33 @@ def points(run_dir: pathlib.Path) -> list[dict]:
     T, u = cfg["grim"]["temperature"], cfg["grim"]["uniform_share"]
     mode = ClusterSampling(cfg.get("cluster_sampling", "lp"))
     out = []
-    records = runs.read_jsonl(path)
-    if not any("alp_noise" in r for r in records):
+    records = runs.read_cluster_records(path)[0]
+    if not any(r.alp_noise is not None for r in records):
         raise ValueError(f"{path} has no alp_noise: the run was made before the noise was logged; re-run it")
     for r in records:
-        if "alp_noise" not in r or "tv_on_fraction" not in r:
+        if r.alp_noise is None or r.tv_on_fraction is None:
             continue
-        alp, noise = np.asarray(r["alp_paper"]), np.asarray(r["alp_noise"])
-        sizes = np.asarray(r["sizes"])
+        alp, noise = np.asarray(r.alp_paper), np.asarray(r.alp_noise)
+        sizes = np.asarray(r.sizes)
         den = bandit.cluster_probabilities(alp_math.denoised_alp(alp, noise), sizes > 0, T, u, mode)
-        rooms = r.get("rooms")
         for c in range(len(alp)):
-            if r["history_lengths"][c] < 2:
+            if r.history_lengths[c] < 2:
                 continue
             room = "?"
-            if rooms and "room_composition" in r and sum(r["room_composition"][c]) > 0:
-                room = rooms[int(np.argmax(r["room_composition"][c]))]
+            if r.rooms and r.room_composition is not None and sum(r.room_composition[c]) > 0:
+                room = r.rooms[int(np.argmax(r.room_composition[c]))]
             out.append(
                 {
-                    "epoch": r["epoch"],
-                    "length": int(r["history_lengths"][c]),
+                    "epoch": r.epoch,
+                    "length": int(r.history_lengths[c]),
                     "room": room,
                     "alp": alp[c],
                     "noise": noise[c],
-                    "shuffled": r["alp_shuffled"][c],
-                    "prob": r["probs"][c],
+                    "shuffled": r.alp_shuffled[c],
+                    "prob": r.probs[c],
                     "prob_denoised": float(den[c]),
                     "size": int(sizes[c]),
-                    "tv": r["tv_on_fraction"][c],
+                    "tv": r.tv_on_fraction[c],
                 }
             )
     return out

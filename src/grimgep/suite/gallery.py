@@ -45,17 +45,17 @@ def cluster_rows(run_dir: pathlib.Path, per_cluster: int = 8, seed: int = 0) -> 
     labels = grim.labels[: len(images)]
     record = None
     if (run_dir / runs.CLUSTERS).exists():
-        record = next((r for r in runs.read_jsonl(run_dir / runs.CLUSTERS) if r["epoch"] == epoch), None)
+        record = next((r for r in runs.read_cluster_records(run_dir / runs.CLUSTERS)[0] if r.epoch == epoch), None)
     rng = np.random.default_rng(seed)
     rows = []
     for k in range(len(grim.sizes)):
         members = np.flatnonzero(labels == k)
         pick = np.sort(rng.choice(members, min(per_cluster, len(members)), replace=False)) if len(members) else members
         comp: dict[str, float] = {}
-        if record is not None and k < len(record["composition"]):
-            shares = np.asarray(record["composition"][k])
+        if record is not None and record.composition is not None and k < len(record.composition):
+            shares = np.asarray(record.composition[k])
             order = np.argsort(-shares, kind="stable")
-            comp = {record["categories"][i]: float(shares[i]) for i in order if shares[i] > 0}
+            comp = {record.categories[i]: float(shares[i]) for i in order if shares[i] > 0}
         rows.append(ClusterRow(k, int(len(members)), float(grim.alp[k]), float(grim.probs[k]), comp, images[pick]))
     return epoch, rows
 

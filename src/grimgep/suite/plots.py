@@ -25,6 +25,7 @@ import pathlib
 
 import numpy as np
 
+from grimgep.grim.records import ClusterRecord
 from grimgep.suite import analysis, experiments
 from grimgep.training import runs
 from grimgep.training.ground_truth import TV_CLUSTER_THRESHOLD
@@ -315,15 +316,15 @@ def _category_colors(categories: list[str]) -> dict[str, tuple]:
     return colors
 
 
-def probability_by_majority(records: list[dict]) -> tuple[np.ndarray, np.ndarray]:
+def probability_by_majority(records: list[ClusterRecord]) -> tuple[np.ndarray, np.ndarray]:
     """``(epochs (E,), probability (E, C + 1))``: per epoch record of ``clusters.jsonl``, the bandit's
     probability summed over the clusters whose majority ground-truth category is each category
     (column C: clusters none of the logged states fell in)."""
-    n_cat = len(records[0]["categories"])
+    n_cat = len(records[0].categories)
     summed = np.zeros((len(records), n_cat + 1))  # last column: clusters none of the logged sample fell in
     for i, r in enumerate(records):
-        np.add.at(summed[i], majority(r["composition"], n_cat), np.asarray(r["probs"], float))
-    return np.array([r["epoch"] for r in records]), summed
+        np.add.at(summed[i], majority(r.composition, n_cat), np.asarray(r.probs, float))
+    return np.array([r.epoch for r in records]), summed
 
 
 def majority(composition, n_categories: int) -> np.ndarray:
@@ -348,27 +349,27 @@ def bandit_figure(
     path = pathlib.Path(run_dir) / runs.CLUSTERS
     if not path.exists():
         raise FileNotFoundError(f"{path} not found: the bandit figure needs a grim-* run folder")
-    records, partial = runs.read_complete_jsonl(path)  # a run still training: its whole lines
+    records, partial = runs.read_cluster_records(path)  # a run still training: its whole lines
     if partial and notes is not None:
         notes.append(f"{path}: left out its last line, still being written")
-    if not records or "composition" not in records[0]:
+    if not records or records[0].composition is None:
         raise ValueError(f"{path} holds no per-cluster composition (written by grim-* runs)")
-    categories = list(records[0]["categories"]) + ["no logged state"]
+    categories = list(records[0].categories) + ["no logged state"]
     colors = _category_colors(categories)
     colors["no logged state"] = (0.6, 0.6, 0.6, 1.0)
     plt = _pyplot()
     fig, axes = plt.subplots(3, 1, figsize=(7.5, 8.4), sharex=True)
     epochs, summed = probability_by_majority(records)
     for r in records:
-        sizes = np.asarray(r["sizes"], float)
-        major = majority(r["composition"], len(categories) - 1)  # (K,)
-        probs, alp = np.asarray(r["probs"]), np.asarray(r["alp"])
+        sizes = np.asarray(r.sizes, float)
+        major = majority(r.composition, len(categories) - 1)  # (K,)
+        probs, alp = np.asarray(r.probs), np.asarray(r.alp)
         area = 4 + 60 * np.sqrt(sizes / max(sizes.sum(), 1))
         c = [colors[categories[k]] for k in major]
-        axes[0].scatter(np.full(len(alp), r["epoch"]), alp, s=area, c=c, alpha=0.7, lw=0)
-        if "alp_noise" in r:  # the ALP each cluster's history gives from noise alone
-            axes[0].scatter(np.full(len(alp), r["epoch"]), r["alp_noise"], s=40, c="k", marker="_", lw=0.8)
-        axes[1].scatter(np.full(len(probs), r["epoch"]), probs, s=area, c=c, alpha=0.7, lw=0)
+        axes[0].scatter(np.full(len(alp), r.epoch), alp, s=area, c=c, alpha=0.7, lw=0)
+        if r.alp_noise is not None:  # the ALP each cluster's history gives from noise alone
+            axes[0].scatter(np.full(len(alp), r.epoch), r.alp_noise, s=40, c="k", marker="_", lw=0.8)
+        axes[1].scatter(np.full(len(probs), r.epoch), probs, s=area, c=c, alpha=0.7, lw=0)
     present = [k for k in range(len(categories)) if summed[:, k].any()]
     axes[2].stackplot(
         epochs,
@@ -378,7 +379,7 @@ def bandit_figure(
         alpha=0.85,
     )
     axes[0].set_ylabel("ALP per cluster")
-    if any("alp_noise" in r for r in records):
+    if any(r.alp_noise is not None for r in records):
         axes[0].set_title("black dashes: each cluster's ALP from noise alone (within-half spread)", fontsize=8)
     axes[1].set_ylabel("bandit probability")
     axes[2].set_ylabel("probability by majority")

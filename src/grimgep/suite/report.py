@@ -86,21 +86,21 @@ def room_clusters(groups: dict, room: str, outside: bool = False) -> list[str]:
             path = r.path / runs.CLUSTERS
             if not path.exists():
                 continue
-            records, _ = runs.read_complete_jsonl(path)
+            records, _ = runs.read_cluster_records(path)
             epochs, sizes, probs = [], [], []
             mass, k_share, n_share = [], [], []  # per epoch: summed probability, share of clusters, of states
             for rec in records:
-                if "room_composition" not in rec:
+                if rec.room_composition is None:
                     continue
-                inside = np.asarray(rec["room_composition"], float)[:, rec["rooms"].index(room)]  # (K,)
+                inside = np.asarray(rec.room_composition, float)[:, rec.rooms.index(room)]  # (K,)
                 out = np.flatnonzero(inside < 0.5 if outside else inside > 0.5)
-                mass.append(float(np.sum(np.asarray(rec["probs"], float)[out])))
+                mass.append(float(np.sum(np.asarray(rec.probs, float)[out])))
                 k_share.append(len(out) / len(inside))
-                n_share.append(float(np.sum(np.asarray(rec["sizes"], float)[out]) / max(np.sum(rec["sizes"]), 1)))
+                n_share.append(float(np.sum(np.asarray(rec.sizes, float)[out]) / max(np.sum(rec.sizes), 1)))
                 if len(out):
-                    epochs.append(rec["epoch"])
-                    sizes += [rec["sizes"][k] for k in out]
-                    probs += [rec["probs"][k] for k in out]
+                    epochs.append(rec.epoch)
+                    sizes += [rec.sizes[k] for k in out]
+                    probs += [rec.probs[k] for k in out]
             if not lines:
                 lines += [
                     "",

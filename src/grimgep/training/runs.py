@@ -26,6 +26,8 @@ from typing import Any
 
 import numpy as np
 
+from grimgep.grim.records import ClusterRecord
+
 CONFIG = "config.json"
 METRICS = "metrics.csv"
 CHECKPOINT = "checkpoint.pt"
@@ -317,6 +319,15 @@ def read_complete_metrics(path: pathlib.Path) -> tuple[list[dict[str, str]], boo
     if rows and any(v is None for v in rows[-1].values()):
         rows, partial = rows[:-1], True
     return rows, partial
+
+
+def read_cluster_records(path: pathlib.Path) -> tuple[list[ClusterRecord], bool]:
+    """A run's ``clusters.jsonl`` as typed records, ``(records, partial)`` as :func:`read_complete_jsonl`."""
+    records, partial = read_complete_jsonl(path)
+    try:
+        return [ClusterRecord.from_json(r) for r in records], partial
+    except ValueError as e:
+        raise RunFileError(path, str(e), "it was not written by a GRIMGEP run of grimgep") from None
 
 
 def read_complete_jsonl(path: pathlib.Path) -> tuple[list[dict], bool]:
