@@ -20,7 +20,7 @@ def test_a_grim_runs_lines_round_trip_through_the_type(tmp_path):
     records, partial = runs.read_cluster_records(tmp_path / "r" / runs.CLUSTERS)
     assert not partial and [r.epoch for r in records] == [1, 2, 3]
     for d, r in zip(lines, records, strict=True):
-        assert r.to_json() == d  # every key the run wrote has a field, and comes back as it was
+        assert json.dumps(r.to_json()) == json.dumps(d)  # every key has a field and comes back as written, in order
         assert len(r.alp) == len(r.probs) == len(r.sizes) == r.n_clusters
         assert r.categories and r.composition is not None and len(r.composition) == r.n_clusters
         assert r.embedder and all(not k.startswith("embedder_") for k in r.embedder)

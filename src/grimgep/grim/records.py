@@ -17,12 +17,15 @@ from typing import Any
 EMBEDDER_PREFIX = "embedder_"
 
 
-@dataclasses.dataclass(frozen=True)
+@dataclasses.dataclass(frozen=True, kw_only=True)
 class ClusterRecord:
-    """One epoch of GRIMGEP, as ``clusters.jsonl`` holds it (JSON: :meth:`to_json`, :meth:`from_json`)."""
+    """One epoch of GRIMGEP, as ``clusters.jsonl`` holds it (JSON: :meth:`to_json`, :meth:`from_json`;
+    the fields in the order the file writes them)."""
 
     epoch: int
     """The epoch (1-based) at whose end the clustering was fitted."""
+    categories: list[str] | None = None
+    """The env's ground-truth category names (the columns of ``composition``)."""
     n_clusters: int
     """K, the GMM's components."""
     alp: list[float]
@@ -31,8 +34,6 @@ class ClusterRecord:
     """The bandit's probability of each cluster for the next epoch."""
     sizes: list[int]
     """Stored goal candidates in each cluster."""
-    categories: list[str] | None = None
-    """The env's ground-truth category names (the columns of ``composition``)."""
     history_lengths: list[int] | None = None
     """Epochs in each cluster's performance history (ALP needs two)."""
     alp_paper: list[float] | None = None
