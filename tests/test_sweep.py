@@ -178,7 +178,7 @@ def test_sweep_rejects_bad_options(tmp_path: pathlib.Path) -> None:
     assert r.returncode != 0 and "quick-2d" in r.stderr
 
 
-@pytest.mark.parametrize("cmd", ["train", "sweep", "plot", "table", "gallery", "eval", "rollout", "archive"])
+@pytest.mark.parametrize("cmd", sorted(__import__("grimgep.cli", fromlist=["subcommands"]).subcommands()))
 def test_every_subcommand_has_help(cmd: str) -> None:
     r = subprocess.run([sys.executable, "-m", "grimgep.cli", cmd, "--help"], capture_output=True, text=True)
     assert r.returncode == 0 and "usage" in r.stdout.lower()

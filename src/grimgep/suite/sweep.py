@@ -35,7 +35,7 @@ import socket
 import threading
 import time
 import traceback
-from typing import Any
+from typing import Any, Protocol
 
 from tqdm import tqdm
 
@@ -222,9 +222,9 @@ class SweepBar:
         self._bar.close()
 
 
-def _run_local(todo: list[RunSpec], jobs: int, driver, log: SweepLog, finished, refresh) -> None:
+def _run_local(todo: list[RunSpec], jobs: int, driver, log: SweepLog, book, refresh) -> None:
     """Each run in a spawned process of its own, at most ``jobs`` at once. A process that ends
-    without sending a result (killed) fails its run alone; ``finished`` says whether to retry it."""
+    without sending a result (killed) fails its run alone; ``book`` says whether to retry it."""
     from multiprocessing.connection import wait
 
     ctx = multiprocessing.get_context("spawn")
@@ -258,7 +258,7 @@ def _run_local(todo: list[RunSpec], jobs: int, driver, log: SweepLog, finished, 
                 del running[sentinel]
                 if res is None:
                     res = {"error": lost_worker_error(proc.pid, proc.exitcode)}
-                if finished(spec, res):
+                if book(spec, res):
                     queue.insert(0, spec)
             refresh()
     finally:  # an interrupted driver: its workers end too (they resume from their checkpoints)
@@ -356,8 +356,8 @@ def run_sweep(
     modules every run imports first (where its samplers and envs are registered); ``tensorboard``:
     every run also writes TensorBoard events (``tensorboard --logdir out`` shows them all);
     ``methods``: only the methods of these folder keys."""
-    if backend not in ("ray", "local"):
-        raise ValueError(f"backend must be 'ray' or 'local', got {backend!r}")
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {sorted(BACKENDS)}, got {backend!r}")
     if retries < 0:
         raise ValueError(f"--retries must be >= 0, got {retries}")
     out = pathlib.Path(out)
@@ -378,97 +378,99 @@ def run_sweep(
         return _run_sweep(exp, out, specs, seeds, epochs, backend, address, jobs, retries, progress)
 
 
-def _run_sweep(exp, out, specs, seeds, epochs, backend, address, jobs, retries, progress) -> SweepResult:
-    manifest = _Manifest(out, exp, seeds or exp.seeds, epochs)
-    finished_before = {s.name for s in specs if run_state(s) == "done"}
-    skipped = [s.name for s in specs if s.name in finished_before]
-    todo = [s for s in specs if s.name not in finished_before]
-    for s in specs:
-        status = "done" if s.name in finished_before else manifest.data["runs"].get(s.name, {}).get("status", "pending")
-        manifest.set(
-            s.name, write=False, method=s.method.label, seed=s.seed, dir=str(s.path.relative_to(out)), status=status
-        )
-    manifest.write()
-    if jobs <= 0:
-        jobs = max(1, (os.cpu_count() or 1) // max([_cpus_per_run(s) for s in specs] or [1]))
-    start = time.perf_counter()
-    total_epochs = sum(s.cfg.epochs for s in specs)
-    bar = SweepBar(f"{exp.name} epochs", total_epochs, _count_epochs(specs), len(specs), len(skipped), progress)
-    attempts = {s.name: 0 for s in todo}
-    done, failed, locked = list(skipped), {}, {}
-    driver = (socket.gethostname(), os.getpid())
+class _Ledger:
+    """The results of one sweep call: attempts, what is done, failed or held by another process, each
+    booked in the manifest and the sweep's log as it arrives."""
 
-    log = SweepLog(out / SWEEP_LOG)
-    log(
-        f"sweep {exp.name}: {len(todo)} of {len(specs)} runs to train ({len(skipped)} done before), "
-        f"backend {backend}, {jobs} at once, driver pid {os.getpid()}"
-    )
+    def __init__(self, manifest: _Manifest, log: SweepLog, todo: list[RunSpec], skipped: list[str], retries: int):
+        self.manifest, self.log, self.retries = manifest, log, retries
+        self.attempts = {s.name: 0 for s in todo}
+        self.done: list[str] = list(skipped)
+        self.failed: dict[str, str] = {}
+        self.locked: dict[str, str] = {}
 
-    def finished(spec: RunSpec, res: dict) -> bool:
-        """Book a result; True when the run needs another attempt."""
-        attempts[spec.name] += 1
+    def book(self, spec: RunSpec, res: dict) -> bool:
+        """Book a worker's result (``train_one``'s dict); True when the run needs another attempt."""
+        name = spec.name
+        self.attempts[name] += 1
         if "locked" in res:  # another process trains it: not ours to run, not a failure
-            manifest.set(spec.name, status="locked", error=res["locked"])
-            log(f"run {spec.name} skipped: {res['locked']}")
-            locked[spec.name] = res["locked"]
+            self.manifest.set(name, status="locked", error=res["locked"])
+            self.log(f"run {name} skipped: {res['locked']}")
+            self.locked[name] = res["locked"]
             return False
         if "error" in res:
             err = res["error"].strip().splitlines()[-1] if res["error"].strip() else "unknown error"
-            again = attempts[spec.name] <= retries
-            manifest.set(
-                spec.name,
-                status="retrying" if again else "failed",
-                attempts=attempts[spec.name],
-                error=res["error"][-4000:],
+            again = self.attempts[name] <= self.retries
+            self.manifest.set(
+                name, status="retrying" if again else "failed", attempts=self.attempts[name], error=res["error"][-4000:]
             )
-            log(
-                f"run {spec.name} failed (attempt {attempts[spec.name]}): {err}"
+            self.log(
+                f"run {name} failed (attempt {self.attempts[name]}): {err}"
                 + ("; retrying from its checkpoint" if again else "; giving up")
             )
             if not again:
-                failed[spec.name] = err
+                self.failed[name] = err
             return again
-        manifest.set(
-            spec.name,
+        self.manifest.set(
+            name,
             status="done",
-            attempts=attempts[spec.name],
+            attempts=self.attempts[name],
             wall_time=res["wall_time"],
             last_test=res["last_test"],
             error=None,
         )
-        done.append(spec.name)
-        log(f"run {spec.name} done (attempt {attempts[spec.name]}, {res['epochs']} epochs)")
+        self.done.append(name)
+        self.log(f"run {name} done (attempt {self.attempts[name]}, {res['epochs']} epochs)")
         return False
 
-    def refresh() -> None:
-        bar.show(_count_epochs(specs), len(done), len(failed))
 
-    if todo and backend == "local":
-        _run_local(todo, min(jobs, len(todo)), driver, log, finished, refresh)
-    elif todo:
+class Backend(Protocol):
+    """Where a sweep's runs train. ``run`` trains ``todo``, at most ``jobs`` at once, hands every
+    result (``train_one``'s dict, or ``{"error": ...}`` for a lost worker) to ``book``, which says
+    whether to try the run again, and calls ``refresh`` (the progress bar) now and then."""
+
+    def run(self, todo: list[RunSpec], jobs: int, driver, log: SweepLog, book, refresh) -> None: ...
+
+
+class LocalBackend:
+    """Each run in a spawned worker process of its own (no Ray)."""
+
+    def run(self, todo: list[RunSpec], jobs: int, driver, log: SweepLog, book, refresh) -> None:
+        _run_local(todo, min(jobs, len(todo)), driver, log, book, refresh)
+
+
+@dataclasses.dataclass
+class RayBackend:
+    """Each run one Ray task: on a Ray instance started here (``address`` None), or on a cluster."""
+
+    address: str | None = None
+
+    def start(self, jobs: int, todo: list[RunSpec]):
         from grimgep.extras import require
 
         ray = require("ray", "sweep")
-
         os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
-        if not ray.is_initialized():
-            if address:
-                ray.init(address=address, log_to_driver=False)
-            else:
-                ray.init(
-                    num_cpus=jobs * max(_cpus_per_run(s) for s in todo), include_dashboard=False, log_to_driver=False
-                )
-                # should this driver be killed, Ray's daemons go with it (its tasks watch the driver too)
-                import subprocess
-                import sys
+        if ray.is_initialized():
+            return ray
+        if self.address:
+            ray.init(address=self.address, log_to_driver=False)
+            return ray
+        ray.init(num_cpus=jobs * max(_cpus_per_run(s) for s in todo), include_dashboard=False, log_to_driver=False)
+        # should this driver be killed, Ray's daemons go with it (its tasks watch the driver too)
+        import subprocess
+        import sys
 
-                subprocess.Popen(
-                    [sys.executable, str(pathlib.Path(__file__).with_name("reaper.py")), str(os.getpid())],
-                    stdin=subprocess.DEVNULL,
-                    stdout=subprocess.DEVNULL,
-                    stderr=subprocess.DEVNULL,
-                    start_new_session=True,
-                )
+        subprocess.Popen(
+            [sys.executable, str(pathlib.Path(__file__).with_name("reaper.py")), str(os.getpid())],
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+            start_new_session=True,
+        )
+        return ray
+
+    def run(self, todo: list[RunSpec], jobs: int, driver, log: SweepLog, book, refresh) -> None:
+        ray = self.start(jobs, todo)
         remote = ray.remote(max_retries=0)(train_one)
 
         def submit(spec: RunSpec):
@@ -488,13 +490,49 @@ def _run_sweep(exp, out, specs, seeds, epochs, backend, address, jobs, retries, 
                         res = ray.get(ref)
                     except Exception as e:  # the task raised, or its worker died
                         res = {"error": f"{type(e).__name__}: {e}"}
-                    if finished(spec, res):
+                    if book(spec, res):
                         pending[submit(spec)] = spec
                         log(f"run {spec.name} submitted again")
                 refresh()
         finally:  # also on Ctrl-C: the local Ray instance goes down with the driver
-            if not address:
+            if not self.address:
                 ray.shutdown()
+
+
+#: The sweep backends by ``--backend`` name.
+BACKENDS: dict[str, Any] = {"local": lambda address: LocalBackend(), "ray": RayBackend}
+
+
+def _run_sweep(exp, out, specs, seeds, epochs, backend, address, jobs, retries, progress) -> SweepResult:
+    manifest = _Manifest(out, exp, seeds or exp.seeds, epochs)
+    finished_before = {s.name for s in specs if run_state(s) == "done"}
+    skipped = [s.name for s in specs if s.name in finished_before]
+    todo = [s for s in specs if s.name not in finished_before]
+    for s in specs:
+        status = "done" if s.name in finished_before else manifest.data["runs"].get(s.name, {}).get("status", "pending")
+        manifest.set(
+            s.name, write=False, method=s.method.label, seed=s.seed, dir=str(s.path.relative_to(out)), status=status
+        )
+    manifest.write()
+    if jobs <= 0:
+        jobs = max(1, (os.cpu_count() or 1) // max([_cpus_per_run(s) for s in specs] or [1]))
+    start = time.perf_counter()
+    bar = SweepBar(
+        f"{exp.name} epochs", sum(s.cfg.epochs for s in specs), _count_epochs(specs), len(specs), len(skipped), progress
+    )
+    log = SweepLog(out / SWEEP_LOG)
+    log(
+        f"sweep {exp.name}: {len(todo)} of {len(specs)} runs to train ({len(skipped)} done before), "
+        f"backend {backend}, {jobs} at once, driver pid {os.getpid()}"
+    )
+    ledger = _Ledger(manifest, log, todo, skipped, retries)
+
+    def refresh() -> None:
+        bar.show(_count_epochs(specs), len(ledger.done), len(ledger.failed))
+
+    if todo:
+        driver = (socket.gethostname(), os.getpid())
+        BACKENDS[backend](address).run(todo, jobs, driver, log, ledger.book, refresh)
     refresh()
     bar.close()
-    return SweepResult(done, failed, skipped, time.perf_counter() - start, locked)
+    return SweepResult(ledger.done, ledger.failed, skipped, time.perf_counter() - start, ledger.locked)
