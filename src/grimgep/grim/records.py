@@ -13,6 +13,8 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
+import numpy as np
+
 #: Prefix of the embedder's own statistics in a line (``embedder_pca_explained``).
 EMBEDDER_PREFIX = "embedder_"
 
@@ -96,3 +98,14 @@ class ClusterRecord:
     def with_ground_truth(self, categories: list[str], truth: dict[str, Any]) -> ClusterRecord:
         """This record with the ground truth of its clusters (``StoredGroundTruth.cluster_record``'s keys)."""
         return dataclasses.replace(self, categories=list(categories), **truth)
+
+
+@dataclasses.dataclass
+class ClusterState:
+    """GRIMGEP's clustering as a checkpoint holds it (:meth:`grimgep.grim.wrapper.Grimgep.cluster_state_of`)."""
+
+    fitted: bool
+    labels: np.ndarray  # (capacity,) cluster of each stored state, -1: none
+    sizes: np.ndarray  # (K,) stored states per cluster
+    alp: np.ndarray | None  # (K,)
+    probs: np.ndarray | None  # (K,) the bandit's probabilities

@@ -38,6 +38,7 @@ from grimgep.grim.clustering import (
     fit_gmm,
 )
 from grimgep.grim.config import AlpEstimator, ClusterSampling, GrimConfig
+from grimgep.grim.records import ClusterState
 from grimgep.imgep.samplers import EpochReport, GoalSampler, categorical_sample, check_sampler
 from grimgep.imgep.vae import LATENT_CHUNK
 
@@ -437,6 +438,20 @@ class Grimgep:
         idx = bandit.sample_from_cluster_cdf(cached[2], clusters, rng)
         self.sampled = add_draws(self.sampled, clusters, len(self.probs))
         return idx
+
+    @staticmethod
+    def cluster_state_of(d: dict) -> ClusterState | None:
+        """The clustering in a :meth:`state_dict` read back from a checkpoint (None: the state of
+        another sampler): the one reader of that dict's layout besides :meth:`load_state_dict`."""
+        if "labels" not in d or "inner" not in d:
+            return None
+        return ClusterState(
+            bool(d["fitted"]),
+            np.asarray(d["labels"]),
+            np.asarray(d["sizes"]),
+            None if d["alp"] is None else np.asarray(d["alp"]),
+            None if d["probs"] is None else np.asarray(d["probs"]),
+        )
 
     def state_dict(self) -> dict:
         return {

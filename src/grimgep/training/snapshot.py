@@ -13,16 +13,7 @@ from typing import Any
 
 import numpy as np
 
-
-@dataclasses.dataclass
-class ClusterState:
-    """GRIMGEP's clustering in a checkpoint (a ``grim-*`` run's sampler)."""
-
-    fitted: bool
-    labels: np.ndarray  # (capacity,) cluster of each stored state, -1: none
-    sizes: np.ndarray  # (K,) stored states per cluster
-    alp: np.ndarray | None  # (K,)
-    probs: np.ndarray | None  # (K,) the bandit's probabilities
+from grimgep.grim.records import ClusterState
 
 
 @dataclasses.dataclass
@@ -82,13 +73,6 @@ class Snapshot:
     @property
     def clusters(self) -> ClusterState | None:
         """GRIMGEP's clustering, or None for a run without GRIMGEP."""
-        s = self.sampler
-        if "labels" not in s or "inner" not in s:
-            return None
-        return ClusterState(
-            bool(s["fitted"]),
-            np.asarray(s["labels"]),
-            np.asarray(s["sizes"]),
-            None if s["alp"] is None else np.asarray(s["alp"]),
-            None if s["probs"] is None else np.asarray(s["probs"]),
-        )
+        from grimgep.grim.wrapper import Grimgep
+
+        return Grimgep.cluster_state_of(self.sampler)
