@@ -129,7 +129,7 @@ def test_sweep_worker_skips_a_run_another_process_trains(tmp_path: pathlib.Path,
     monkeypatch.setattr(sweep, "LOCK_WAIT", 0.5)
     with runs.RunLock(spec.path):
         res = sweep.train_one(dataclasses.asdict(spec.cfg), str(spec.path))
-    assert "is in use by process" in res["locked"]
+    assert "is in use by process" in res.locked and res.error is None
     assert sorted(p.name for p in spec.path.iterdir()) == [runs.LOCK]  # nothing written
 
 

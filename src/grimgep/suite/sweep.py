@@ -129,11 +129,21 @@ def exit_with_driver(driver: tuple[str, int], period: float = 0.5) -> None:
     threading.Thread(target=watch, name="grimgep-driver-watch", daemon=True).start()
 
 
-def train_one(cfg_dict: dict, run_dir: str, driver: tuple[str, int] | None = None) -> dict:
-    """Worker entry point (a Ray task or a pool process): train or resume one run.
+@dataclasses.dataclass(frozen=True)
+class WorkerResult:
+    """What a sweep worker sends back for one run (pickled through a pipe or by Ray): finished
+    (``epochs``, ``wall_time``, ``last_test``), or not run because another process holds the folder
+    (``locked``), or failed (``error``: the traceback, or why the worker was lost)."""
 
-    Returns ``{"locked": message}`` when another process holds the run folder.
-    """
+    epochs: int = 0
+    wall_time: float = 0.0
+    last_test: dict[str, float] = dataclasses.field(default_factory=dict)
+    locked: str | None = None
+    error: str | None = None
+
+
+def train_one(cfg_dict: dict, run_dir: str, driver: tuple[str, int] | None = None) -> WorkerResult:
+    """Worker entry point (a Ray task or a pool process): train or resume one run."""
     from grimgep.perf import tune_malloc
     from grimgep.training.lifecycle import train
 
@@ -145,16 +155,16 @@ def train_one(cfg_dict: dict, run_dir: str, driver: tuple[str, int] | None = Non
     try:
         result = train(cfg, path, resume=not runs.is_empty_run_dir(path), progress=False, lock_wait=LOCK_WAIT)
     except runs.RunLockedError as e:
-        return {"locked": str(e)}
-    return {"epochs": result.epochs_done, "wall_time": result.wall_time, "last_test": result.last_test}
+        return WorkerResult(locked=str(e))
+    return WorkerResult(result.epochs_done, result.wall_time, dict(result.last_test))
 
 
-def _safe_train_one(cfg_dict: dict, run_dir: str, driver: tuple[str, int] | None = None) -> dict:
-    """``train_one`` returning ``{"error": traceback}`` instead of raising (the local backend)."""
+def _safe_train_one(cfg_dict: dict, run_dir: str, driver: tuple[str, int] | None = None) -> WorkerResult:
+    """``train_one`` returning the traceback as its ``error`` instead of raising (the local backend)."""
     try:
         return train_one(cfg_dict, run_dir, driver)
     except Exception:  # reported and retried by the driver
-        return {"error": traceback.format_exc()}
+        return WorkerResult(error=traceback.format_exc())
 
 
 def _worker_main(cfg_dict: dict, run_dir: str, driver: tuple[str, int], conn) -> None:
@@ -257,7 +267,7 @@ def _run_local(todo: list[RunSpec], jobs: int, driver, log: SweepLog, book, refr
                 conn.close()
                 del running[sentinel]
                 if res is None:
-                    res = {"error": lost_worker_error(proc.pid, proc.exitcode)}
+                    res = WorkerResult(error=lost_worker_error(proc.pid, proc.exitcode))
                 if book(spec, res):
                     queue.insert(0, spec)
             refresh()
@@ -389,20 +399,20 @@ class _Ledger:
         self.failed: dict[str, str] = {}
         self.locked: dict[str, str] = {}
 
-    def book(self, spec: RunSpec, res: dict) -> bool:
-        """Book a worker's result (``train_one``'s dict); True when the run needs another attempt."""
+    def book(self, spec: RunSpec, res: WorkerResult) -> bool:
+        """Book a worker's result; True when the run needs another attempt."""
         name = spec.name
         self.attempts[name] += 1
-        if "locked" in res:  # another process trains it: not ours to run, not a failure
-            self.manifest.set(name, status="locked", error=res["locked"])
-            self.log(f"run {name} skipped: {res['locked']}")
-            self.locked[name] = res["locked"]
+        if res.locked is not None:  # another process trains it: not ours to run, not a failure
+            self.manifest.set(name, status="locked", error=res.locked)
+            self.log(f"run {name} skipped: {res.locked}")
+            self.locked[name] = res.locked
             return False
-        if "error" in res:
-            err = res["error"].strip().splitlines()[-1] if res["error"].strip() else "unknown error"
+        if res.error is not None:
+            err = res.error.strip().splitlines()[-1] if res.error.strip() else "unknown error"
             again = self.attempts[name] <= self.retries
             self.manifest.set(
-                name, status="retrying" if again else "failed", attempts=self.attempts[name], error=res["error"][-4000:]
+                name, status="retrying" if again else "failed", attempts=self.attempts[name], error=res.error[-4000:]
             )
             self.log(
                 f"run {name} failed (attempt {self.attempts[name]}): {err}"
@@ -415,18 +425,18 @@ class _Ledger:
             name,
             status="done",
             attempts=self.attempts[name],
-            wall_time=res["wall_time"],
-            last_test=res["last_test"],
+            wall_time=res.wall_time,
+            last_test=res.last_test,
             error=None,
         )
         self.done.append(name)
-        self.log(f"run {name} done (attempt {self.attempts[name]}, {res['epochs']} epochs)")
+        self.log(f"run {name} done (attempt {self.attempts[name]}, {res.epochs} epochs)")
         return False
 
 
 class Backend(Protocol):
     """Where a sweep's runs train. ``run`` trains ``todo``, at most ``jobs`` at once, hands every
-    result (``train_one``'s dict, or ``{"error": ...}`` for a lost worker) to ``book``, which says
+    :class:`WorkerResult` (a lost worker's: its ``error``) to ``book``, which says
     whether to try the run again, and calls ``refresh`` (the progress bar) now and then."""
 
     def run(self, todo: list[RunSpec], jobs: int, driver, log: SweepLog, book, refresh) -> None: ...
@@ -489,7 +499,7 @@ class RayBackend:
                     try:
                         res = ray.get(ref)
                     except Exception as e:  # the task raised, or its worker died
-                        res = {"error": f"{type(e).__name__}: {e}"}
+                        res = WorkerResult(error=f"{type(e).__name__}: {e}")
                     if book(spec, res):
                         pending[submit(spec)] = spec
                         log(f"run {spec.name} submitted again")
