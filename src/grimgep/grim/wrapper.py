@@ -477,12 +477,8 @@ class Grimgep:
         self.last_latents.clear()
         self.labels, self.sizes, self.fitted = d["labels"], d["sizes"], bool(d["fitted"])
         self.probs, self.alp = d["probs"], d["alp"]
-        if "sampled_counts" in d:
-            self.sampled = np.asarray(d["sampled_counts"], np.int64)
-        else:  # checkpoints before 0.4 kept every drawn cluster, not their counts
-            self.sampled = np.bincount(np.asarray(d["sampled"], np.int64), minlength=0)
+        self.sampled = np.asarray(d["sampled_counts"], np.int64)
         self.gmm = estimator_from_arrays(GaussianMixture, d["gmm"])
-        self.gmm_warm = {int(k): v for k, v in d.get("gmm_warm", {}).items()}
-        self.n_stored = int(d.get("n_stored", int(self.sizes.sum())))
-        # checkpoints before 0.5 did not keep them: the fair start then owes nothing until the next update
-        self.history_lengths = np.asarray(d.get("history_lengths", np.full(len(self.sizes), 2)), np.int64)
+        self.gmm_warm = {int(k): v for k, v in d.get("gmm_warm", {}).items()}  # saved only when there is one
+        self.n_stored = int(d["n_stored"])
+        self.history_lengths = np.asarray(d["history_lengths"], np.int64)

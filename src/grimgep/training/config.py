@@ -14,6 +14,7 @@ from typing import Any
 from grimgep.grim.config import ClusteringConfig, ClusterSampling, GrimConfig
 from grimgep.imgep.config import BUILTIN_SAMPLERS, HERConfig, SACConfig, SamplerConfig, VAEConfig, clustering_vae_config
 from grimgep.perf import Precision
+from grimgep.training import compat
 
 #: Prefix of a `--sampler.name` that wraps the underlying sampler in GRIMGEP (`grim-countbased`).
 GRIM_PREFIX = "grim-"
@@ -286,16 +287,6 @@ PRESETS = {"paper": paper, "quick": quick, "demo": demo, "tiny": tiny}
 DEFAULT_PRESET = "demo"
 
 
-#: Fields added after runs were already stored: a ``config.json`` without them was written by
-#: code that behaved as these values say, so a resumed or re-evaluated old run keeps its meaning.
-LEGACY_DEFAULTS: dict[type, dict[str, Any]] = {
-    TrainConfig: {"precision": Precision.fp32},
-    VAEConfig: {"recon_reduction": "sum", "min_variance": 0.0, "clamp_output": False},
-    SamplerConfig: {"skew_decoder_logvar": 0.0},
-    ClusteringConfig: {"backbone_runtime": "torch", "backbone_input": 0},
-}
-
-
 def to_dict(cfg: Any) -> dict:
     return dataclasses.asdict(cfg)
 
@@ -414,7 +405,7 @@ def from_dict(d: dict) -> TrainConfig:
         if unknown:
             raise ConfigError(f"unknown field{'s' * (len(unknown) > 1)} {', '.join(where + k for k in unknown)}")
         kwargs = {}
-        legacy = LEGACY_DEFAULTS.get(cls, {})
+        legacy = compat.LEGACY_DEFAULTS.get(cls.__name__, {})  # fields older config.json files lack
         for f in dataclasses.fields(cls):
             if f.name not in data:
                 if f.name in legacy:

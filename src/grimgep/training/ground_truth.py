@@ -209,13 +209,6 @@ class StoredGroundTruth:
         self.n_states = n
         self._note_rooms(np.arange(n))
 
-    @staticmethod
-    def from_old_buffer(buffer: dict) -> dict:
-        """The ground-truth state of a checkpoint written when the buffer held it (before 0.3)."""
-        cats = np.asarray(buffer["categories"])  # (E, T+1)
-        gt = np.asarray(buffer["gt"])  # (E, T+1, gt_dim)
-        return {"categories": cats.reshape(-1), "vectors": gt.reshape(cats.size, -1), "n_states": cats.size}
-
 
 @dataclasses.dataclass
 class StepRecord:

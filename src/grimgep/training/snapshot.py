@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from grimgep.grim.records import ClusterState
+from grimgep.training import compat
 
 
 @dataclasses.dataclass
@@ -47,21 +48,13 @@ class Snapshot:
 
     @classmethod
     def from_dict(cls, d: dict) -> Snapshot:
-        """A loaded ``checkpoint.pt``; ``KeyError`` naming a missing entry. An older checkpoint's
-        ground truth, kept in its buffer, is moved to :attr:`truth`."""
+        """A loaded ``checkpoint.pt``; ``KeyError`` naming a missing entry. An older version's
+        checkpoint is read in the current layout (:func:`grimgep.training.compat.upgrade_checkpoint`)."""
         missing = [f.name for f in dataclasses.fields(cls) if f.default is dataclasses.MISSING and f.name not in d]
         if missing:
             raise KeyError(f"the checkpoint lacks {', '.join(missing)}")
-        kw = {f.name: d[f.name] for f in dataclasses.fields(cls) if f.name in d}
-        buffer = dict(kw["buffer"])
-        if "categories" in buffer:  # before 0.3 the buffer held the ground truth
-            from grimgep.training.ground_truth import StoredGroundTruth
-
-            kw.setdefault("truth", StoredGroundTruth.from_old_buffer(buffer))
-            buffer.pop("categories")
-            buffer.pop("gt", None)
-        kw["buffer"] = buffer
-        return cls(**kw)
+        d = compat.upgrade_checkpoint(d)  # an older version's layout, read as the current one
+        return cls(**{f.name: d[f.name] for f in dataclasses.fields(cls) if f.name in d})
 
     # -- what the tools read ---------------------------------------------------------------
     @property
