@@ -78,6 +78,7 @@ nav:
       - Learnability probe: probe/README.md
       - perf-3d: perf-3d/README.md
       - perf-2d: perf-2d/README.md
+      - The paper's horizon: horizon/README.md
       - fp32 vs bf16: precision/README.md
   - Benchmarks: benchmarks.md
   - Differences from the paper: differences.md

@@ -109,6 +109,8 @@ def main() -> None:
     axes[0, 1].legend(fontsize=6, ncol=2)
     fig.savefig(args.out / "pilot.png", dpi=110)
     print(f"wrote {args.out / 'pilot.png'}")
+    print("\n".join(phase_table(data)))
+    print()
     # the table at common CPU times
     top = min(h[-1] for h in hours.values())
     print(
@@ -128,6 +130,33 @@ def main() -> None:
                 + f" | {d['eval_objects_in_goal_room'][i]:.2f} | {100 * d['stored_outside_start'][j]:.1f}% | "
                 f"{100 * d['stored_episodes_left_start'][j]:.1f}% | {tv:.3f} | {d['q_mean'][j]:.1f} |"
             )
+
+
+PHASES = ("rollout", "vae", "refresh", "sac", "sampler", "log", "eval")
+
+
+def phase_table(data: dict[int, dict[str, np.ndarray]]) -> list[str]:
+    """Mean seconds per epoch of each phase (``time_*``) over stretches of epochs, per run; evaluation
+    (every 10 epochs) spread over the epochs, as in the experiment's budget."""
+    lines = [
+        "| updates | epochs | " + " | ".join(PHASES) + " | non-SAC | non-SAC / SAC | wall per epoch |",
+        "|---:|---|" + "---:|" * (len(PHASES) + 3),
+    ]
+    for u, d in data.items():
+        top = int(d["epoch"].max())
+        for lo, hi in ((11, 100), (101, 300), (301, top)):
+            keep = (d["epoch"] >= lo) & (d["epoch"] <= hi)
+            if hi < lo or not keep.any():
+                continue
+            t = {k: float(np.nansum(d[f"time_{k}"][keep]) / keep.sum()) for k in PHASES}
+            non_sac = sum(v for k, v in t.items() if k != "sac")
+            wall = np.diff(np.concatenate([[d["wall_time"][np.flatnonzero(keep)[0] - 1]], d["wall_time"][keep]]))
+            lines.append(
+                f"| {u} | {lo}-{min(hi, top)} | "
+                + " | ".join(f"{t[k]:.2f}" for k in PHASES)
+                + f" | {non_sac:.2f} | {non_sac / t['sac']:.2f} | {wall.mean():.2f} |"
+            )
+    return lines
 
 
 if __name__ == "__main__":

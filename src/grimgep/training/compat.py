@@ -38,9 +38,10 @@ def upgrade_checkpoint(d: dict) -> dict:
     * before 0.3 the buffer held the stored states' ground truth (``categories``, ``gt``): moved to
       ``truth``, as :class:`grimgep.training.ground_truth.StoredGroundTruth` keeps it;
     * GRIMGEP's state (a sampler state with ``labels`` and ``inner``): before 0.4 it kept every drawn
-      cluster (``sampled``), now their counts (``sampled_counts``); before 0.4 it had no ``n_stored``
-      (the clustered states' count); before 0.5 no ``history_lengths`` (the fair start's view of the
-      clusters: each counted as estimable, so it owes nothing until the next update refits them).
+      cluster (``sampled``), now their counts (``sampled_counts``); a checkpoint rewritten by
+      ``grimgep upgrade`` from before 0.2 has no ``n_stored`` (the clustered states' count); before
+      0.5 there were no ``history_lengths`` (the fair start's view of the clusters: each counted as
+      estimable, so it owes nothing until the next update refits them).
     """
     d = dict(d)
     buffer = dict(d.get("buffer", {}))
@@ -61,7 +62,7 @@ def _upgrade_grimgep(s: dict) -> dict:
     s = dict(s)
     if "sampled_counts" not in s:  # before 0.4
         s["sampled_counts"] = np.bincount(np.asarray(s.pop("sampled"), np.int64), minlength=0)
-    s.setdefault("n_stored", int(np.asarray(s["sizes"]).sum()))  # before 0.4
+    s.setdefault("n_stored", int(np.asarray(s["sizes"]).sum()))  # upgraded from before 0.2
     s.setdefault("history_lengths", np.full(len(s["sizes"]), 2, np.int64))  # before 0.5
     s.setdefault("gmm_warm", {})
     return s
