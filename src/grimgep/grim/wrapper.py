@@ -160,6 +160,17 @@ def _grow(a: np.ndarray, cap: int) -> np.ndarray:
     return out
 
 
+class _Laps:
+    """Seconds between successive :meth:`lap` calls, by name (an update's ``timings``)."""
+
+    def __init__(self, timings: dict[str, float]):
+        self.timings, self.last = dict(timings), time.perf_counter()
+
+    def lap(self, name: str) -> None:
+        now = time.perf_counter()
+        self.timings[name], self.last = now - self.last, now
+
+
 class Grimgep:
     """GRIMGEP around any goal sampler: itself a :class:`~grimgep.imgep.samplers.GoalSampler`.
 
@@ -345,64 +356,26 @@ class Grimgep:
     ) -> dict:
         """Refit the clustering, relabel states, recompute ALPs and the bandit. Returns log stats,
         with the seconds each phase took (``timings``; ``add_states``: embedding the states
-        stored since the last update, the warm-up's too at the first). Ground truth plays no part: the
-        training loop logs each
-        cluster's composition from :attr:`labels`."""
-        clock = [time.perf_counter()]
-        timings: dict[str, float] = {"add_states": self.time_add_states}
-
-        def lap(name: str) -> None:
-            clock.append(time.perf_counter())
-            timings[name] = clock[-1] - clock[-2]
-
-        n = len(images)
-        self.n_stored = n
-        cand = np.flatnonzero(self.candidates[:n])  # (Nc,) the goal candidates among the stored states
-        emb_stats = self.embedder.train(lambda bs: images[cand[np.sort(rng.integers(len(cand), size=bs))]], cand)
-        lap("embedder_train")
-        x = self.embedder.embed_stored(images, n)  # (N, d)
-        lap("embed_stored")
-        fit = x[cand[np.sort(rng.choice(len(cand), min(len(cand), self.cfg.clustering.fit_max_states), replace=False))]]
-        self.gmm, aics = fit_gmm(fit, self.cfg.clustering, rng, self.gmm_warm, self.embedder.drift())
-        lap("gmm_fit")
-        self.labels[:] = -1
-        with blas_threads():
-            self.labels[cand] = self.gmm.predict(x[cand])
-        lap("predict")
+        stored since the last update, the warm-up's too at the first). Ground truth plays no part:
+        the training loop logs each cluster's composition from :attr:`labels`."""
+        clock = _Laps({"add_states": self.time_add_states})
+        emb_stats, aics = self._refit(images, rng, clock)
         K = self.gmm.n_components
-        self.sizes = sizes = np.bincount(self.labels[cand], minlength=K)
-        self.fitted = True
-        self._version += 1
-        h = self.history
-        if h.n:
-            goal_x = self.embedder.embed_goals(h.goals[: h.n], None if h.goal_cache is None else h.goal_cache[: h.n])
-            goal_clusters = self.gmm.predict(goal_x)
-            z_goal = self.goal_latents(reward_encode, h.goals, h.n)  # = reward_encode(h.goals[: h.n])
-            z_last = self.last_latents(reward_encode, h.lasts, h.n)
-            perf = -np.linalg.norm(z_last - z_goal, axis=1)
-            values, lengths = alp_math.cluster_histories(perf, goal_clusters, h.epochs[: h.n], K, self.cfg.window)
-            alp_paper = alp_math.alp_from_histories(values, lengths)  # (K,)
-            noise = alp_math.alp_noise_from_histories(values, lengths)  # (K,) ALP from noise alone
-            # the shuffled-epochs estimate, for the logs: its own generator, so the run's draws stay the same
-            shuffled = alp_math.alp_shuffled(values, lengths, np.random.default_rng([self.seed, h.n]), SHUFFLES)
-        else:
-            values, lengths = np.zeros((K, 0)), np.zeros(K, np.int64)
-            alp_paper, noise, shuffled = np.zeros(K), np.zeros(K), np.zeros(K)
-        if self.cfg.alp_estimator is AlpEstimator.denoised:
-            self.alp = alp_math.denoised_alp(alp_paper, noise)
-        else:
-            self.alp = alp_paper
-        self.probs = bandit.cluster_probabilities(
-            self.alp, sizes > 0, self.cfg.temperature, self.cfg.uniform_share, self.mode
+        values, lengths, alp_paper, noise, shuffled = self._histories(reward_encode, K)
+        self.alp = (
+            alp_math.denoised_alp(alp_paper, noise) if self.cfg.alp_estimator is AlpEstimator.denoised else alp_paper
         )
-        lap("alp")
+        self.probs = bandit.cluster_probabilities(
+            self.alp, self.sizes > 0, self.cfg.temperature, self.cfg.uniform_share, self.mode
+        )
+        clock.lap("alp")
         self.history_lengths = np.asarray(lengths, np.int64)
         self.time_add_states = 0.0
         stats = {
             "n_clusters": K,
             "alp": self.alp.tolist(),
             "probs": self.probs.tolist(),
-            "sizes": sizes.tolist(),
+            "sizes": self.sizes.tolist(),
             "history_lengths": lengths.tolist(),
             "alp_paper": alp_paper.tolist(),
             "alp_noise": noise.tolist(),
@@ -411,10 +384,50 @@ class Grimgep:
             "sampled_all": draws_per_cluster(self.sampled, K).tolist(),
             "aic": {str(k): v for k, v in aics.items()},
             **{f"embedder_{k}": v for k, v in emb_stats.items()},
-            "timings": {k: round(v, 4) for k, v in timings.items()},
+            "timings": {k: round(v, 4) for k, v in clock.timings.items()},
         }
         self.sampled = np.zeros(0, np.int64)
         return stats
+
+    def _refit(self, images: np.ndarray, rng: np.random.Generator, clock: _Laps) -> tuple[dict, dict]:
+        """The clustering component: train the embedder, embed every stored state, fit the GMM on a
+        subsample, label the goal candidates. Returns the embedder's statistics and the AICs."""
+        n = len(images)
+        self.n_stored = n
+        cand = np.flatnonzero(self.candidates[:n])  # (Nc,) the goal candidates among the stored states
+        emb_stats = self.embedder.train(lambda bs: images[cand[np.sort(rng.integers(len(cand), size=bs))]], cand)
+        clock.lap("embedder_train")
+        x = self.embedder.embed_stored(images, n)  # (N, d)
+        clock.lap("embed_stored")
+        fit = x[cand[np.sort(rng.choice(len(cand), min(len(cand), self.cfg.clustering.fit_max_states), replace=False))]]
+        self.gmm, aics = fit_gmm(fit, self.cfg.clustering, rng, self.gmm_warm, self.embedder.drift())
+        clock.lap("gmm_fit")
+        self.labels[:] = -1
+        with blas_threads():
+            self.labels[cand] = self.gmm.predict(x[cand])
+        clock.lap("predict")
+        self.sizes = np.bincount(self.labels[cand], minlength=self.gmm.n_components)
+        self.fitted = True
+        self._version += 1
+        return emb_stats, aics
+
+    def _histories(self, reward_encode: Callable[[np.ndarray], np.ndarray], K: int):
+        """The ALP estimation component on every attempted pair, under the current clustering and reward
+        VAE: ``(values (K, window), lengths (K,), alp_paper (K,), noise (K,), shuffled (K,))``."""
+        h = self.history
+        if not h.n:
+            return np.zeros((K, 0)), np.zeros(K, np.int64), np.zeros(K), np.zeros(K), np.zeros(K)
+        goal_x = self.embedder.embed_goals(h.goals[: h.n], None if h.goal_cache is None else h.goal_cache[: h.n])
+        goal_clusters = self.gmm.predict(goal_x)
+        z_goal = self.goal_latents(reward_encode, h.goals, h.n)  # = reward_encode(h.goals[: h.n])
+        z_last = self.last_latents(reward_encode, h.lasts, h.n)
+        perf = -np.linalg.norm(z_last - z_goal, axis=1)
+        values, lengths = alp_math.cluster_histories(perf, goal_clusters, h.epochs[: h.n], K, self.cfg.window)
+        alp_paper = alp_math.alp_from_histories(values, lengths)  # (K,)
+        noise = alp_math.alp_noise_from_histories(values, lengths)  # (K,) ALP from noise alone
+        # the shuffled-epochs estimate, for the logs: its own generator, so the run's draws stay the same
+        shuffled = alp_math.alp_shuffled(values, lengths, np.random.default_rng([self.seed, h.n]), SHUFFLES)
+        return values, lengths, alp_paper, noise, shuffled
 
     def sample_masked(
         self, p_imgep: np.ndarray | None, n: int, rng: np.random.Generator
