@@ -21,6 +21,7 @@ from GRIM-LP), one row of dots per compared method, in its colour.
 
 from __future__ import annotations
 
+import dataclasses
 import pathlib
 
 import numpy as np
@@ -165,86 +166,96 @@ def plot_all(
     ``cluster_quality.{png,pdf}`` into ``out``; ``stat``: one of :data:`STATS`."""
     if stat not in STATS:
         raise ValueError(f"stat must be one of {STATS}, got {stat!r}")
-    band = "mean ± s.e." if stat == "mean" else "IQM, 95% bootstrap band,"
-    plt = _pyplot()
-    colors = _colors(groups)
+    fig_args = _FigureArgs(groups, out, window, p, overwrite, stat, _colors(groups))
     first = next(iter(groups.values()))[0]
-    written = []
-    perf_sets = [f"test_{t}" for t in first.test_sets]
+    headline = first.test_sets[0] if first.test_sets else ""
+    floors = analysis.floors_for(groups, headline)
+    written = performance_figure(fig_args, title, floors)
+    written += measures_figure(groups, headline, floors, out, window, p, fig_args.colors, stat, overwrite)
+    written += share_figures(fig_args)
+    written += cluster_quality_figure(fig_args)
+    return written
+
+
+@dataclasses.dataclass(frozen=True)
+class _FigureArgs:
+    """What every figure of :func:`plot_all` is drawn from and how."""
+
+    groups: dict
+    out: pathlib.Path
+    window: int
+    p: float
+    overwrite: bool
+    stat: str
+    colors: dict
+
+    @property
+    def band(self) -> str:
+        return "mean ± s.e." if self.stat == "mean" else "IQM, 95% bootstrap band,"
+
+
+def performance_figure(a: _FigureArgs, title: str, floors) -> list[pathlib.Path]:
+    """``performance``: each test set's score (the floors on the headline's) and the TV share."""
+    first = next(iter(a.groups.values()))[0]
     headline = first.test_sets[0] if first.test_sets else ""
     cols = [("test_success", f"test performance ({headline})", 1.0, "success")]
-    cols += [(c, f"test performance ({c[5:]})", 1.0, "success") for c in perf_sets[1:]]
+    cols += [(f"test_{t}", f"test performance ({t})", 1.0, "success") for t in first.test_sets[1:]]
     tv_col = analysis.tv_column(first.columns)
     if tv_col in first.columns:
         cols.append((tv_col, "sampled goals showing the active TV", 100.0, "% of goals"))
-    fig, axes = plt.subplots(1, len(cols), figsize=(4.2 * len(cols), 3.4), squeeze=False)
-    floors = analysis.floors_for(groups, headline)
+    fig, axes = _pyplot().subplots(1, len(cols), figsize=(4.2 * len(cols), 3.4), squeeze=False)
     for ax, (c, t, s, yl) in zip(axes[0], cols, strict=True):
-        panel(ax, groups, c, t, window, p, colors, s, yl, stat)
+        panel(ax, a.groups, c, t, a.window, a.p, a.colors, s, yl, a.stat)
         if c == "test_success" and floors is not None:
             floor_lines(ax, floors)
-    written += _finish(
-        fig,
-        axes[0, 0],
-        title or f"{band} over seeds, {window}-epoch smoothing; dots: Welch p < {p} vs reference",
-        out,
-        "performance",
-        overwrite,
-    )
-    written += measures_figure(groups, headline, floors, out, window, p, colors, stat, overwrite)
+    caption = title or f"{a.band} over seeds, {a.window}-epoch smoothing; dots: Welch p < {a.p} vs reference"
+    return _finish(fig, axes[0, 0], caption, a.out, "performance", a.overwrite)
 
-    prefix, cats = categories_of(groups)
+
+def share_figures(a: _FigureArgs) -> list[pathlib.Path]:
+    """``categories`` (and ``rooms`` where the runs logged them): the share of goals in each, a panel each."""
+    first = next(iter(a.groups.values()))[0]
+    prefix, cats = categories_of(a.groups)
     shares = [("categories", prefix, cats, "goals", "showing each category")]
     rooms = [c[len(ROOM_PREFIX) :] for c in first.columns if c.startswith(ROOM_PREFIX)]
     if rooms:
         shares.append(("rooms", ROOM_PREFIX, rooms, "goals in room", "by the room the goal's agent stands in"))
+    written = []
     for stem, col_prefix, names, label, what in shares:
         ncol = min(4, len(names))
         nrow = -(-len(names) // ncol)
-        fig, axes = plt.subplots(nrow, ncol, figsize=(3.6 * ncol, 3.0 * nrow), squeeze=False)
+        fig, axes = _pyplot().subplots(nrow, ncol, figsize=(3.6 * ncol, 3.0 * nrow), squeeze=False)
         for k, c in enumerate(names):
+            ylabel = "% of goals" if k % ncol == 0 else ""
             panel(
-                axes[k // ncol, k % ncol],
-                groups,
-                f"{col_prefix}{c}",
-                f"{label}: {c}",
-                window,
-                p,
-                colors,
-                100.0,
-                "% of goals" if k % ncol == 0 else "",
-                stat,
-            )
+                axes[k // ncol, k % ncol], a.groups, f"{col_prefix}{c}", f"{label}: {c}", a.window, a.p, a.colors,
+                100.0, ylabel, a.stat,
+            )  # fmt: skip
         for k in range(len(names), nrow * ncol):
             axes[k // ncol, k % ncol].axis("off")
-        written += _finish(
-            fig,
-            axes[0, 0],
-            f"percentage of sampled goals {what}; {band} {window}-epoch smoothing; dots: Welch p < {p} vs reference",
-            out,
-            stem,
-            overwrite,
-        )
-
-    grim_groups = {m: rs for m, rs in groups.items() if "grim_tv_isolation" in rs[0].columns}
-    if grim_groups:
-        cols = [
-            ("grim_tv_isolation", f"TV-on states in clusters ≥{TV_CLUSTER_THRESHOLD:.0%} TV-on", "share"),
-            ("grim_room_purity", "room purity of the clusters", "share"),
-            ("grim_n_clusters", "clusters", ""),
-        ]
-        fig, axes = plt.subplots(1, len(cols), figsize=(4.2 * len(cols), 3.4), squeeze=False)
-        for ax, (c, t, yl) in zip(axes[0], cols, strict=True):
-            panel(ax, grim_groups, c, t, window, p, colors, 1.0, yl, stat)
-        written += _finish(
-            fig,
-            axes[0, 0],
-            f"GRIMGEP's clusters against the ground truth (logging only); {band} over seeds, {window}-epoch smoothing",
-            out,
-            "cluster_quality",
-            overwrite,
-        )
+        caption = f"percentage of sampled goals {what}; {a.band} {a.window}-epoch smoothing; "
+        caption += f"dots: Welch p < {a.p} vs reference"
+        written += _finish(fig, axes[0, 0], caption, a.out, stem, a.overwrite)
     return written
+
+
+def cluster_quality_figure(a: _FigureArgs) -> list[pathlib.Path]:
+    """``cluster_quality`` of the GRIMGEP runs (none without them): TV isolation, room purity, clusters."""
+    grim_groups = {m: rs for m, rs in a.groups.items() if "grim_tv_isolation" in rs[0].columns}
+    if not grim_groups:
+        return []
+    cols = [
+        ("grim_tv_isolation", f"TV-on states in clusters ≥{TV_CLUSTER_THRESHOLD:.0%} TV-on", "share"),
+        ("grim_room_purity", "room purity of the clusters", "share"),
+        ("grim_n_clusters", "clusters", ""),
+    ]
+    fig, axes = _pyplot().subplots(1, len(cols), figsize=(4.2 * len(cols), 3.4), squeeze=False)
+    for ax, (c, t, yl) in zip(axes[0], cols, strict=True):
+        panel(ax, grim_groups, c, t, a.window, a.p, a.colors, 1.0, yl, a.stat)
+    caption = (
+        f"GRIMGEP's clusters against the ground truth (logging only); {a.band} over seeds, {a.window}-epoch smoothing"
+    )
+    return _finish(fig, axes[0, 0], caption, a.out, "cluster_quality", a.overwrite)
 
 
 #: Floors drawn on performance panels (dashed, grey): (floor name, label).
