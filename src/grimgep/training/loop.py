@@ -170,15 +170,27 @@ class Trainer:
             raise
 
     def _build(self, env: EnvFactory | None, sampler: SamplerFactory | None) -> None:
+        """The run's parts, in this order: the env and what it offers, the algorithm's modules, the envs
+        that step (each part reads what the one before it found)."""
         cfg = self.cfg
         if cfg.torch_threads:
             torch.set_num_threads(cfg.torch_threads)
         self.device = pick_device(cfg.device)
         self.precision, why = resolve_precision(cfg.precision, str(self.device))
         self.rng = np.random.default_rng(cfg.seed)
-        # -- the env: pixels, and whatever ground truth it offers -----------------------------
+        offered, annotator = self._build_env(env)
+        self._build_modules(sampler, annotator, why)
+        self._build_envs(offered)
+        self.epoch = 0  # epochs completed
+        self.begun = 0  # the last epoch told to the sampler by begin_epoch (once per epoch)
+        self.wall_offset = 0.0  # wall time of earlier sessions of this run
+
+    def _build_env(self, env: EnvFactory | None):
+        """One env, adapted as the stepped ones are: its facts, the test sets evaluated, its evaluator
+        and annotator (None when it offers none, or ground truth is off)."""
+        cfg = self.cfg
         self.source = env_source(cfg.env_id, cfg.image_size, cfg.max_episode_steps, cfg.imports, env)
-        self._tool, self.T, notes = self.source.build()  # one env, adapted as the stepped ones are
+        self._tool, self.T, notes = self.source.build()
         self.tool_env = self._tool.unwrapped  # its own API (ground truth)
         for note in notes:
             self.say(f"env {self.source.name}: {note}")
@@ -187,11 +199,14 @@ class Trainer:
         names = None if offered is None else tuple(offered.test_set_names)
         self.test_sets = config_mod.resolve_test_sets(cfg.test_sets, names)
         self.evaluator = offered if self.test_sets else None
-        annotator = annotator_of(self.tool_env) if cfg.ground_truth else None
+        return offered, annotator_of(self.tool_env) if cfg.ground_truth else None
+
+    def _build_modules(self, sampler: SamplerFactory | None, annotator, why: str) -> None:
+        """The algorithm's modules: reward VAE, SAC, buffer (and the stored states' ground truth), goal sampler."""
+        cfg = self.cfg
         image_shape = (cfg.image_size, cfg.image_size, 3)
         act_dim = self._tool.action_space.shape[0]
         L = cfg.vae.latent_dim
-        # -- the algorithm's modules ----------------------------------------------------------
         self.vae = VAETrainer(cfg.vae, image_shape, self.device, seed=cfg.seed)
         if cfg.sac.impl == "plain":
             if self.precision != "fp32":
@@ -216,6 +231,10 @@ class Trainer:
         self.probe = GroundTruthProbe(self.tool_env) if cfg.probe else None
         if self.probe is not None:
             self.say("probe: exploration goals from the ground truth over the test sets' regions (a diagnostic)")
+
+    def _build_envs(self, offered) -> None:
+        """The envs that step, training and evaluation, each with its own step counter."""
+        cfg = self.cfg
         if self.evaluator is None:
             if not cfg.ground_truth:
                 why_not = "ground-truth logging is off"
@@ -224,20 +243,16 @@ class Trainer:
             else:
                 why_not = "the env offers no test goals (grimgep.envs.protocol.Evaluator)"
             self.say(f"no evaluation: {why_not}")
-        # -- the envs: training and evaluation, each with its own step counter --------------
         own = one_per_process(self.tool_env)
         n_eval = cfg.eval_parallel if self.evaluator is not None else 0
         self.say(f"starting {cfg.goals_per_epoch} + {n_eval} {self.source.name} envs (training, evaluation)")
         self.envs = make_vector_env(self.source.make, cfg.goals_per_epoch, own)
-        self.collector = Rollouts(self.envs, self.T, L, self.encode, self.truth)
+        self.collector = Rollouts(self.envs, self.T, cfg.vae.latent_dim, self.encode, self.truth)
         self.evaluation: Evaluation | None = None
         if self.evaluator is not None:
             self.eval_envs = make_vector_env(self.source.make, n_eval, own)
-            eval_rollouts = Rollouts(self.eval_envs, self.T, L, self.encode, evaluator=self.evaluator)
+            eval_rollouts = Rollouts(self.eval_envs, self.T, cfg.vae.latent_dim, self.encode, evaluator=self.evaluator)
             self.evaluation = Evaluation(eval_rollouts, self.evaluator, self.test_sets)
-        self.epoch = 0  # epochs completed
-        self.begun = 0  # the last epoch told to the sampler by begin_epoch (once per epoch)
-        self.wall_offset = 0.0  # wall time of earlier sessions of this run
 
     @property
     def env_steps(self) -> int:
