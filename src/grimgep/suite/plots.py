@@ -351,6 +351,20 @@ def run_label(run_dir: pathlib.Path | str) -> str:
     return "/".join(parts[-3:])
 
 
+def _cluster_dots(ax_alp, ax_prob, r: ClusterRecord, categories: list[str], colors: dict) -> None:
+    """One epoch's clusters as dots: ALP (with the noise-alone ALP as dashes) and bandit probability,
+    area by cluster size, colour by the cluster's majority category (the last of ``categories``: none)."""
+    sizes = np.asarray(r.sizes, float)
+    major = majority(r.composition, len(categories) - 1)  # (K,)
+    probs, alp = np.asarray(r.probs), np.asarray(r.alp)
+    area = 4 + 60 * np.sqrt(sizes / max(sizes.sum(), 1))
+    c = [colors[categories[k]] for k in major]
+    ax_alp.scatter(np.full(len(alp), r.epoch), alp, s=area, c=c, alpha=0.7, lw=0)
+    if r.alp_noise is not None:  # the ALP each cluster's history gives from noise alone
+        ax_alp.scatter(np.full(len(alp), r.epoch), r.alp_noise, s=40, c="k", marker="_", lw=0.8)
+    ax_prob.scatter(np.full(len(probs), r.epoch), probs, s=area, c=c, alpha=0.7, lw=0)
+
+
 def bandit_figure(
     run_dir: pathlib.Path, out: pathlib.Path, overwrite: bool = False, notes: list[str] | None = None
 ) -> list[pathlib.Path]:
@@ -372,15 +386,7 @@ def bandit_figure(
     fig, axes = plt.subplots(3, 1, figsize=(7.5, 8.4), sharex=True)
     epochs, summed = probability_by_majority(records)
     for r in records:
-        sizes = np.asarray(r.sizes, float)
-        major = majority(r.composition, len(categories) - 1)  # (K,)
-        probs, alp = np.asarray(r.probs), np.asarray(r.alp)
-        area = 4 + 60 * np.sqrt(sizes / max(sizes.sum(), 1))
-        c = [colors[categories[k]] for k in major]
-        axes[0].scatter(np.full(len(alp), r.epoch), alp, s=area, c=c, alpha=0.7, lw=0)
-        if r.alp_noise is not None:  # the ALP each cluster's history gives from noise alone
-            axes[0].scatter(np.full(len(alp), r.epoch), r.alp_noise, s=40, c="k", marker="_", lw=0.8)
-        axes[1].scatter(np.full(len(probs), r.epoch), probs, s=area, c=c, alpha=0.7, lw=0)
+        _cluster_dots(axes[0], axes[1], r, categories, colors)
     present = [k for k in range(len(categories)) if summed[:, k].any()]
     axes[2].stackplot(
         epochs,

@@ -143,49 +143,60 @@ def train(
     if run_dir.exists() and not run_dir.is_dir():
         raise runs.RunExistsError(f"--run-dir {run_dir} is a file, not a folder; choose another --run-dir")
     if resume:
-        if runs.is_empty_run_dir(run_dir):
-            raise runs.RunNotFoundError(
-                f"--resume: {run_dir} {'is empty' if run_dir.exists() else 'does not exist'}; "
-                "start the run without --resume, or give the --run-dir of an existing run"
-            )
-        if not (run_dir / runs.CONFIG).exists():
-            raise runs.RunExistsError(
-                f"{run_dir} exists but holds no {runs.CONFIG}: it is not a grimgep run; pick another --run-dir"
-            )
-        cfg, applied = resume_config(
-            config_mod.load(run_dir / runs.CONFIG, sampler_by_name=sampler is None), cfg, run_dir
+        return _resume(cfg, run_dir, say, progress, lock_wait, env, sampler)
+    return _start(cfg, run_dir, say, progress, lock_wait, overwrite, env, sampler)
+
+
+def _resume(cfg, run_dir: pathlib.Path, say, progress: bool, lock_wait: float, env, sampler) -> RunResult:
+    """:func:`train` with ``resume``: the stored config with the resumable options applied, the
+    checkpoint and the metrics checked against each other, then the epochs left."""
+    if runs.is_empty_run_dir(run_dir):
+        raise runs.RunNotFoundError(
+            f"--resume: {run_dir} {'is empty' if run_dir.exists() else 'does not exist'}; "
+            "start the run without --resume, or give the --run-dir of an existing run"
         )
-        check_runnable(cfg, env, sampler)
-        with runs.RunLock(run_dir, wait=lock_wait):
-            checkpoint = runs.load_checkpoint(run_dir) if (run_dir / runs.CHECKPOINT).exists() else None
-            epoch = 0 if checkpoint is None else int(checkpoint["epoch"])
-            runs.check_metrics(run_dir, epoch)
-            if checkpoint is None:
-                # a row past the first checkpoint's epoch is written only after that checkpoint
-                logged = runs.logged_epochs(run_dir)
-                if (run_dir / runs.PREV_CHECKPOINT).exists() or logged > cfg.checkpoint_every:
-                    raise runs.RunFileError(
-                        run_dir / runs.CHECKPOINT,
-                        f"is missing, but the run has logged {logged} epochs",
-                        runs.damaged_checkpoint_remedy(run_dir),
-                    )
-            if cfg.epochs < epoch:
-                raise ValueError(f"{run_dir} has already trained {epoch} epochs; --epochs must be >= {epoch}")
-            if applied:
-                config_mod.save(cfg, run_dir / runs.CONFIG)
-                say(
-                    "resuming with "
-                    + ", ".join(f"{k} {a} -> {b}" for k, (a, b) in applied.items())
-                    + f" (saved in {run_dir / runs.CONFIG})"
+    if not (run_dir / runs.CONFIG).exists():
+        raise runs.RunExistsError(
+            f"{run_dir} exists but holds no {runs.CONFIG}: it is not a grimgep run; pick another --run-dir"
+        )
+    cfg, applied = resume_config(config_mod.load(run_dir / runs.CONFIG, sampler_by_name=sampler is None), cfg, run_dir)
+    check_runnable(cfg, env, sampler)
+    with runs.RunLock(run_dir, wait=lock_wait):
+        checkpoint = runs.load_checkpoint(run_dir) if (run_dir / runs.CHECKPOINT).exists() else None
+        epoch = 0 if checkpoint is None else int(checkpoint["epoch"])
+        runs.check_metrics(run_dir, epoch)
+        if checkpoint is None:
+            # a row past the first checkpoint's epoch is written only after that checkpoint
+            logged = runs.logged_epochs(run_dir)
+            if (run_dir / runs.PREV_CHECKPOINT).exists() or logged > cfg.checkpoint_every:
+                raise runs.RunFileError(
+                    run_dir / runs.CHECKPOINT,
+                    f"is missing, but the run has logged {logged} epochs",
+                    runs.damaged_checkpoint_remedy(run_dir),
                 )
-            if cfg.epochs > epoch:
-                (run_dir / runs.DONE).unlink(missing_ok=True)
+        if cfg.epochs < epoch:
+            raise ValueError(f"{run_dir} has already trained {epoch} epochs; --epochs must be >= {epoch}")
+        if applied:
+            config_mod.save(cfg, run_dir / runs.CONFIG)
             say(
-                f"run folder {run_dir}: resuming from epoch {epoch} of {cfg.epochs}"
-                if checkpoint
-                else f"run folder {run_dir}: no checkpoint yet, starting from the beginning"
+                "resuming with "
+                + ", ".join(f"{k} {a} -> {b}" for k, (a, b) in applied.items())
+                + f" (saved in {run_dir / runs.CONFIG})"
             )
-            return Trainer(cfg, run_dir, progress, env=env, sampler=sampler).run(checkpoint)
+        if cfg.epochs > epoch:
+            (run_dir / runs.DONE).unlink(missing_ok=True)
+        say(
+            f"run folder {run_dir}: resuming from epoch {epoch} of {cfg.epochs}"
+            if checkpoint
+            else f"run folder {run_dir}: no checkpoint yet, starting from the beginning"
+        )
+        return Trainer(cfg, run_dir, progress, env=env, sampler=sampler).run(checkpoint)
+
+
+def _start(cfg, run_dir: pathlib.Path, say, progress: bool, lock_wait: float, overwrite: bool, env, sampler):
+    """:func:`train` of a new run: everything checked, `auto` precision and the test sets decided and
+    stored in its config.json, the folder made (or replaced), then the run; a failure before the first
+    checkpoint leaves no folder behind."""
     test_sets = check_runnable(cfg, env, sampler)
     # `auto` and the env's test sets are decided here, once: the run's config.json stores them
     precision, why = resolve_precision(cfg.precision, str(pick_device(cfg.device)))
