@@ -89,7 +89,8 @@ def train_main(argv: list[str]) -> None:
         # the options typed on this command line, over the stored config (train() refuses most changes)
         typed = typed_config_fields(presets[preset][1], argv[1:] if argv[0] in presets else argv)
         given = {k: v for k, v in config_mod.flatten(config_mod.to_dict(cfg)).items() if k in typed}
-        cfg = config_mod.with_overrides(config_mod.load(run_dir / runs.CONFIG), given)
+        stored = config_mod.load(run_dir / runs.CONFIG, validate=False)  # train() validates it
+        cfg = config_mod.with_overrides(stored, given)
     result = train(cfg, run_dir, resume=cmd.resume, overwrite=cmd.overwrite)
     tests = ", ".join(f"{k} {v:.3f}" for k, v in result.last_test.items()) or "not evaluated"
     print(

@@ -1,8 +1,8 @@
 """Evaluate a checkpoint on the env's fixed test goals; save final frames next to the goals.
 
-The rollouts are training's own evaluation (:meth:`grimgep.training.loop.Trainer.evaluate_set`), so the
-success rate at a checkpoint matches the ``test_*`` metric logged at
-that epoch.
+The rollouts are training's own evaluation (:func:`grimgep.training.policy.build_evaluation` and
+:class:`~grimgep.training.policy.GoalPolicy`, which the Trainer uses too), so the success rate at a
+checkpoint matches the ``test_*`` metric logged at that epoch.
 """
 
 from __future__ import annotations
@@ -21,11 +21,12 @@ from grimgep.training.collect import TestSetResult
 def evaluate_checkpoint(
     run_dir: pathlib.Path, test_sets: tuple[str, ...] = (), device: str | None = None, progress: bool = True
 ) -> tuple[int, list[TestSetResult]]:
-    """``(epoch, results)`` of the run's checkpoint on ``test_sets`` (default: the run's)."""
+    """``(epoch, results)`` of the run's checkpoint on ``test_sets`` (default: the run's). Builds the
+    checkpoint's policy and the evaluation envs only (no buffer, sampler or training envs)."""
     from tqdm import tqdm
 
-    from grimgep.training.lifecycle import check_runnable
-    from grimgep.training.loop import Trainer
+    from grimgep.training.policy import GoalPolicy, build_agent, build_evaluation
+    from grimgep.training.resolve import resolve
     from grimgep.training.snapshot import Snapshot
 
     run_dir = pathlib.Path(run_dir)
@@ -33,22 +34,37 @@ def evaluate_checkpoint(
         raise FileNotFoundError(f"{run_dir} does not exist: give the folder of a grimgep run")
     if not (run_dir / runs.CONFIG).exists():
         raise FileNotFoundError(f"{run_dir} holds no {runs.CONFIG}: give the folder of a grimgep run")
-    cfg = config_mod.load(run_dir / runs.CONFIG)
+    cfg = config_mod.load(run_dir / runs.CONFIG, validate=False)  # resolve() validates it
     if device is not None:
         cfg = dataclasses.replace(cfg, device=device)
-    check_runnable(dataclasses.replace(cfg, test_sets=test_sets or cfg.test_sets))  # names the bad option
-    # before any env starts: a damaged file is reported at once
-    snapshot = Snapshot.from_dict(runs.load_checkpoint(run_dir, "cpu"))
-    with Trainer(dataclasses.replace(cfg, test_sets=test_sets or cfg.test_sets), run_dir) as trainer:
-        if trainer.evaluation is None:
+    run = resolve(dataclasses.replace(cfg, test_sets=test_sets or cfg.test_sets))  # names the bad option
+    evaluation = None
+    try:
+        snapshot = Snapshot.from_dict(runs.load_checkpoint(run_dir, "cpu"))  # before any env starts
+        vae, sac = build_agent(run)
+        try:
+            vae.load_state_dict(snapshot.vae)
+            sac.load_state_dict(snapshot.sac)
+        except (KeyError, ValueError, RuntimeError, TypeError) as e:  # the shapes or keys of another config
+            raise runs.RunFileError(
+                run_dir / runs.CHECKPOINT,
+                f"does not match the run's {runs.CONFIG} ({type(e).__name__}: {str(e)[:300]})",
+                "restore the config.json the run was started with",
+            ) from None
+        policy = GoalPolicy(vae.model, sac, run.device)
+        evaluation = build_evaluation(run, policy.encode)
+        if evaluation is None:
             raise ValueError(
                 f"{cfg.env_id} offers no test goals (grimgep.envs.protocol.Evaluator): nothing to evaluate"
             )
-        trainer.load_state_dict(snapshot)
         out = []
-        for name, goals in tqdm(trainer.test_goals.items(), desc="eval", unit="set", disable=not progress):
-            out.append(trainer.evaluate_set(name, goals))
+        for name, goals in tqdm(evaluation.test_goals.items(), desc="eval", unit="set", disable=not progress):
+            out.append(evaluation.evaluate_set(name, goals, lambda images: policy.towards(images, deterministic=True)))
         return snapshot.epoch, out
+    finally:
+        if evaluation is not None:
+            evaluation.rollouts.envs.close()
+        run.close()
 
 
 def pairs_image(res: TestSetResult, per_row: int = 5, scale: int = 2, border: int = 2) -> Image.Image:

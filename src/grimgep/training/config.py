@@ -155,9 +155,11 @@ class TrainConfig:
     """Log the env's ground truth where it offers it (`grimgep.envs.protocol`): test evaluation, goal shares
     per category and label, cluster composition and quality. Off: training is the same, the logs poorer."""
 
-    def validate(self, sampler_by_name: bool = True) -> None:
+    def validate(self, sampler_by_name: bool = True) -> SamplerName | None:
         """Every value; ``sampler_by_name=False`` when a Python sampler factory builds the sampler
-        (``sampler.name`` is then only its label)."""
+        (``sampler.name`` is then only its label). Returns ``sampler.name`` parsed (None when
+        ``sampler_by_name`` is False): a run validates once, in :func:`grimgep.training.resolve.resolve`,
+        and keeps this."""
         for name in (
             "image_size",
             "epochs",
@@ -180,8 +182,7 @@ class TrainConfig:
             from grimgep.envs import import_modules
 
             import_modules(self.imports)  # they may register the sampler named next
-        if sampler_by_name:
-            SamplerName.parse(self.sampler.name)
+        name = SamplerName.parse(self.sampler.name) if sampler_by_name else None
         self.sampler.validate()
         try:
             self.precision = Precision(self.precision)  # typed from here on
@@ -193,7 +194,7 @@ class TrainConfig:
             self.cluster_sampling = ClusterSampling(self.cluster_sampling)  # typed from here on
         except ValueError:
             raise ValueError(f"cluster_sampling must be 'lp' or 'uni', got {self.cluster_sampling!r}") from None
-        if self.probe and self.sampler.name.startswith(GRIM_PREFIX):
+        if self.probe and name is not None and name.grim:
             raise ValueError(
                 f"--probe replaces the exploration goals, so GRIMGEP ({self.sampler.name}) would learn nothing "
                 "from them; give the probe an underlying sampler (e.g. --sampler.name onlinerig)"
@@ -203,6 +204,7 @@ class TrainConfig:
         self.vae_schedule.validate()
         self.sac.validate()
         self.her.validate()
+        return name
 
 
 def resolve_test_sets(requested: tuple[str, ...] | None, offered: tuple[str, ...] | None) -> tuple[str, ...]:
@@ -425,8 +427,10 @@ def save(cfg: TrainConfig, path: pathlib.Path) -> None:
     path.write_text(json.dumps(to_dict(cfg), indent=2, default=str) + "\n")
 
 
-def load(path: pathlib.Path, sampler_by_name: bool = True) -> TrainConfig:
-    """A run's ``config.json``; a :class:`grimgep.training.runs.RunFileError` names what is wrong with it."""
+def load(path: pathlib.Path, sampler_by_name: bool = True, validate: bool = True) -> TrainConfig:
+    """A run's ``config.json``; a :class:`grimgep.training.runs.RunFileError` names what is wrong with it.
+    ``validate=False``: fields and types only, for a caller that resolves the run next
+    (:func:`grimgep.training.resolve.resolve` validates it)."""
     from grimgep.training.runs import RunFileError
 
     path = pathlib.Path(path)
@@ -439,7 +443,8 @@ def load(path: pathlib.Path, sampler_by_name: bool = True) -> TrainConfig:
         raise RunFileError(path, f"is not valid JSON ({e})", remedy) from None
     try:
         cfg = from_dict(data)
-        cfg.validate(sampler_by_name)
+        if validate:
+            cfg.validate(sampler_by_name)
     except ValueError as e:
         raise RunFileError(path, f"is not a valid config: {e}", remedy) from None
     return cfg

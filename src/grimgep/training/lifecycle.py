@@ -11,81 +11,26 @@ deletes or locks a folder.
 from __future__ import annotations
 
 import dataclasses
-import functools
 import pathlib
 import shutil
 
 from tqdm import tqdm
 
-from grimgep.envs import env_source
 from grimgep.envs.adapters import EnvFactory
-from grimgep.envs.protocol import evaluator_of
-from grimgep.perf import resolve_precision
 from grimgep.training import config as config_mod
 from grimgep.training import runs
-from grimgep.training.loop import RunResult, SamplerFactory, Trainer, pick_device
-
-
-def _facts_of(source) -> tuple[int, tuple[str, ...] | None, bool]:
-    """Build one env: its episode budget, the test sets it offers (None: no evaluator), whether the probe can use it."""
-    built, T, _ = source.build()
-    try:
-        evaluator = evaluator_of(built)
-        names = None if evaluator is None else tuple(evaluator.test_set_names)
-        probe_ok = all(hasattr(built.unwrapped, m) for m in ("probe_states", "truth_of_states"))
-    finally:
-        built.close()
-    return T, names, probe_ok
-
-
-@functools.lru_cache(maxsize=16)
-def _env_facts(env_id: str, image_size: int, max_episode_steps: int, imports: tuple[str, ...]):
-    return _facts_of(env_source(env_id, image_size, max_episode_steps, imports))
+from grimgep.training.loop import RunResult, SamplerFactory, Trainer
+from grimgep.training.resolve import ResolvedRun, resolve
 
 
 def check_runnable(
     cfg: config_mod.TrainConfig, env: EnvFactory | None = None, sampler: SamplerFactory | None = None
 ) -> tuple[str, ...]:
-    """Everything a run needs that can be checked before anything is written or started: the
-    config's values, the env (built once: pixels, an episode limit, the test sets it offers), the
-    buffer against one epoch's episodes, the device, and a backbone file. Raises ``ValueError``
-    saying what to change. Returns the test sets the run evaluates on
-    (:func:`grimgep.training.config.resolve_test_sets`: every set the env offers unless given)."""
-    cfg.validate(sampler_by_name=sampler is None)
-    if env is None:  # a sweep checks many runs of one env: build it once
-        facts = _env_facts(cfg.env_id, cfg.image_size, cfg.max_episode_steps, tuple(cfg.imports))
-    else:
-        facts = _facts_of(env_source(cfg.env_id, cfg.image_size, cfg.max_episode_steps, cfg.imports, env))
-    T, test_set_names, probe_ok = facts
-    if test_set_names is not None and cfg.ground_truth:
-        bad = [t for t in cfg.test_sets or () if t not in test_set_names]
-        if bad:
-            raise ValueError(
-                f"unknown test set{'s' * (len(bad) > 1)} {', '.join(map(repr, bad))} of {cfg.env_id}; "
-                f"choose from {', '.join(map(repr, test_set_names))} (--test-sets)"
-            )
-    if cfg.probe and not probe_ok:
-        raise ValueError(f"--probe needs an env that draws ground-truth goal states (grimgep's do), not {cfg.env_id}")
-    episodes = cfg.buffer_capacity // (T + 1)
-    if episodes < cfg.goals_per_epoch:
-        raise ValueError(
-            f"buffer_capacity {cfg.buffer_capacity} holds {episodes} episodes of {T + 1} states, fewer "
-            f"than one epoch's {cfg.goals_per_epoch}; raise --buffer-capacity to at least "
-            f"{cfg.goals_per_epoch * (T + 1)}"
-        )
-    device = pick_device(cfg.device)
-    if cfg.tensorboard:
-        from grimgep.extras import require
-
-        require("tensorboard", "tensorboard")
-    clustering = cfg.grim.clustering
-    if sampler is None and config_mod.SamplerName.parse(cfg.sampler.name).grim and clustering.embedder == "pretrained":
-        from grimgep.grim.clustering import check_backbone
-
-        check_backbone(
-            clustering.backbone, device, clustering.backbone_runtime, clustering.backbone_input or cfg.image_size
-        )
-    return config_mod.resolve_test_sets(cfg.test_sets, test_set_names if cfg.ground_truth else ())
+    """Everything a run needs that can be checked before anything is written or started
+    (:func:`grimgep.training.resolve.resolve`, keeping no env: a sweep checks many runs of one env,
+    built once). Raises ``ValueError`` saying what to change. Returns the test sets the run
+    evaluates on (every set the env offers unless given)."""
+    return resolve(cfg, env, sampler, build_env=False).cfg.test_sets
 
 
 #: Options a resumed run may be given with other values than it was started with: how long it
@@ -148,8 +93,8 @@ def train(
 
 
 def _resume(cfg, run_dir: pathlib.Path, say, progress: bool, lock_wait: float, env, sampler) -> RunResult:
-    """:func:`train` with ``resume``: the stored config with the resumable options applied, the
-    checkpoint and the metrics checked against each other, then the epochs left."""
+    """:func:`train` with ``resume``: the stored config with the resumable options applied, resolved,
+    the checkpoint and the metrics checked against each other, then the epochs left."""
     if runs.is_empty_run_dir(run_dir):
         raise runs.RunNotFoundError(
             f"--resume: {run_dir} {'is empty' if run_dir.exists() else 'does not exist'}; "
@@ -159,65 +104,80 @@ def _resume(cfg, run_dir: pathlib.Path, say, progress: bool, lock_wait: float, e
         raise runs.RunExistsError(
             f"{run_dir} exists but holds no {runs.CONFIG}: it is not a grimgep run; pick another --run-dir"
         )
-    cfg, applied = resume_config(config_mod.load(run_dir / runs.CONFIG, sampler_by_name=sampler is None), cfg, run_dir)
-    check_runnable(cfg, env, sampler)
-    with runs.RunLock(run_dir, wait=lock_wait):
-        checkpoint = runs.load_checkpoint(run_dir) if (run_dir / runs.CHECKPOINT).exists() else None
-        epoch = 0 if checkpoint is None else int(checkpoint["epoch"])
-        runs.check_metrics(run_dir, epoch)
-        if checkpoint is None:
-            # a row past the first checkpoint's epoch is written only after that checkpoint
-            logged = runs.logged_epochs(run_dir)
-            if (run_dir / runs.PREV_CHECKPOINT).exists() or logged > cfg.checkpoint_every:
-                raise runs.RunFileError(
-                    run_dir / runs.CHECKPOINT,
-                    f"is missing, but the run has logged {logged} epochs",
-                    runs.damaged_checkpoint_remedy(run_dir),
+    stored = config_mod.load(run_dir / runs.CONFIG, validate=False)  # resolve() validates it, once
+    cfg, applied = resume_config(stored, cfg, run_dir)
+    try:
+        run = resolve(cfg, env, sampler)
+    except ValueError as e:
+        raise ValueError(f"resuming {run_dir}: {e}") from None
+    try:
+        with runs.RunLock(run_dir, wait=lock_wait):
+            checkpoint = _checked_checkpoint(run, run_dir)
+            epoch = 0 if checkpoint is None else int(checkpoint["epoch"])
+            if applied:
+                config_mod.save(run.cfg, run_dir / runs.CONFIG)
+                say(
+                    "resuming with "
+                    + ", ".join(f"{k} {a} -> {b}" for k, (a, b) in applied.items())
+                    + f" (saved in {run_dir / runs.CONFIG})"
                 )
-        if cfg.epochs < epoch:
-            raise ValueError(f"{run_dir} has already trained {epoch} epochs; --epochs must be >= {epoch}")
-        if applied:
-            config_mod.save(cfg, run_dir / runs.CONFIG)
+            if run.cfg.epochs > epoch:
+                (run_dir / runs.DONE).unlink(missing_ok=True)
             say(
-                "resuming with "
-                + ", ".join(f"{k} {a} -> {b}" for k, (a, b) in applied.items())
-                + f" (saved in {run_dir / runs.CONFIG})"
+                f"run folder {run_dir}: resuming from epoch {epoch} of {run.cfg.epochs}"
+                if checkpoint
+                else f"run folder {run_dir}: no checkpoint yet, starting from the beginning"
             )
-        if cfg.epochs > epoch:
-            (run_dir / runs.DONE).unlink(missing_ok=True)
-        say(
-            f"run folder {run_dir}: resuming from epoch {epoch} of {cfg.epochs}"
-            if checkpoint
-            else f"run folder {run_dir}: no checkpoint yet, starting from the beginning"
-        )
-        return Trainer(cfg, run_dir, progress, env=env, sampler=sampler).run(checkpoint)
+            return Trainer(run, run_dir, progress).run(checkpoint)
+    finally:
+        run.close()  # its env (the Trainer's own close got there first when it was built)
+
+
+def _checked_checkpoint(run: ResolvedRun, run_dir: pathlib.Path) -> dict | None:
+    """The run's checkpoint (None: none written yet), checked against its metrics and ``--epochs``."""
+    checkpoint = runs.load_checkpoint(run_dir) if (run_dir / runs.CHECKPOINT).exists() else None
+    epoch = 0 if checkpoint is None else int(checkpoint["epoch"])
+    runs.check_metrics(run_dir, epoch)
+    if checkpoint is None:
+        # a row past the first checkpoint's epoch is written only after that checkpoint
+        logged = runs.logged_epochs(run_dir)
+        if (run_dir / runs.PREV_CHECKPOINT).exists() or logged > run.cfg.checkpoint_every:
+            raise runs.RunFileError(
+                run_dir / runs.CHECKPOINT,
+                f"is missing, but the run has logged {logged} epochs",
+                runs.damaged_checkpoint_remedy(run_dir),
+            )
+    if run.cfg.epochs < epoch:
+        raise ValueError(f"{run_dir} has already trained {epoch} epochs; --epochs must be >= {epoch}")
+    return checkpoint
 
 
 def _start(cfg, run_dir: pathlib.Path, say, progress: bool, lock_wait: float, overwrite: bool, env, sampler):
-    """:func:`train` of a new run: everything checked, `auto` precision and the test sets decided and
-    stored in its config.json, the folder made (or replaced), then the run; a failure before the first
-    checkpoint leaves no folder behind."""
-    test_sets = check_runnable(cfg, env, sampler)
-    # `auto` and the env's test sets are decided here, once: the run's config.json stores them
-    precision, why = resolve_precision(cfg.precision, str(pick_device(cfg.device)))
-    if precision != cfg.precision:
-        say(f"precision {cfg.precision} -> {precision} ({why}; stored in the run's {runs.CONFIG})")
-    cfg = dataclasses.replace(cfg, precision=precision, test_sets=test_sets)
-    if not runs.is_empty_run_dir(run_dir):
-        if not overwrite:
-            raise runs.RunExistsError(
-                f"run folder {run_dir} already exists; pass --resume to continue it, --overwrite "
-                "to replace it, or choose another --run-dir"
-            )
-        with runs.RunLock(run_dir):  # never delete a folder another process writes to
-            shutil.rmtree(run_dir)
-    run_dir.mkdir(parents=True, exist_ok=True)
-    with runs.RunLock(run_dir, wait=lock_wait):
-        config_mod.save(cfg, run_dir / runs.CONFIG)
-        say(f"run folder {run_dir}: new run of {cfg.epochs} epochs, {cfg.sampler.name} on {cfg.env_id}")
-        try:
-            return Trainer(cfg, run_dir, progress, env=env, sampler=sampler).run()
-        except BaseException:
-            if not (run_dir / runs.CHECKPOINT).exists():  # nothing to resume: leave no folder that blocks a retry
-                shutil.rmtree(run_dir, ignore_errors=True)
-            raise
+    """:func:`train` of a new run: resolved (so `auto` precision and the test sets are decided and
+    stored in its config.json), the folder made (or replaced), then the run; a failure before the
+    first checkpoint leaves no folder behind."""
+    run = resolve(cfg, env, sampler)
+    try:
+        if run.cfg.precision != cfg.precision:
+            why = f"{run.precision_why}; stored in the run's {runs.CONFIG}"
+            say(f"precision {cfg.precision} -> {run.cfg.precision} ({why})")
+        if not runs.is_empty_run_dir(run_dir):
+            if not overwrite:
+                raise runs.RunExistsError(
+                    f"run folder {run_dir} already exists; pass --resume to continue it, --overwrite "
+                    "to replace it, or choose another --run-dir"
+                )
+            with runs.RunLock(run_dir):  # never delete a folder another process writes to
+                shutil.rmtree(run_dir)
+        run_dir.mkdir(parents=True, exist_ok=True)
+        with runs.RunLock(run_dir, wait=lock_wait):
+            config_mod.save(run.cfg, run_dir / runs.CONFIG)
+            say(f"run folder {run_dir}: new run of {run.cfg.epochs} epochs, {run.cfg.sampler.name} on {run.cfg.env_id}")
+            try:
+                return Trainer(run, run_dir, progress).run()
+            except BaseException:
+                if not (run_dir / runs.CHECKPOINT).exists():  # nothing to resume: leave no folder that blocks a retry
+                    shutil.rmtree(run_dir, ignore_errors=True)
+                raise
+    finally:
+        run.close()  # its env (the Trainer's own close got there first when it was built)

@@ -24,14 +24,13 @@ import torch
 from tqdm import tqdm
 
 import grimgep  # noqa: F401  (registers the envs)
-from grimgep.envs import env_source, make_vector_env, one_per_process
+from grimgep.envs import make_vector_env, one_per_process
 from grimgep.envs.adapters import EnvFactory
 from grimgep.envs.protocol import annotator_of, evaluator_of
 from grimgep.grim.config import ClusterSampling
 from grimgep.grim.wrapper import Grimgep
 from grimgep.imgep.buffer import EpisodeBuffer, HERBatch
-from grimgep.imgep.sac import SAC, SACBatch
-from grimgep.imgep.sac_plain import PlainSAC
+from grimgep.imgep.sac import SACBatch
 from grimgep.imgep.samplers import (
     EpochOutcome,
     EpochReport,
@@ -41,14 +40,15 @@ from grimgep.imgep.samplers import (
     check_sampler,
     make_sampler,
 )
-from grimgep.imgep.vae import VAETrainer, to_float
-from grimgep.perf import resolve_precision, torch_dtype
+from grimgep.perf import torch_dtype
 from grimgep.training import config as config_mod
 from grimgep.training import runs
 from grimgep.training.collect import Episodes, Evaluation, Rollouts, TestSetResult, outcome_columns
 from grimgep.training.eta import EpochEta, clock
 from grimgep.training.ground_truth import StoredGroundTruth
+from grimgep.training.policy import GoalPolicy, build_agent, build_evaluation
 from grimgep.training.probe import GroundTruthProbe
+from grimgep.training.resolve import ResolvedRun, pick_device, resolve
 from grimgep.training.snapshot import Snapshot
 from grimgep.training.tensorboard import EVAL_FRAMES, TensorBoardLog
 
@@ -57,15 +57,6 @@ COMPOSITION_SAMPLE = 2000
 #: Third word of the logger's own generator seed ``[seed, epoch, LOG_STREAM]``: the logs never draw
 #: from the run's generator, so what is logged cannot change what is trained.
 LOG_STREAM = 0x106
-
-
-def pick_device(name: str) -> torch.device:
-    if name == "auto":
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    dev = torch.device(name)
-    if dev.type == "cuda" and not torch.cuda.is_available():
-        raise ValueError(f"device {name!r} asked for but CUDA is not available; use --device cpu or auto")
-    return dev
 
 
 @dataclasses.dataclass(frozen=True)
@@ -85,11 +76,12 @@ class SamplerContext:
 SamplerFactory = Callable[[SamplerContext], GoalSampler]
 
 
-def build_sampler(ctx: SamplerContext) -> GoalSampler:
+def build_sampler(ctx: SamplerContext, name: config_mod.SamplerName | None = None) -> GoalSampler:
     """The run's goal sampler from its config: ``--sampler.name``'s registered sampler, wrapped in
-    GRIMGEP for ``grim-*`` names (the one place the name is parsed)."""
+    GRIMGEP for ``grim-*`` names. ``name``: the name as the run resolved it
+    (:class:`~grimgep.training.resolve.ResolvedRun`); parsed from ``ctx.cfg`` when not given."""
     cfg = ctx.cfg
-    name = config_mod.SamplerName.parse(cfg.sampler.name)
+    name = config_mod.SamplerName.parse(cfg.sampler.name) if name is None else name
     inner = make_sampler(name.underlying, cfg.sampler, ctx.space)
     if not name.grim:
         return inner
@@ -153,79 +145,72 @@ class Trainer:
 
     def __init__(
         self,
-        cfg: config_mod.TrainConfig,
+        cfg: config_mod.TrainConfig | ResolvedRun,
         run_dir: pathlib.Path,
         progress: bool = False,
         *,
         env: EnvFactory | None = None,
         sampler: SamplerFactory | None = None,
     ):
-        cfg.validate(sampler_by_name=sampler is None)
-        self.cfg, self.run_dir, self.progress = cfg, pathlib.Path(run_dir), progress
+        if isinstance(cfg, ResolvedRun) and (env is not None or sampler is not None):
+            raise ValueError("a ResolvedRun holds its env and sampler factories: give them to resolve(), not Trainer")
         self.envs = self.eval_envs = self.tool_env = self._tool = None
+        #: the run with nothing left to decide (:func:`grimgep.training.resolve.resolve`); the parts read it
+        self.resolved = cfg if isinstance(cfg, ResolvedRun) else resolve(cfg, env, sampler)
+        self._tool = self.resolved.tool  # closed by close() from here on
+        self.cfg, self.run_dir, self.progress = self.resolved.cfg, pathlib.Path(run_dir), progress
         try:
-            self._build(env, sampler)
+            if self._tool is None:
+                raise ValueError("this ResolvedRun was resolved only to check (build_env=False): it holds no env")
+            self._build()
         except BaseException:
             self.close()  # whatever was started before the failure
             raise
 
-    def _build(self, env: EnvFactory | None, sampler: SamplerFactory | None) -> None:
+    def _build(self) -> None:
         """The run's parts, in this order: the env and what it offers, the algorithm's modules, the envs
         that step (each part reads what the one before it found)."""
-        cfg = self.cfg
+        cfg, run = self.cfg, self.resolved
         if cfg.torch_threads:
             torch.set_num_threads(cfg.torch_threads)
-        self.device = pick_device(cfg.device)
-        self.precision, why = resolve_precision(cfg.precision, str(self.device))
+        self.device, self.precision = run.device, cfg.precision
         self.rng = np.random.default_rng(cfg.seed)
-        offered, annotator = self._build_env(env)
-        self._build_modules(sampler, annotator, why)
+        offered, annotator = self._build_env()
+        self._build_modules(annotator)
         self._build_envs(offered)
         self.epoch = 0  # epochs completed
         self.begun = 0  # the last epoch told to the sampler by begin_epoch (once per epoch)
         self.wall_offset = 0.0  # wall time of earlier sessions of this run
 
-    def _build_env(self, env: EnvFactory | None):
-        """One env, adapted as the stepped ones are: its facts, the test sets evaluated, its evaluator
-        and annotator (None when it offers none, or ground truth is off)."""
-        cfg = self.cfg
-        self.source = env_source(cfg.env_id, cfg.image_size, cfg.max_episode_steps, cfg.imports, env)
-        self._tool, self.T, notes = self.source.build()
+    def _build_env(self):
+        """The resolved run's env: its evaluator (None when it offers none, or ground truth is off), the
+        test sets evaluated, its annotator."""
+        cfg, run = self.cfg, self.resolved
+        self.source, self.T = run.source, run.facts.episode_steps
         self.tool_env = self._tool.unwrapped  # its own API (ground truth)
-        for note in notes:
+        for note in run.env_notes:
             self.say(f"env {self.source.name}: {note}")
         offered = evaluator_of(self.tool_env) if cfg.ground_truth else None
-        #: the test sets evaluated: every one the env offers unless the config names them
-        names = None if offered is None else tuple(offered.test_set_names)
-        self.test_sets = config_mod.resolve_test_sets(cfg.test_sets, names)
+        self.test_sets = cfg.test_sets  # resolved: every set the env offers unless the config names them
         self.evaluator = offered if self.test_sets else None
         return offered, annotator_of(self.tool_env) if cfg.ground_truth else None
 
-    def _build_modules(self, sampler: SamplerFactory | None, annotator, why: str) -> None:
+    def _build_modules(self, annotator) -> None:
         """The algorithm's modules: reward VAE, SAC, buffer (and the stored states' ground truth), goal sampler."""
-        cfg = self.cfg
+        cfg, why = self.cfg, self.resolved.precision_why
         image_shape = (cfg.image_size, cfg.image_size, 3)
         act_dim = self._tool.action_space.shape[0]
         L = cfg.vae.latent_dim
-        self.vae = VAETrainer(cfg.vae, image_shape, self.device, seed=cfg.seed)
-        if cfg.sac.impl == "plain":
-            if self.precision != "fp32":
-                raise ValueError(
-                    f"--sac.impl plain runs in float32 only; this run resolved precision {self.precision}: "
-                    "add --precision fp32"
-                )
-            self.sac = PlainSAC(2 * L, act_dim, cfg.sac, self.device, seed=cfg.seed)
-        else:
-            self.sac = SAC(
-                2 * L, act_dim, cfg.sac, self.device, seed=cfg.seed, compute_dtype=torch_dtype(self.precision)
-            )
+        self.vae, self.sac = build_agent(self.resolved)
+        self.policy = GoalPolicy(self.vae.model, self.sac, self.device)
         what = "SAC's hidden layers in bfloat16" if self.precision == "bf16" else "float32 throughout"
         self.say(f"precision: {self.precision} ({what}{'; ' + why if why != 'as asked' else ''})")
         self.buffer = EpisodeBuffer(cfg.buffer_capacity, self.T, image_shape, act_dim, L)
         self.truth = StoredGroundTruth(annotator, self.buffer.capacity) if annotator is not None else None
         space = GoalSpace(self.buffer.capacity, self.buffer.goal_candidates, cfg.start_exploration, self.buffer.valid)
         ctx = SamplerContext(cfg, space, image_shape, self.device, cfg.seed)
-        self.sampler: GoalSampler = build_sampler(ctx) if sampler is None else sampler(ctx)
+        factory = self.resolved.sampler_factory
+        self.sampler: GoalSampler = build_sampler(ctx, self.resolved.sampler_name) if factory is None else factory(ctx)
         check_sampler(self.sampler)
         self.sampler_gen = torch.Generator(device=self.device).manual_seed(cfg.seed + 1)
         self.probe = GroundTruthProbe(self.tool_env) if cfg.probe else None
@@ -243,16 +228,13 @@ class Trainer:
             else:
                 why_not = "the env offers no test goals (grimgep.envs.protocol.Evaluator)"
             self.say(f"no evaluation: {why_not}")
-        own = one_per_process(self.tool_env)
         n_eval = cfg.eval_parallel if self.evaluator is not None else 0
         self.say(f"starting {cfg.goals_per_epoch} + {n_eval} {self.source.name} envs (training, evaluation)")
-        self.envs = make_vector_env(self.source.make, cfg.goals_per_epoch, own)
+        self.envs = make_vector_env(self.source.make, cfg.goals_per_epoch, one_per_process(self.tool_env))
         self.collector = Rollouts(self.envs, self.T, cfg.vae.latent_dim, self.encode, self.truth)
-        self.evaluation: Evaluation | None = None
-        if self.evaluator is not None:
-            self.eval_envs = make_vector_env(self.source.make, n_eval, own)
-            eval_rollouts = Rollouts(self.eval_envs, self.T, cfg.vae.latent_dim, self.encode, evaluator=self.evaluator)
-            self.evaluation = Evaluation(eval_rollouts, self.evaluator, self.test_sets)
+        self.evaluation: Evaluation | None = build_evaluation(self.resolved, self.encode)
+        if self.evaluation is not None:
+            self.eval_envs = self.evaluation.rollouts.envs
 
     @property
     def env_steps(self) -> int:
@@ -275,7 +257,7 @@ class Trainer:
                 envs.close()
         self.envs = self.eval_envs = None
         if self._tool is not None:
-            self._tool.close()
+            self.resolved.close()
             self._tool = self.tool_env = None
 
     def __enter__(self) -> Trainer:
@@ -286,18 +268,10 @@ class Trainer:
 
     # -- acting --------------------------------------------------------------------------------
     def encode(self, images: np.ndarray) -> np.ndarray:
-        return self.vae.model.latent_means(images, self.device)
+        return self.policy.encode(images)
 
     def goal_policy(self, goal_images: np.ndarray, deterministic: bool):
-        z_goal = torch.as_tensor(self.encode(goal_images), device=self.device)
-
-        @torch.no_grad()
-        def policy(obs: np.ndarray):
-            mu, _ = self.vae.model.encode(to_float(obs, self.device))
-            a = self.sac.act(torch.cat([mu, z_goal], 1), deterministic=deterministic)
-            return mu.cpu().numpy(), a.cpu().numpy()
-
-        return policy
+        return self.policy.towards(goal_images, deterministic)
 
     def seeds(self, n: int) -> np.ndarray:
         return self.rng.integers(2**31 - 1, size=n)
