@@ -67,7 +67,7 @@ lint: setup
 ## The wheel builds and installs into a new virtual environment (CPU torch first), where
 ## `grimgep --version` and `grimgep train tiny` run from outside the checkout (CI runs it).
 wheel-check:
-	bash benchmarks/wheel_check.sh
+	bash dev/wheel_check.sh
 
 ## Slow learning checks, marked `slow`.
 test-slow: setup

@@ -1,4 +1,4 @@
-"""Import a script of ``benchmarks/`` (not a package) as a module, for tests of its functions."""
+"""Import a script of ``benchmarks/``, ``studies/`` or ``dev/`` (folders, not packages) as a module, for tests."""
 
 from __future__ import annotations
 
@@ -6,12 +6,12 @@ import importlib.util
 import pathlib
 from types import ModuleType
 
-BENCHMARKS = pathlib.Path(__file__).parents[1] / "benchmarks"
+ROOT = pathlib.Path(__file__).parents[1]
 
 
-def load(name: str) -> ModuleType:
-    """``benchmarks/<name>.py`` as a module (executed once per call)."""
-    spec = importlib.util.spec_from_file_location(name, BENCHMARKS / f"{name}.py")
+def load(name: str, folder: str = "benchmarks") -> ModuleType:
+    """``<folder>/<name>.py`` as a module (executed once per call)."""
+    spec = importlib.util.spec_from_file_location(name, ROOT / folder / f"{name}.py")
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     return mod

@@ -9,7 +9,6 @@ import pathlib
 import subprocess
 import sys
 
-import bench_modules
 import numpy as np
 import pytest
 from scipy import stats
@@ -503,17 +502,18 @@ def test_perf_report_statements_match_the_logged_curves(sweep_dir, tmp_path) -> 
 
 
 def test_buffer_rooms_summary_by_hand() -> None:
-    """benchmarks/buffer_rooms.py: 3 episodes of 4 states; rooms 0 (start), 1, 2."""
-    mod = bench_modules.load("buffer_rooms")
+    """grimgep rooms: 3 episodes of 4 states; rooms 0 (start), 1, 2."""
+    from grimgep.suite import rooms as rooms_mod
+
     rooms = np.array([0, 0, 0, 0, 0, 1, 1, 0, 0, 0, 2, 2])
-    s = mod.summary(rooms, 3, ("a", "b", "c"))
-    assert s["start_room"] == "a" and s["states"] == 12 and s["episodes"] == 3
-    assert s["share"] == pytest.approx({"a": 8 / 12, "b": 2 / 12, "c": 2 / 12})
-    assert s["episodes_leaving"] == pytest.approx(2 / 3)  # episodes 2 and 3 leave room a
-    assert s["reaching"] == {}
-    assert mod.summary(rooms, 3, ("a", "b", "c"), ("c", "b"))["reaching"] == pytest.approx({"c": 1 / 3, "b": 1 / 3})
-    with pytest.raises(SystemExit, match="no room d"):
-        mod.summary(rooms, 3, ("a", "b", "c"), ("d",))
+    s = rooms_mod.summary(rooms, 3, ("a", "b", "c"))
+    assert s.start_room == "a" and s.states == 12 and s.episodes == 3
+    assert s.share == pytest.approx({"a": 8 / 12, "b": 2 / 12, "c": 2 / 12})
+    assert s.episodes_leaving == pytest.approx(2 / 3)  # episodes 2 and 3 leave room a
+    assert s.reaching == {}
+    assert rooms_mod.summary(rooms, 3, ("a", "b", "c"), ("c", "b")).reaching == pytest.approx({"c": 1 / 3, "b": 1 / 3})
+    with pytest.raises(ValueError, match="no room d"):
+        rooms_mod.summary(rooms, 3, ("a", "b", "c"), ("d",))
 
 
 def test_perf_report_finds_the_clusters_outside_the_start_room(tmp_path) -> None:

@@ -3,7 +3,7 @@ the run stops with a message naming the folder and what to free, nothing is left
 the last checkpoint loads, and once there is space the resumed run equals an uninterrupted one.
 
 The error is injected at the file level (a write that stores part of its data, then fails with
-ENOSPC, as a full disk does); ``benchmarks/disk_full.py`` does the same on a real, small tmpfs."""
+ENOSPC, as a full disk does); ``dev/disk_full.py`` does the same on a real, small tmpfs."""
 
 from __future__ import annotations
 

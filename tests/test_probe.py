@@ -88,7 +88,7 @@ def test_explore3d_probe_states_spread_over_the_three_rooms():
 def _landscape():
     import bench_modules
 
-    return bench_modules.load("reward_landscape")
+    return bench_modules.load("reward_landscape", "studies")
 
 
 def test_landscape_pixel_distance_matches_a_naive_loop():

@@ -1,6 +1,6 @@
 """The built documentation site opened from disk (``site/index.html`` as a ``file://`` URL, no
 server), as the README tells a reader to: its pages load and its search finds the page of each
-query of ``benchmarks/site_check.py``, which needs the offline plugin of ``mkdocs.yml``.
+query of ``dev/site_check.py``, which needs the offline plugin of ``mkdocs.yml``.
 
 Needs ``make docs`` first (``make test`` builds the site before pytest), Debian's ``chromium``
 and Playwright (the ``test`` extra); skips without them."""
@@ -17,7 +17,7 @@ import pytest
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 SITE = ROOT / "site"
 CHROMIUM = pathlib.Path("/usr/bin/chromium")
-SCRIPT = ROOT / "benchmarks" / "site_check.py"
+SCRIPT = ROOT / "dev" / "site_check.py"
 
 
 def searches() -> dict[str, str]:

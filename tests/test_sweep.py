@@ -6,6 +6,7 @@ import dataclasses
 import json
 import os
 import pathlib
+import re
 import signal
 import subprocess
 import sys
@@ -182,6 +183,13 @@ def test_sweep_rejects_bad_options(tmp_path: pathlib.Path) -> None:
 def test_every_subcommand_has_help(cmd: str) -> None:
     r = subprocess.run([sys.executable, "-m", "grimgep.cli", cmd, "--help"], capture_output=True, text=True)
     assert r.returncode == 0 and "usage" in r.stdout.lower()
+
+
+def test_the_cli_reference_page_has_every_subcommand() -> None:
+    """docs/reference/cli.md: a generated --help section per subcommand, and none of a removed one."""
+    page = (pathlib.Path(__file__).parents[1] / "docs" / "reference" / "cli.md").read_text()
+    marked = set(re.findall(r"<!-- grimgep-help:\s*([a-z-]+)\s*-->", page))
+    assert marked == set(__import__("grimgep.cli", fromlist=["subcommands"]).subcommands())
 
 
 def test_config_check_ignores_only_the_other_embedders_fields(tmp_path: pathlib.Path) -> None:

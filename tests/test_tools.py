@@ -132,3 +132,31 @@ def test_figure_titles_name_runs_without_machine_paths(tmp_path) -> None:
     assert run_label(run) == "repro-2d/grim-countbased-a1/seed0"
     assert not run_label(run).startswith("/") and str(tmp_path) not in run_label(run)
     assert run_label("run") == "/".join(pathlib.Path("run").resolve().parts[-3:])
+
+
+def test_rooms_reads_where_the_agent_went_from_the_checkpoint(grim_run: pathlib.Path, tmp_path: pathlib.Path) -> None:
+    """``grimgep rooms``: a run's row is :func:`summary` of its stored states' rooms, the rooms one
+    per stored state of the checkpoint; --out is never overwritten; an archive (no checkpoint) is refused."""
+    from grimgep.suite import rooms
+
+    ckpt = runs.load_checkpoint(grim_run)
+    state_rooms, n_episodes, names = rooms.rooms_of_run(grim_run)
+    assert len(state_rooms) == int(ckpt["truth"]["n_states"]) and n_episodes == int(ckpt["buffer"]["n_episodes"])
+    assert set(np.unique(state_rooms)) <= set(range(len(names)))
+    s = rooms.summary(state_rooms, n_episodes, names, ("object",))
+    out = tmp_path / "rooms.md"
+    r = subprocess.run(
+        [*CLI, "rooms", str(grim_run.parent), "--room", "object", "--out", str(out)], capture_output=True, text=True
+    )
+    assert r.returncode == 0, r.stderr
+    (row,) = [line for line in r.stdout.splitlines() if line.startswith(f"| {grim_run.parent.name}/grim |")]
+    assert f"| 3 | {s.states} | {s.episodes} | " in row
+    assert " | ".join(f"{s.share[n]:.4f}" for n in names) + f" | {s.reaching['object']:.3f} |" in row
+    assert row.endswith(f"| {s.episodes_leaving:.3f} (start: {s.start_room}) |")
+    assert out.read_text() == r.stdout.split("wrote ")[0]
+    again = subprocess.run([*CLI, "rooms", str(grim_run), "--out", str(out)], capture_output=True, text=True)
+    assert again.returncode != 0 and "--overwrite" in again.stderr
+    archive = tmp_path / "archive" / "grim"
+    shutil.copytree(grim_run, archive, ignore=shutil.ignore_patterns("checkpoint*", runs.LOCK))
+    none = subprocess.run([*CLI, "rooms", str(archive.parent)], capture_output=True, text=True)
+    assert none.returncode != 0 and "archives keep no checkpoint" in none.stderr

@@ -441,6 +441,34 @@ def report_main(argv: list[str]) -> None:
         print(f"wrote {cmd.out / 'statements.md'}")
 
 
+@dataclasses.dataclass
+class RoomsCommand:
+    """Where each run's agent went: the rooms of the states in its replay buffer at its last checkpoint
+    (states per room, stored episodes leaving the start room, and reaching each --room)."""
+
+    paths: Annotated[tuple[pathlib.Path, ...], tyro.conf.Positional]
+    """Run folders with a checkpoint (a sweep's, not an archive's), or sweep folders holding them."""
+    room: tuple[str, ...] = ()
+    """Also the share of stored episodes reaching these rooms (e.g. `object` in 2D)."""
+    out: pathlib.Path | None = None
+    """Also write the table into this Markdown file."""
+    overwrite: bool = False
+    """Replace an existing --out file."""
+
+
+def rooms_main(argv: list[str]) -> None:
+    from grimgep.suite import rooms
+
+    cmd = tyro.cli(RoomsCommand, args=argv, prog="grimgep rooms")
+    text = rooms.rooms_table(rooms.checkpointed_runs(cmd.paths), cmd.room)
+    print(text, end="")
+    if cmd.out is not None:
+        _check_out([cmd.out], cmd.overwrite)
+        cmd.out.parent.mkdir(parents=True, exist_ok=True)
+        cmd.out.write_text(text)
+        print(f"wrote {cmd.out}")
+
+
 def rollout_main(argv: list[str]) -> None:
     rollout.main(tyro.cli(rollout.RolloutConfig, args=argv, prog="grimgep rollout"))
 
@@ -470,6 +498,9 @@ def subcommands() -> dict[str, Subcommand]:
             "the paper's statements checked on run folders (TV share, rooms, performance), per method and seed",
             report_main,
             (KeyError,),
+        ),
+        "rooms": Subcommand(
+            "where each run's agent went: the rooms of its stored states, from its checkpoint", rooms_main
         ),
         "gallery": Subcommand("PNG grid of a GRIMGEP checkpoint's clusters", gallery_main),
         "bandit": Subcommand(

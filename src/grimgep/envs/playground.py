@@ -57,7 +57,7 @@ FLOOR = {START: (200, 200, 200), OBJECT: (222, 205, 160), TV: (120, 110, 150)}
 #: The Object room's floor in `PlaygroundRGB-v2`: cyan. With v1's sand, 0.18 from the Start room's
 #: grey (RGB in [0, 1], Euclidean), every Object-room test goal is nearer in pixels to the Start
 #: room with the gripper in place than to any Object-room state with the objects where reset puts
-#: them (``benchmarks/reward_landscape.py --pixels``, ``docs/probe``). The rule that chose it: of
+#: them (``studies/reward_landscape.py --pixels``, ``docs/probe``). The rule that chose it: of
 #: the colours at least 0.7 from the Start floor (a 10-step RGB grid), the one whose smallest
 #: distance to everything drawn on it (gripper, objects, walls) and to the TV room's floors is
 #: largest: 0.83 from the Start floor, at least 0.78 from the gripper, objects and walls.

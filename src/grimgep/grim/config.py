@@ -73,7 +73,7 @@ class ClusteringConfig:
     backbone_input: int = 96
     """Embedder `pretrained`: side (pixels) the frames are resized to, bilinearly, before the backbone; 0 keeps
     them as they are (48x48 gives EfficientNet-Lite0 a 2x2 last feature map). 96: rooms separate better than
-    at 48 (purity 0.72 vs 0.53) at a quarter of 224's cost (``benchmarks/embedder_input_probe.py``)."""
+    at 48 (purity 0.72 vs 0.53) at a quarter of 224's cost (``studies/embedder_input_probe.py``)."""
     pca_dim: int = 25
     """Embedder `pretrained`: PCA dimension (paper: 25)."""
 

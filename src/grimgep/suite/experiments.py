@@ -188,7 +188,7 @@ def playground_repro_2d() -> TrainConfig:
     """PlaygroundRGB-v1 reduced so that 6 seeds of 4 methods run in about 150 minutes on 2 cores.
 
     The `quick` config (200 SAC updates of batch 256; the rlkit VAE objective at the betas
-    measured to keep the latents informative, ``benchmarks/vae_beta_probe.py``) for 32 epochs,
+    measured to keep the latents informative, ``studies/vae_beta_probe.py``) for 32 epochs,
     exploration and skewing from epoch 5, a 10,000-state buffer, evaluation every 5 epochs,
     Skew-Fit's log p(x) from 4 latent samples, and the VAE trained (and everything refreshed)
     every 3rd epoch from epoch 10 (``benchmarks/bench_sampler_epochs.py`` sized it).
@@ -214,7 +214,7 @@ def explore3d_repro_3d() -> TrainConfig:
 
     `repro-2d`'s reductions (the `quick` config: 200 SAC updates of batch 256, the reduced VAE
     schedule with the reward VAE trained every 3rd epoch from epoch 10, the betas of
-    ``benchmarks/vae_beta_probe.py``; exploration from epoch 5, a 10,000-state buffer) on
+    ``studies/vae_beta_probe.py``; exploration from epoch 5, a 10,000-state buffer) on
     Explore3D, with the paper's 3D clustering (EfficientNet-Lite0 features, PCA 25, k = 25, fit
     on at most 2,000 states), evaluation on the 20 test goals every 5 epochs, 10 at a time.
     """

@@ -237,7 +237,7 @@ def quick() -> TrainConfig:
         buffer_capacity=20_000,
         vae_schedule=VAEScheduleConfig(warmup=400, early=100, early_until=10, mid=25, mid_until=300, late=25),
         # rlkit's objective (squared error averaged over pixels) at beta 20 nearly collapses the
-        # posterior on PlaygroundRGB (benchmarks/vae_beta_probe.py: KL 0.05 nats per image after
+        # posterior on PlaygroundRGB (studies/vae_beta_probe.py: KL 0.05 nats per image after
         # 1400 batches, gripper-position probe R^2 0.22); beta 2 / 6912 (the same objective as a
         # per-image *sum* of squared errors at beta 2) keeps KL 5.2 and R^2 0.76.
         vae=VAEConfig(beta=QUICK_REWARD_BETA),

@@ -1,6 +1,6 @@
 """A run on a real, small disk that fills up: a tmpfs too small for the run's third checkpoint.
 
-    sudo .venv/bin/python benchmarks/disk_full.py      # needs root (mount -t tmpfs)
+    sudo .venv/bin/python dev/disk_full.py      # needs root (mount -t tmpfs)
 
 Trains a `tiny` GRIM-CountBased run of 4 epochs into a tmpfs of ``--size`` MB (default 8: the
 checkpoints grow with the buffer, about 2.5, 3.3 and 4 MB, and a new one is written beside the

@@ -7,7 +7,7 @@ category (start, object, tv_off, tv_on), both on held-out frames. A collapsed po
 R^2 ~ 0: its latent
 reward then carries no information about where the gripper is.
 
-    python benchmarks/vae_beta_probe.py --rooms start --batches 400 1400 [--settings mean:20 sum:2 ...]
+    python studies/vae_beta_probe.py --rooms start --batches 400 1400 [--settings mean:20 sum:2 ...]
 """
 
 from __future__ import annotations

@@ -4,7 +4,7 @@
         --sampler.name grim-countbased --epochs 30 --run-dir runs/fourrooms
     grimgep train tiny --env-id CarRacing-v3 --max-episode-steps 50 \\
         --sampler.name grim-countbased --epochs 30 --run-dir runs/carracing
-    python benchmarks/foreign_envs.py runs/fourrooms runs/carracing
+    python studies/foreign_envs.py runs/fourrooms runs/carracing
 
 For each run folder: the env, the adapters its log names, epochs done, wall time, env steps,
 the share of stored episodes that ended early (and how many of those terminated), and GRIMGEP's

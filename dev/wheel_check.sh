@@ -6,8 +6,8 @@
 # the package imports from the new environment with every file of src/grimgep (package data
 # too), the wheel carries LICENSE, and the run folder holds a metrics.csv of 2 epochs and DONE.
 #
-#   bash benchmarks/wheel_check.sh                  # everything in a temporary folder, removed after
-#   KEEP=1 bash benchmarks/wheel_check.sh           # keep it (its path is printed)
+#   bash dev/wheel_check.sh                  # everything in a temporary folder, removed after
+#   KEEP=1 bash dev/wheel_check.sh           # keep it (its path is printed)
 #
 # PYTHON: the interpreter of the new environment (default python3; torch 2.13.0's CPU wheel is
 # for CPython 3.11). TORCH: the torch requirement installed first (default torch==2.13.0: an

@@ -1,6 +1,6 @@
 """Does upscaling Explore3D's frames before the backbone give GRIMGEP better clusters? Measured.
 
-Run: ``.venv/bin/python benchmarks/embedder_input_probe.py`` (CPU, about 5 minutes).
+Run: ``.venv/bin/python studies/embedder_input_probe.py`` (CPU, about 5 minutes).
 
 Draws ``--states`` Explore3D-v1 poses uniformly over the three rooms (position at least 0.4 m
 from the walls, any heading) with the TV on with probability ``--tv-prob`` (a fresh TV image

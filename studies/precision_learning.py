@@ -1,7 +1,7 @@
 """Equal learning in fp32 and bf16: fixed-seed `quick` runs of OnlineRIG on PlaygroundRGB, compared.
 
-    python benchmarks/precision_learning.py run OUT [--seeds 4] [--epochs 100] [--jobs 2]
-    python benchmarks/precision_learning.py report OUT [--docs docs/precision]
+    python studies/precision_learning.py run OUT [--seeds 4] [--epochs 100] [--jobs 2]
+    python studies/precision_learning.py report OUT [--docs docs/precision]
 
 ``run`` trains ``grimgep train quick --sampler.name onlinerig --precision P --seed S`` for P in
 fp32, bf16 and S in 0..seeds-1, each into ``OUT/P-seedS``, ``--jobs`` at a time with one torch

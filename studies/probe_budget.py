@@ -1,7 +1,7 @@
 """The learnability probe against the budget: what the agent learns when goal choice is perfect.
 
-    python benchmarks/probe_budget.py run OUT [--seeds 2 | --seed K ...] [--jobs 2] [--only NAME ...]
-    python benchmarks/probe_budget.py report OUT [--docs docs/probe]
+    python studies/probe_budget.py run OUT [--seeds 2 | --seed K ...] [--jobs 2] [--only NAME ...]
+    python studies/probe_budget.py report OUT [--docs docs/probe]
 
 Every point is a `repro-2d` or `repro-3d` base config with ``probe=True`` (exploration goals
 drawn by the env's ground truth over the test sets' regions, ``grimgep.training.probe``) and

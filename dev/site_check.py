@@ -2,8 +2,8 @@
 the API reference, each as a screenshot, and whether navigation and search work.
 
     make docs
-    python benchmarks/site_check.py site OUT          # served on localhost
-    python benchmarks/site_check.py site OUT --file   # opened from disk, as site/index.html is
+    python dev/site_check.py site OUT          # served on localhost
+    python dev/site_check.py site OUT --file   # opened from disk, as site/index.html is
 
 Needs `pip install playwright` (the `test` extra) and a Chromium: ``--chromium``, default
 ``/usr/bin/chromium``, Debian's package ``chromium`` (never `playwright install`, which downloads

@@ -1,7 +1,7 @@
 """What a PlaygroundRGB run's reward and critic say about reaching an Object-room goal.
 
-    python benchmarks/reward_landscape.py RUN_DIR [RUN_DIR ...] --out docs/probe/landscape
-    python benchmarks/reward_landscape.py --pixels grimgep/PlaygroundRGB-v1 grimgep/PlaygroundRGB-v2
+    python studies/reward_landscape.py RUN_DIR [RUN_DIR ...] --out docs/probe/landscape
+    python studies/reward_landscape.py --pixels grimgep/PlaygroundRGB-v1 grimgep/PlaygroundRGB-v2
 
 A diagnostic of the learnability probe (``docs/probe``): a run that learns every Start-room
 goal and no Object-room goal ends each Object-room episode in the Start room with the gripper

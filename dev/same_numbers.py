@@ -3,13 +3,13 @@ envs, compared column by column with a recorded reference (all columns but wall 
 
 A change that must not alter any result (a refactor) passes when every value is identical:
 
-    python benchmarks/same_numbers.py record /tmp/same-new          # the runs, from this checkout
-    python benchmarks/same_numbers.py compare benchmarks/same_numbers_ref /tmp/same-new
-    python benchmarks/same_numbers.py check                         # both, into a temporary folder
+    python dev/same_numbers.py record /tmp/same-new          # the runs, from this checkout
+    python dev/same_numbers.py compare dev/same_numbers_ref /tmp/same-new
+    python dev/same_numbers.py check                         # both, into a temporary folder
 
 ``--src DIR`` records with the package sources in ``DIR`` (e.g. a ``git worktree`` of an older
 commit: ``--src /tmp/old/src``) instead of this checkout's. The reference in
-``benchmarks/same_numbers_ref`` was recorded on a 2-core AVX2-only AMD EPYC machine (torch
+``dev/same_numbers_ref`` was recorded on a 2-core AVX2-only AMD EPYC machine (torch
 2.13.0+cpu, numpy 2.4.6, scikit-learn 1.9.1) on 2026-12-17 with the code of 0.3, after
 ``--legacy-log-rng`` runs of that code had reproduced the 0.2 code (``889467f``) value for value
 on that machine (the logger's own generator is 0.3's one change to what a run trains; earlier
@@ -32,7 +32,7 @@ import tempfile
 import time
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-REFERENCE = ROOT / "benchmarks" / "same_numbers_ref"
+REFERENCE = ROOT / "dev" / "same_numbers_ref"
 EPOCHS = 3
 E2D = "grimgep/PlaygroundRGB-v1"
 E3D = "grimgep/Explore3D-v1"

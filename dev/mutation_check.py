@@ -1,6 +1,6 @@
 """Shows that three checks of the test suite can fail: each on a copy of this checkout broken on purpose.
 
-    python benchmarks/mutation_check.py
+    python dev/mutation_check.py
 
 For each mutation the checkout's ``src`` and ``tests`` (and the GRIMGEP docs page) are copied to a temporary
 folder, one line is changed, and the test that must catch it runs there; the report says whether

@@ -1,7 +1,7 @@
 """grimgep's IQM and stratified-bootstrap interval against rliable's, on the same score matrices.
 
-    python benchmarks/rliable_check.py reference REF.json   # in an environment with rliable
-    .venv/bin/python benchmarks/rliable_check.py compare REF.json
+    python dev/rliable_check.py reference REF.json   # in an environment with rliable
+    .venv/bin/python dev/rliable_check.py compare REF.json
 
 rliable is not a dependency of grimgep: release 1.2.0 pulls arch, statsmodels, pandas and
 seaborn, and with pandas 3 its ``arch`` fails to import (``deprecate_kwarg() missing 1 required
