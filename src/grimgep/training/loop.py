@@ -46,11 +46,12 @@ from grimgep.training import runs
 from grimgep.training.collect import Episodes, Evaluation, Rollouts, TestSetResult, outcome_columns
 from grimgep.training.eta import EpochEta, clock
 from grimgep.training.ground_truth import StoredGroundTruth
+from grimgep.training.logger import EpochLog, RunLogger
 from grimgep.training.policy import GoalPolicy, build_agent, build_evaluation
 from grimgep.training.probe import GroundTruthProbe
 from grimgep.training.resolve import ResolvedRun, pick_device, resolve
 from grimgep.training.snapshot import Snapshot
-from grimgep.training.tensorboard import EVAL_FRAMES, TensorBoardLog
+from grimgep.training.tensorboard import EVAL_FRAMES
 
 #: Stored states whose ground truth feeds the per-cluster composition and quality log.
 COMPOSITION_SAMPLE = 2000
@@ -120,19 +121,6 @@ class Collected:
     sampler_seconds: float  # seconds in the goal sampler's add_states
     goal_rooms: np.ndarray | None = None  # (n,) room index of each goal's state (ground truth, for logs)
     flat_idx: np.ndarray | None = None  # (n * (T+1),) where the episodes' states were stored
-
-
-@dataclasses.dataclass
-class EpochLog:
-    """What one epoch writes: its ``metrics.csv`` row and, for samplers with clusters, its
-    ``clusters.jsonl`` line (without the epoch and category names :meth:`Trainer.run` adds)."""
-
-    row: dict
-    clusters: dict | None
-    goal_images: np.ndarray | None = None
-    """(n, H, W, 3) uint8: the epoch's exploration goals (for the TensorBoard log)."""
-    eval_frames: dict[str, tuple[np.ndarray, np.ndarray]] = dataclasses.field(default_factory=dict)
-    """Test set -> (goal images, final frames) of its first goals, at evaluation epochs."""
 
 
 class Trainer:
@@ -549,24 +537,16 @@ class Trainer:
             self.close()
 
     def _run(self, checkpoint) -> RunResult:
-        metrics = runs.MetricsWriter(self.run_dir / runs.METRICS)
-        clusters_log = runs.JsonLog(self.run_dir / runs.CLUSTERS)
         start = time.perf_counter()
         if checkpoint is not None:
             self.load_state_dict(checkpoint)
         else:
             self.warmup()
-        metrics.truncate_after(self.epoch)  # rows past the checkpoint (a run restarted before its first: all)
-        clusters_log.truncate_after(self.epoch)
         categories = list(self.truth.categories) if self.truth is not None else []
-        tb = TensorBoardLog(self.run_dir, self.epoch + 1) if self.cfg.tensorboard else None
-        try:
-            return self._epochs(metrics, clusters_log, categories, tb, start)
-        finally:
-            if tb is not None:
-                tb.close()
+        with RunLogger(self.run_dir, self.epoch, categories, self.cfg.tensorboard) as logger:
+            return self._epochs(logger, start)
 
-    def _epochs(self, metrics, clusters_log, categories, tb, start) -> RunResult:
+    def _epochs(self, logger: RunLogger, start: float) -> RunResult:
         last_test: dict[str, float] = {}
         # the ETA is priced phase by phase (grimgep.training.eta), not tqdm's mean seconds per epoch
         bar = tqdm(
@@ -581,15 +561,8 @@ class Trainer:
         while self.epoch < self.cfg.epochs:
             log = self.run_epoch()
             eta.observe(self.epoch, log.row)
-            row = log.row
             wall = self.wall_offset + time.perf_counter() - start
-            row = {"epoch": row.pop("epoch"), "env_steps": row.pop("env_steps"), "wall_time": wall, **row}
-            metrics.write(row)
-            if log.clusters is not None:
-                clusters_log.write({"epoch": row["epoch"], "categories": categories, **log.clusters})
-            if tb is not None:
-                probs = (log.clusters or {}).get("probs")
-                tb.epoch(self.epoch, row, log.goal_images, log.eval_frames, probs)
+            row = logger.write(self.epoch, log, wall)
             if not np.isnan(row.get("test_success", np.nan)):
                 last_test = {k[5:]: row[k] for k in row if k.startswith("test_") and k != "test_success"}
             left = eta.seconds_left(self.epoch)
