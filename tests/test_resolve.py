@@ -111,3 +111,47 @@ def test_resolve_refuses_what_it_decides():
         resolve(one_epoch(precision="bf16", sac=dataclasses.replace(config_mod.tiny().sac, impl="plain")))
     with pytest.raises(ValueError, match="unknown goal sampler"):
         resolve(one_epoch("grim-nope"))
+
+
+def test_the_config_only_travels_down(tmp_path):
+    """Following the run's config (a ``TrainConfig`` or ``ResolvedRun`` argument) from ``train()``
+    through every call that takes it: no call enters a module that is still on that path (a call
+    back up a layer), and the modules it enters, from which, are the ones below."""
+    stack: list[str] = []
+    frames: list = []
+    entries: set[tuple[str, str]] = set()
+    back_up: list[tuple[list[str], str, str]] = []
+
+    def carries(frame) -> bool:
+        code = frame.f_code
+        names = code.co_varnames[: code.co_argcount + code.co_kwonlyargcount]
+        return any(isinstance(frame.f_locals.get(n), (config_mod.TrainConfig, ResolvedRun)) for n in names)
+
+    def profile(frame, event, arg):
+        if event == "call":
+            mod = frame.f_globals.get("__name__", "")
+            if mod.startswith("grimgep") and carries(frame):
+                if stack and stack[-1] != mod:
+                    entries.add((stack[-1].rsplit(".", 1)[-1], mod.rsplit(".", 1)[-1]))
+                    if mod in stack:
+                        back_up.append((list(stack), mod, frame.f_code.co_name))
+                stack.append(mod)
+                frames.append(frame)
+        elif event == "return" and frames and frames[-1] is frame:
+            frames.pop()
+            stack.pop()
+
+    sys.setprofile(profile)
+    try:
+        train(one_epoch(), tmp_path / "r", progress=False)
+    finally:
+        sys.setprofile(None)
+    assert back_up == []
+    assert entries == {
+        ("lifecycle", "resolve"),  # resolve(), then ResolvedRun.close()
+        ("resolve", "config"),  # validate() (and the record's own dataclasses.replace)
+        ("lifecycle", "config"),  # save() into the run folder
+        ("lifecycle", "loop"),  # Trainer(run)
+        ("loop", "policy"),  # build_agent(run), build_evaluation(run)
+        ("lifecycle", "eta"),  # EpochEta(cfg), made in Trainer.run (whose own frames take no config)
+    }
