@@ -152,6 +152,7 @@ def test_the_config_only_travels_down(tmp_path):
         ("resolve", "config"),  # validate() (and the record's own dataclasses.replace)
         ("lifecycle", "config"),  # save() into the run folder
         ("lifecycle", "loop"),  # Trainer(run)
-        ("loop", "policy"),  # build_agent(run), build_evaluation(run)
+        ("loop", "parts"),  # build_parts(run)
+        ("parts", "policy"),  # build_agent(run), build_evaluation(run)
         ("lifecycle", "eta"),  # EpochEta(cfg), made in Trainer.run (whose own frames take no config)
     }

@@ -8,7 +8,9 @@ refresh cached latents and sampler priorities, train SAC with HER, the sampler's
 Epochs are numbered 1 .. ``epochs``; :attr:`Trainer.epoch` counts the epochs completed, so
 epoch ``k`` runs while ``Trainer.epoch == k - 1``, is told to the sampler as ``k``, and writes
 the ``metrics.csv`` row and ``clusters.jsonl`` line with ``epoch`` = k. The warm-up is the start
-of epoch 1. Run folders (new, resume, overwrite, lock) are :mod:`grimgep.training.lifecycle`'s.
+of epoch 1. Run folders (new, resume, overwrite, lock) are :mod:`grimgep.training.lifecycle`'s;
+the run's decisions :mod:`grimgep.training.resolve`'s, its parts :mod:`grimgep.training.parts`'s,
+its log files :mod:`grimgep.training.logger`'s.
 """
 
 from __future__ import annotations
@@ -16,7 +18,6 @@ from __future__ import annotations
 import dataclasses
 import pathlib
 import time
-from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -24,31 +25,22 @@ import torch
 from tqdm import tqdm
 
 import grimgep  # noqa: F401  (registers the envs)
-from grimgep.envs import make_vector_env, one_per_process
 from grimgep.envs.adapters import EnvFactory
-from grimgep.envs.protocol import annotator_of, evaluator_of
-from grimgep.grim.config import ClusterSampling
-from grimgep.grim.wrapper import Grimgep
-from grimgep.imgep.buffer import EpisodeBuffer, HERBatch
+from grimgep.imgep.buffer import HERBatch
 from grimgep.imgep.sac import SACBatch
 from grimgep.imgep.samplers import (
     EpochOutcome,
     EpochReport,
     GoalSampler,
-    GoalSpace,
     RefreshContext,
-    check_sampler,
-    make_sampler,
 )
 from grimgep.perf import torch_dtype
 from grimgep.training import config as config_mod
 from grimgep.training import runs
-from grimgep.training.collect import Episodes, Evaluation, Rollouts, TestSetResult, outcome_columns
+from grimgep.training.collect import Episodes, TestSetResult, outcome_columns
 from grimgep.training.eta import EpochEta, clock
-from grimgep.training.ground_truth import StoredGroundTruth
 from grimgep.training.logger import EpochLog, RunLogger
-from grimgep.training.policy import GoalPolicy, build_agent, build_evaluation
-from grimgep.training.probe import GroundTruthProbe
+from grimgep.training.parts import RunParts, SamplerContext, SamplerFactory, build_parts, build_sampler
 from grimgep.training.resolve import ResolvedRun, pick_device, resolve
 from grimgep.training.snapshot import Snapshot
 from grimgep.training.tensorboard import EVAL_FRAMES
@@ -58,36 +50,6 @@ COMPOSITION_SAMPLE = 2000
 #: Third word of the logger's own generator seed ``[seed, epoch, LOG_STREAM]``: the logs never draw
 #: from the run's generator, so what is logged cannot change what is trained.
 LOG_STREAM = 0x106
-
-
-@dataclasses.dataclass(frozen=True)
-class SamplerContext:
-    """What a goal-sampler factory may build its sampler from (``Trainer(..., sampler=factory)``)."""
-
-    cfg: config_mod.TrainConfig
-    """The run's config (``cfg.sampler``, ``cfg.grim``...)."""
-    space: GoalSpace
-    """The buffer's slots, its live goal-candidate and valid masks, the exploration start."""
-    image_shape: tuple[int, int, int]
-    device: torch.device
-    seed: int
-
-
-#: ``(context) -> goal sampler``: how Python users hand the loop a sampler of their own.
-SamplerFactory = Callable[[SamplerContext], GoalSampler]
-
-
-def build_sampler(ctx: SamplerContext, name: config_mod.SamplerName | None = None) -> GoalSampler:
-    """The run's goal sampler from its config: ``--sampler.name``'s registered sampler, wrapped in
-    GRIMGEP for ``grim-*`` names. ``name``: the name as the run resolved it
-    (:class:`~grimgep.training.resolve.ResolvedRun`); parsed from ``ctx.cfg`` when not given."""
-    cfg = ctx.cfg
-    name = config_mod.SamplerName.parse(cfg.sampler.name) if name is None else name
-    inner = make_sampler(name.underlying, cfg.sampler, ctx.space)
-    if not name.grim:
-        return inner
-    mode = ClusterSampling(cfg.cluster_sampling)
-    return Grimgep(inner, cfg.grim, ctx.space, ctx.image_shape, mode, ctx.device, cfg.seed)
 
 
 def sac_batch(b: HERBatch) -> SACBatch:
@@ -124,7 +86,7 @@ class Collected:
 
 
 class Trainer:
-    """Holds the modules of one run; :meth:`run` is the loop, :meth:`run_epoch` one epoch.
+    """Runs one run's epochs, phase by phase, over its parts; :meth:`run` is the loop, :meth:`run_epoch` one epoch.
 
     ``env``: a factory of the user's env (default: ``cfg.env_id``); ``sampler``: a factory of the
     user's goal sampler (default: the one ``cfg.sampler.name`` names). Use it as a context
@@ -142,87 +104,30 @@ class Trainer:
     ):
         if isinstance(cfg, ResolvedRun) and (env is not None or sampler is not None):
             raise ValueError("a ResolvedRun holds its env and sampler factories: give them to resolve(), not Trainer")
-        self.envs = self.eval_envs = self.tool_env = self._tool = None
         #: the run with nothing left to decide (:func:`grimgep.training.resolve.resolve`); the parts read it
         self.resolved = cfg if isinstance(cfg, ResolvedRun) else resolve(cfg, env, sampler)
-        self._tool = self.resolved.tool  # closed by close() from here on
         self.cfg, self.run_dir, self.progress = self.resolved.cfg, pathlib.Path(run_dir), progress
-        try:
-            if self._tool is None:
-                raise ValueError("this ResolvedRun was resolved only to check (build_env=False): it holds no env")
-            self._build()
-        except BaseException:
-            self.close()  # whatever was started before the failure
-            raise
-
-    def _build(self) -> None:
-        """The run's parts, in this order: the env and what it offers, the algorithm's modules, the envs
-        that step (each part reads what the one before it found)."""
-        cfg, run = self.cfg, self.resolved
-        if cfg.torch_threads:
-            torch.set_num_threads(cfg.torch_threads)
-        self.device, self.precision = run.device, cfg.precision
-        self.rng = np.random.default_rng(cfg.seed)
-        offered, annotator = self._build_env()
-        self._build_modules(annotator)
-        self._build_envs(offered)
+        self.parts: RunParts | None = None
+        if self.cfg.torch_threads:
+            torch.set_num_threads(self.cfg.torch_threads)
+        self.parts = build_parts(self.resolved, self.say)  # closes what it started when a part fails
+        self._name_parts(self.parts)
+        self.rng = np.random.default_rng(self.cfg.seed)
         self.epoch = 0  # epochs completed
         self.begun = 0  # the last epoch told to the sampler by begin_epoch (once per epoch)
         self.wall_offset = 0.0  # wall time of earlier sessions of this run
 
-    def _build_env(self):
-        """The resolved run's env: its evaluator (None when it offers none, or ground truth is off), the
-        test sets evaluated, its annotator."""
-        cfg, run = self.cfg, self.resolved
-        self.source, self.T = run.source, run.facts.episode_steps
-        self.tool_env = self._tool.unwrapped  # its own API (ground truth)
-        for note in run.env_notes:
-            self.say(f"env {self.source.name}: {note}")
-        offered = evaluator_of(self.tool_env) if cfg.ground_truth else None
-        self.test_sets = cfg.test_sets  # resolved: every set the env offers unless the config names them
-        self.evaluator = offered if self.test_sets else None
-        return offered, annotator_of(self.tool_env) if cfg.ground_truth else None
-
-    def _build_modules(self, annotator) -> None:
-        """The algorithm's modules: reward VAE, SAC, buffer (and the stored states' ground truth), goal sampler."""
-        cfg, why = self.cfg, self.resolved.precision_why
-        image_shape = (cfg.image_size, cfg.image_size, 3)
-        act_dim = self._tool.action_space.shape[0]
-        L = cfg.vae.latent_dim
-        self.vae, self.sac = build_agent(self.resolved)
-        self.policy = GoalPolicy(self.vae.model, self.sac, self.device)
-        what = "SAC's hidden layers in bfloat16" if self.precision == "bf16" else "float32 throughout"
-        self.say(f"precision: {self.precision} ({what}{'; ' + why if why != 'as asked' else ''})")
-        self.buffer = EpisodeBuffer(cfg.buffer_capacity, self.T, image_shape, act_dim, L)
-        self.truth = StoredGroundTruth(annotator, self.buffer.capacity) if annotator is not None else None
-        space = GoalSpace(self.buffer.capacity, self.buffer.goal_candidates, cfg.start_exploration, self.buffer.valid)
-        ctx = SamplerContext(cfg, space, image_shape, self.device, cfg.seed)
-        factory = self.resolved.sampler_factory
-        self.sampler: GoalSampler = build_sampler(ctx, self.resolved.sampler_name) if factory is None else factory(ctx)
-        check_sampler(self.sampler)
-        self.sampler_gen = torch.Generator(device=self.device).manual_seed(cfg.seed + 1)
-        self.probe = GroundTruthProbe(self.tool_env) if cfg.probe else None
-        if self.probe is not None:
-            self.say("probe: exploration goals from the ground truth over the test sets' regions (a diagnostic)")
-
-    def _build_envs(self, offered) -> None:
-        """The envs that step, training and evaluation, each with its own step counter."""
-        cfg = self.cfg
-        if self.evaluator is None:
-            if not cfg.ground_truth:
-                why_not = "ground-truth logging is off"
-            elif offered is not None:
-                why_not = "no test sets"
-            else:
-                why_not = "the env offers no test goals (grimgep.envs.protocol.Evaluator)"
-            self.say(f"no evaluation: {why_not}")
-        n_eval = cfg.eval_parallel if self.evaluator is not None else 0
-        self.say(f"starting {cfg.goals_per_epoch} + {n_eval} {self.source.name} envs (training, evaluation)")
-        self.envs = make_vector_env(self.source.make, cfg.goals_per_epoch, one_per_process(self.tool_env))
-        self.collector = Rollouts(self.envs, self.T, cfg.vae.latent_dim, self.encode, self.truth)
-        self.evaluation: Evaluation | None = build_evaluation(self.resolved, self.encode)
-        if self.evaluation is not None:
-            self.eval_envs = self.evaluation.rollouts.envs
+    def _name_parts(self, p: RunParts) -> None:
+        """The parts under the names the phases use (``self.vae``, ``self.buffer``...)."""
+        run = self.resolved
+        self.device, self.precision = run.device, self.cfg.precision
+        self.source, self.T, self.test_sets = run.source, run.facts.episode_steps, self.cfg.test_sets
+        self.tool_env, self.evaluator = p.tool_env, p.evaluator
+        self.vae, self.sac, self.policy, self.buffer, self.truth = p.vae, p.sac, p.policy, p.buffer, p.truth
+        self.sampler: GoalSampler = p.sampler
+        self.sampler_gen, self.probe = p.sampler_gen, p.probe
+        self.envs, self.collector, self.evaluation = p.envs, p.collector, p.evaluation
+        self.eval_envs = None if p.evaluation is None else p.evaluation.rollouts.envs
 
     @property
     def env_steps(self) -> int:
@@ -240,13 +145,8 @@ class Trainer:
 
     def close(self) -> None:
         """Close every env (idempotent)."""
-        for envs in (self.envs, self.eval_envs):
-            if envs is not None:
-                envs.close()
+        (self.resolved if self.parts is None else self.parts).close()
         self.envs = self.eval_envs = None
-        if self._tool is not None:
-            self.resolved.close()
-            self._tool = self.tool_env = None
 
     def __enter__(self) -> Trainer:
         return self

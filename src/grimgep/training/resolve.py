@@ -26,7 +26,7 @@ from grimgep.perf import Precision, resolve_precision
 from grimgep.training import config as config_mod
 
 if TYPE_CHECKING:
-    from grimgep.training.loop import SamplerFactory
+    from grimgep.training.parts import SamplerFactory
 
 
 def pick_device(name: str) -> torch.device:
