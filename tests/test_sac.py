@@ -149,6 +149,29 @@ def naive_q(q: TwinQ, k: int, obs: torch.Tensor, act: torch.Tensor) -> torch.Ten
     return nn.Sequential(*layers)(torch.cat([obs, act], -1)).squeeze(-1)
 
 
+def autograd_q(q: TwinQ, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
+    """``Q (E, B)`` of a TwinQ in plain autograd on its own parameters (the gradients' reference)."""
+    x = torch.cat([obs, act], 1)  # (B, obs_dim + A)
+    h = torch.relu(torch.baddbmm(q.b0, x.expand(2, *x.shape), torch.cat([q.w0_obs, q.w0_act], 1)))  # (E, B, H0)
+    n = len(q.weights)
+    for i, (w, b) in enumerate(zip(q.weights, q.biases, strict=True)):
+        h = torch.baddbmm(b, h, w)  # (E, B, out)
+        if i < n - 1:
+            h = torch.relu(h)
+    return h.squeeze(-1)
+
+
+def test_the_target_critics_forward_refuses_autograd() -> None:
+    agent = SAC(OBS, ACT, TINY, seed=0)
+    batch = make_batch(0)
+    with pytest.raises(RuntimeError, match="torch.no_grad"):
+        agent.q_target(batch.obs, batch.actions)
+    with torch.no_grad():
+        for k in range(2):  # and the reference agrees with the naive MLPs
+            ref = naive_q(agent.q, k, batch.obs, batch.actions)
+            assert torch.allclose(autograd_q(agent.q, batch.obs, batch.actions)[k], ref, atol=1e-5)
+
+
 def test_fused_twin_q_matches_naive_mlps() -> None:
     agent = SAC(OBS, ACT, TINY, seed=0)
     batch = make_batch(0)
@@ -168,7 +191,7 @@ def test_no_grad_fast_paths_match_autograd_forwards() -> None:
     agent = SAC(OBS, ACT, TINY, seed=0)
     batch = make_batch(1)
     mean_g, log_std_g = agent.policy(batch.obs)
-    q_g = agent.q(batch.obs, batch.actions)
+    q_g = autograd_q(agent.q, batch.obs, batch.actions)
     with torch.no_grad():
         mean_n, log_std_n = agent.policy(batch.obs)
         q_n = agent.q(batch.obs, batch.actions)
@@ -185,8 +208,8 @@ def test_twin_q_train_fn_gradients_match_autograd() -> None:
     (_TwinQTrainFn.apply(obs, a, pi, *q.params()) * w).sum().backward()
     got = [p.grad.clone() for p in q.params()]
     got_pi = pi.grad.clone()
-    ref = torch.autograd.grad((q(obs, a) * w[:, 0]).sum(), q.params())  # critic rows only
-    (ref_pi,) = torch.autograd.grad((q(obs, pi) * w[:, 1]).sum(), pi)
+    ref = torch.autograd.grad((autograd_q(q, obs, a) * w[:, 0]).sum(), q.params())  # critic rows only
+    (ref_pi,) = torch.autograd.grad((autograd_q(q, obs, pi) * w[:, 1]).sum(), pi)
     for x, y in zip(got, ref, strict=True):
         assert torch.allclose(x, y, atol=1e-10)
     assert torch.allclose(got_pi, ref_pi, atol=1e-10)
@@ -247,10 +270,10 @@ def test_policy_loss_gradient_matches_autograd_reference() -> None:
     m, ls = agent.policy(batch.obs)
     a_pi, logp = squashed_gaussian(m, ls, agent._noise((B, ACT)))
     q_params = list(agent.q.parameters())
-    q_pi = agent.q(batch.obs, a_pi)
+    q_pi = autograd_q(agent.q, batch.obs, a_pi)
     pol = (alpha * logp - q_pi.min(0).values).mean()
     ref = torch.autograd.grad(pol, list(agent.policy.parameters()))
-    q_loss = 0.5 * (agent.q(batch.obs, batch.actions) - y).square().mean(1).sum()
+    q_loss = 0.5 * (autograd_q(agent.q, batch.obs, batch.actions) - y).square().mean(1).sum()
     ref_q = torch.autograd.grad(q_loss, q_params)
     for x, r in zip(got, ref, strict=True):
         assert torch.allclose(x, r, atol=1e-6)
@@ -340,11 +363,11 @@ def test_low_precision_twin_q_layout_is_exact_in_double() -> None:
         out = _TwinQTrainFnLowP.apply(torch.double, obs, a, pi, *q.params())
         assert torch.allclose(out, _TwinQTrainFn.apply(obs, a, pi, *q.params()), atol=1e-12)
         (out * w).sum().backward()
-        ref = torch.autograd.grad((q(obs, a) * w[:, 0]).sum(), q.params())  # critic rows only
+        ref = torch.autograd.grad((autograd_q(q, obs, a) * w[:, 0]).sum(), q.params())  # critic rows only
         for p, r in zip(q.params(), ref, strict=True):
             assert torch.allclose(p.grad, r, atol=1e-10)
         if needs_pi:
-            (ref_pi,) = torch.autograd.grad((q(obs, pi) * w[:, 1]).sum(), pi)
+            (ref_pi,) = torch.autograd.grad((autograd_q(q, obs, pi) * w[:, 1]).sum(), pi)
             assert torch.allclose(pi.grad, ref_pi, atol=1e-10)
 
 

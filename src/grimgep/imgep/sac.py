@@ -244,11 +244,18 @@ class TwinQ(nn.Module):
         return [self.w0_obs, self.w0_act, self.b0, *self.weights, *self.biases]
 
     def forward(self, obs: torch.Tensor, actions: torch.Tensor, cdt: torch.dtype | None = None) -> torch.Tensor:
-        """``obs (B, obs_dim), actions (B, A) -> Q (E, B)`` (plain autograd).
+        """``obs (B, obs_dim), actions (B, A) -> Q (E, B)``, without autograd: the target critic's
+        forward (training's critic goes through :class:`_TwinQTrainFn`, whose reference is
+        :class:`grimgep.imgep.sac_plain.PlainSAC`).
 
         ``cdt``: the hidden layers' compute dtype (None: the parameters' own); the Q heads
         always compute in the parameters' dtype.
         """
+        if torch.is_grad_enabled():
+            raise RuntimeError(
+                "TwinQ.forward runs without autograd (the target critic): call it under torch.no_grad(); "
+                "gradients of the critic come from _TwinQTrainFn"
+            )
         e = self.n_critics
         if cdt is not None and cdt != self.b0.dtype:
             x = torch.cat([obs, actions], 1).to(cdt)  # (B, obs_dim + A)
@@ -263,19 +270,10 @@ class TwinQ(nn.Module):
             return torch.stack(q)  # (E, B)
         x = torch.cat([obs, actions], 1)  # (B, obs_dim + A)
         w0 = torch.cat([self.w0_obs, self.w0_act], 1)  # (E, obs_dim + A, H0)
-        if torch.is_grad_enabled():
-            h = torch.relu(torch.baddbmm(self.b0, x.expand(e, *x.shape), w0))  # (E, B, H0)
-        else:  # no autograd (the target critic): matmul, then bias + ReLU in one pass
-            h = add_relu_(torch.matmul(x, w0), self.b0)
-        n = len(self.weights)
-        for i, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
-            if i < n - 1 and not torch.is_grad_enabled():
-                h = add_relu_(torch.bmm(h, w), b)  # (E, B, out)
-                continue
-            h = torch.baddbmm(b, h, w)  # (E, B, out)
-            if i < n - 1:
-                h = torch.relu(h)
-        return h.squeeze(-1)
+        h = add_relu_(torch.matmul(x, w0), self.b0)  # matmul, then bias + ReLU in one pass: (E, B, H0)
+        for w, b in zip(self.weights[:-1], self.biases[:-1], strict=True):
+            h = add_relu_(torch.bmm(h, w), b)  # (E, B, out)
+        return torch.baddbmm(self.biases[-1], h, self.weights[-1]).squeeze(-1)  # (E, B)
 
 
 _threshold_backward = torch.ops.aten.threshold_backward
