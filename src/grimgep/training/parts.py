@@ -27,7 +27,7 @@ from grimgep.imgep.vae import VAETrainer
 from grimgep.training import config as config_mod
 from grimgep.training.collect import Evaluation, Rollouts
 from grimgep.training.ground_truth import StoredGroundTruth
-from grimgep.training.policy import GoalPolicy, build_agent, build_evaluation
+from grimgep.training.policy import GoalPolicy, build_agent, build_evaluation, run_evaluator
 from grimgep.training.probe import GroundTruthProbe
 from grimgep.training.resolve import ResolvedRun
 
@@ -111,7 +111,6 @@ def _modules(run: ResolvedRun, say: Callable[[str], None]) -> RunParts:
     cfg, tool_env = run.cfg, run.tool.unwrapped
     for note in run.env_notes:
         say(f"env {run.source.name}: {note}")
-    offered = evaluator_of(tool_env) if cfg.ground_truth else None
     annotator = annotator_of(tool_env) if cfg.ground_truth else None
     image_shape = (cfg.image_size, cfg.image_size, 3)
     act_dim = run.tool.action_space.shape[0]
@@ -130,7 +129,7 @@ def _modules(run: ResolvedRun, say: Callable[[str], None]) -> RunParts:
     probe = GroundTruthProbe(tool_env) if cfg.probe else None
     if probe is not None:
         say("probe: exploration goals from the ground truth over the test sets' regions (a diagnostic)")
-    evaluator = offered if cfg.test_sets else None
+    evaluator = run_evaluator(run)
     policy = GoalPolicy(vae.model, sac, run.device)
     return RunParts(run, tool_env, evaluator, vae, sac, policy, buffer, truth, sampler, sampler_gen, probe)
 

@@ -13,7 +13,7 @@ import numpy as np
 import torch
 
 from grimgep.envs import make_vector_env, one_per_process
-from grimgep.envs.protocol import evaluator_of
+from grimgep.envs.protocol import Evaluator, evaluator_of
 from grimgep.imgep.sac import SAC
 from grimgep.imgep.sac_plain import PlainSAC
 from grimgep.imgep.vae import ConvVAE, VAETrainer, to_float
@@ -60,17 +60,23 @@ class GoalPolicy:
         return policy
 
 
+def run_evaluator(run: ResolvedRun) -> Evaluator | None:
+    """The env's evaluator when the run evaluates (ground truth on, test sets decided), else None."""
+    offered = evaluator_of(run.tool.unwrapped) if run.cfg.ground_truth else None
+    return offered if run.cfg.test_sets else None
+
+
 def build_evaluation(run: ResolvedRun, encode) -> Evaluation | None:
     """The run's evaluation on its test sets in ``eval_parallel`` envs of its own (None: the run
     evaluates nothing: ground truth off, no test sets, or an env without an evaluator). Close it
     with ``evaluation.rollouts.envs.close()``."""
     cfg = run.cfg
-    offered = evaluator_of(run.tool.unwrapped) if cfg.ground_truth else None
-    if offered is None or not cfg.test_sets:
+    offered = run_evaluator(run)
+    if offered is None:
         return None
     envs = make_vector_env(run.source.make, cfg.eval_parallel, one_per_process(run.tool.unwrapped))
     rollouts = Rollouts(envs, run.facts.episode_steps, cfg.vae.latent_dim, encode, evaluator=offered)
     return Evaluation(rollouts, offered, cfg.test_sets)
 
 
-__all__ = ["GoalPolicy", "build_agent", "build_evaluation"]
+__all__ = ["GoalPolicy", "build_agent", "build_evaluation", "run_evaluator"]
