@@ -13,7 +13,16 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import grimgep  # noqa: F401
-from grimgep.envs.explore3d import CATEGORIES, LABELS, Explore3DEnv, f1_batch, f1_score, labels_of_counts
+from grimgep.envs.explore3d import (
+    CATEGORIES,
+    LABELS,
+    Explore3DEnv,
+    entity_box,
+    f1_batch,
+    f1_score,
+    labels_of_counts,
+    outside_frustum,
+)
 
 pytestmark = pytest.mark.integration  # trainings, subprocesses, MiniWorld or sweeps
 
@@ -226,6 +235,52 @@ def test_visibility_hand_placed_cases(env):
     assert "clock" in frozenset(n for n, c in edge.items() if c >= env.min_pixels)
     gone = counts_at(env, (3.0, 0.0, 4.2), math.pi / 2 + 2.2 * half_fov)
     assert gone["clock"] == 0
+
+
+def test_culled_counts_equal_the_counts_of_drawing_every_object(env):
+    """Objects outside the view frustum are not drawn: on 400 poses over the whole map, TV on and
+    off, every count is the one of drawing all 14 objects, and most objects were skipped."""
+    env.reset(seed=0)
+    rng = np.random.default_rng(3)
+    skipped = seen = 0
+    for x, z, d, on in zip(rng.uniform(0.3, 11.7, 400), rng.uniform(0.3, 11.7, 400), rng.uniform(-4, 4, 400), rng.random(400) < 0.5):
+        env.agent.pos, env.agent.dir, env.tv_on = np.array([x, 0.0, z]), d, bool(on)
+        culled, drawn = env.pixel_counts(cull=True), env.pixel_counts(cull=False)
+        assert culled == drawn, (x, z, d, on)
+        skipped += sum(culled[n] == 0 for n in culled)
+        seen += sum(c > 0 for c in culled.values())
+    assert seen > 200 and skipped > 0.5 * 400 * len(env.objects)
+
+
+def test_outside_frustum_by_hand():
+    clip = np.eye(4)  # the clip volume is the cube [-1, 1]^3 (w = 1)
+    box = lambda lo, hi: np.array([[x, y, z, 1.0] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+    boxes = np.stack([
+        box((-0.5, -0.5, -0.5), (0.5, 0.5, 0.5)),  # inside
+        box((2.0, 0.0, 0.0), (3.0, 0.5, 0.5)),  # beyond x = w
+        box((0.5, -0.2, -0.2), (2.0, 0.2, 0.2)),  # across x = w: partly inside
+        box((-0.5, -3.0, -0.5), (0.5, -1.5, 0.5)),  # beyond y = -w
+        box((1.0, 0.0, 0.0), (2.0, 0.5, 0.5)),  # touching x = w: kept
+        box((2.0, 2.0, 0.0), (3.0, -2.0, 0.5)),  # beyond x = w, across y
+    ])  # fmt: skip
+    np.testing.assert_array_equal(outside_frustum(boxes, clip), [False, True, False, True, False, True])
+    behind = np.stack([box((-0.5, -0.5, -0.5), (0.5, 0.5, 0.5))]) * np.array([1, 1, 1, -1.0])  # w < 0 everywhere
+    assert outside_frustum(behind, clip).tolist() == [True]
+
+
+def test_entity_box_holds_the_drawn_vertices(env):
+    env.reset(seed=0)
+    frame = env.objects["clock"]  # an ImageFrame on the north wall, facing +z (dir -pi/2)
+    corners = entity_box(frame)[:, :3]
+    np.testing.assert_allclose(corners.min(0), frame.pos - [frame.width / 2, frame.height / 2, 0.0], atol=1e-12)
+    np.testing.assert_allclose(corners.max(0), frame.pos + [frame.width / 2, frame.height / 2, frame.depth], atol=1e-12)
+    for name, ent in env.objects.items():  # every mesh vertex, as MeshEnt.render places it, lies in its box
+        if hasattr(ent, "mesh"):
+            c, s = math.cos(ent.dir), math.sin(ent.dir)
+            verts = np.concatenate([np.asarray(v.vertices).reshape(-1, 3) for v in ent.mesh.vlists])
+            world = ent.scale * verts @ np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]]).T + ent.pos
+            box = entity_box(ent)[:, :3]
+            assert (world >= box.min(0) - 1e-6).all() and (world <= box.max(0) + 1e-6).all(), name
 
 
 def rss_kib():

@@ -88,3 +88,49 @@ def test_where_stored_by_hand():
     again = StoredGroundTruth(RoomsByCategory(), capacity=12)
     again.load_state_dict(truth.state_dict())
     assert again.where_stored(3, np.arange(3)) == truth.where_stored(3, np.arange(3))
+
+
+class CountingRenders(RoomsByCategory):
+    """The annotator above, counting the states it is asked to 'render' (``rendered = 0`` restarts
+    the count: storing states asks it for their rooms, a cheap path here)."""
+
+    def __init__(self):
+        self.rendered = 0
+
+    def ground_truth(self, categories, vectors):
+        self.rendered += len(categories)
+        return super().ground_truth(categories, vectors)
+
+
+def test_a_resumed_run_renders_no_state_twice():
+    env = CountingRenders()
+    truth = StoredGroundTruth(env, capacity=6)
+    truth.store(np.arange(6), StepRecord(np.array([[0, 1, 2], [2, 1, 0]], np.int8), np.zeros((2, 3, 0), np.float32)))
+    env.rendered = 0
+    first = truth.labels_of(np.array([0, 1, 4]))
+    assert env.rendered == 3
+    again_env = CountingRenders()
+    again = StoredGroundTruth(again_env, capacity=6)
+    again.load_state_dict(truth.state_dict())
+    again_env.rendered = 0
+    np.testing.assert_array_equal(again.labels_of(np.array([0, 1, 4])), first)
+    np.testing.assert_array_equal(again.rooms_of(np.array([4, 1])), truth.rooms_of(np.array([4, 1])))
+    assert again_env.rendered == 0  # known before the checkpoint: not rendered again
+    again.labels_of(np.array([2, 4]))
+    assert again_env.rendered == 1  # state 2 was never asked for
+
+
+def test_a_checkpoint_from_before_the_kept_renders_renders_every_state_again():
+    from grimgep.training import compat
+
+    env = CountingRenders()
+    truth = StoredGroundTruth(env, capacity=6)
+    truth.store(np.arange(3), StepRecord(np.array([[0, 1, 2]], np.int8), np.zeros((1, 3, 0), np.float32)))
+    truth.labels_of(np.arange(3))
+    old = {k: v for k, v in truth.state_dict().items() if k in ("categories", "vectors", "n_states")}
+    again_env = CountingRenders()
+    again = StoredGroundTruth(again_env, capacity=6)
+    again.load_state_dict(compat.upgrade_checkpoint({"truth": old})["truth"])
+    again_env.rendered = 0
+    np.testing.assert_array_equal(again.labels_of(np.arange(3)), truth.labels_of(np.arange(3)))
+    assert again_env.rendered == 3

@@ -225,8 +225,9 @@ class Explore3DEnv(mw.MiniWorldEnv):
         self.tv_on = False
         self._prev_toggle = 0.0
         self._tv_image = None
-        self._vis_fb = None  # single-sample frame buffer and query object, made on first use
-        self._query = None
+        self._vis_fb = None  # single-sample frame buffer and query objects, made on first use
+        self._queries = None
+        self._boxes = None  # the objects' bounding boxes, made on first use after each world
         with _without_msaa_fallback_lines():
             super().__init__(
                 max_episode_steps=max_episode_steps,
@@ -286,6 +287,7 @@ class Explore3DEnv(mw.MiniWorldEnv):
             else:
                 self.entities.append(ent)
         self.objects = E
+        self._boxes = None
         self._ent_names = {id(e): n for n, e in E.items()}
         self.place_agent(pos=START_POS.copy(), dir=START_DIR)
         self.tv_on = False
@@ -323,13 +325,15 @@ class Explore3DEnv(mw.MiniWorldEnv):
         self._show_tv(img if self.tv_on else None)
         return self.render_obs()
 
-    def pixel_counts(self) -> dict[str, int]:
-        """Pixels of each object visible from the current pose (occluders included)."""
+    def pixel_counts(self, cull: bool = True) -> dict[str, int]:
+        """Pixels of each object visible from the current pose (occluders included). With ``cull``,
+        an object whose bounding box lies wholly outside the view frustum counts 0 without being
+        drawn: no fragment of it could pass clipping, so the counts are those of drawing it."""
         self.shadow_window.switch_to()
         if self._vis_fb is None:
             self._vis_fb = FrameBuffer(self.obs_fb.width, self.obs_fb.height, 1)  # 1 sample: counts are pixels
-            self._query = gl.GLuint(0)
-            gl.glGenQueries(1, byref(self._query))  # one query object, reused for every count
+            self._queries = (gl.GLuint * len(self.objects))()
+            gl.glGenQueries(len(self.objects), self._queries)  # one query object per object, reused
         fb = self._vis_fb
         fb.bind()
         gl.glClearColor(0, 0, 0, 1.0)
@@ -345,23 +349,32 @@ class Explore3DEnv(mw.MiniWorldEnv):
         for ent in self.entities:
             if not ent.is_static and ent is not self.agent:
                 ent.render()
+        names = list(self.objects)
+        drawn = np.ones(len(names), bool) if not cull else ~outside_frustum(self._object_boxes(), clip_matrix())
         gl.glColorMask(gl.GL_FALSE, gl.GL_FALSE, gl.GL_FALSE, gl.GL_FALSE)
         gl.glDepthMask(gl.GL_FALSE)
         gl.glDepthFunc(gl.GL_LEQUAL)
-        counts = {}
+        counts = dict.fromkeys(names, 0)
         result = gl.GLuint(0)
         try:
-            for name, ent in self.objects.items():
-                gl.glBeginQuery(gl.GL_SAMPLES_PASSED, self._query)
-                ent.render()  # the object's own fragments pass at equal depth; occluded ones fail
+            for k in np.flatnonzero(drawn):  # every query issued, then read: one wait, not one per object
+                gl.glBeginQuery(gl.GL_SAMPLES_PASSED, self._queries[k])
+                self.objects[names[k]].render()  # the object's own fragments pass at equal depth; occluded ones fail
                 gl.glEndQuery(gl.GL_SAMPLES_PASSED)
-                gl.glGetQueryObjectuiv(self._query, gl.GL_QUERY_RESULT, byref(result))
-                counts[name] = int(result.value)
+            for k in np.flatnonzero(drawn):
+                gl.glGetQueryObjectuiv(self._queries[k], gl.GL_QUERY_RESULT, byref(result))
+                counts[names[k]] = int(result.value)
         finally:
             gl.glColorMask(gl.GL_TRUE, gl.GL_TRUE, gl.GL_TRUE, gl.GL_TRUE)
             gl.glDepthMask(gl.GL_TRUE)
             gl.glDepthFunc(gl.GL_LESS)
         return counts
+
+    def _object_boxes(self) -> np.ndarray:
+        """(objects, 8, 4) homogeneous world corners of a box around each object (static: made once per world)."""
+        if self._boxes is None:
+            self._boxes = np.stack([entity_box(e) for e in self.objects.values()])
+        return self._boxes
 
     def visible_objects(self) -> frozenset[str]:
         return frozenset(n for n, c in self.pixel_counts().items() if c >= self.min_pixels)
@@ -568,13 +581,49 @@ class Explore3DEnv(mw.MiniWorldEnv):
         return self.render_obs()
 
     def close(self):
-        if self._query is not None:
+        if self._queries is not None:
             try:
-                gl.glDeleteQueries(1, byref(self._query))
+                gl.glDeleteQueries(len(self._queries), self._queries)
             except Exception:  # the context may already be gone
                 pass
-            self._query = None
+            self._queries = None
         super().close()
+
+
+def entity_box(ent) -> np.ndarray:
+    """(8, 4) homogeneous world corners of a box holding every vertex a MiniWorld ``MeshEnt`` or
+    ``ImageFrame`` draws: its local extents through the transform its ``render`` applies
+    (``glTranslatef(pos)``, a mesh's ``glScalef(scale)``, ``glRotatef(dir)`` about y)."""
+    if isinstance(ent, MeshEnt):
+        lo, hi, scale = np.asarray(ent.mesh.min_coords, np.float64), np.asarray(ent.mesh.max_coords, np.float64), ent.scale
+    elif isinstance(ent, ImageFrame):
+        hy, hz = ent.height / 2, ent.width / 2
+        lo, hi, scale = np.array([0.0, -hy, -hz]), np.array([ent.depth, hy, hz]), 1.0
+    else:
+        raise TypeError(f"no bounding box for {type(ent).__name__}: only MeshEnt and ImageFrame")
+    corners = np.array([[(lo, hi)[i][0], (lo, hi)[j][1], (lo, hi)[k][2]] for i in (0, 1) for j in (0, 1) for k in (0, 1)])
+    c, s = math.cos(ent.dir), math.sin(ent.dir)
+    rot = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])  # glRotatef(dir, 0, 1, 0)
+    world = scale * corners @ rot.T + np.asarray(ent.pos, np.float64)  # (8, 3)
+    return np.column_stack([world, np.ones(8)])
+
+
+def clip_matrix() -> np.ndarray:
+    """(4, 4) the current GL projection times modelview: world point (4,) -> clip coordinates."""
+    proj, view = (gl.GLdouble * 16)(), (gl.GLdouble * 16)()
+    gl.glGetDoublev(gl.GL_PROJECTION_MATRIX, proj)
+    gl.glGetDoublev(gl.GL_MODELVIEW_MATRIX, view)
+    return np.array(proj).reshape(4, 4).T @ np.array(view).reshape(4, 4).T  # GL stores column-major
+
+
+def outside_frustum(boxes: np.ndarray, clip: np.ndarray, tol: float = 1e-6) -> np.ndarray:
+    """(m,) bool: box ``i``'s 8 corners (m, 8, 4) all lie beyond one plane of the clip volume
+    (-w <= x, y, z <= w), so nothing inside its box can be drawn. ``tol`` keeps a box touching a
+    plane to within rounding inside (a false 'inside' only costs a draw)."""
+    c = boxes @ clip.T  # (m, 8, 4) clip coordinates
+    w = c[..., 3:]
+    beyond = np.concatenate([c[..., :3] - w, -w - c[..., :3]], axis=-1) > tol * np.maximum(1.0, np.abs(w))  # (m, 8, 6)
+    return beyond.all(axis=1).any(axis=1)
 
 
 def check_state(state) -> None:

@@ -41,7 +41,9 @@ def upgrade_checkpoint(d: dict) -> dict:
       cluster (``sampled``), now their counts (``sampled_counts``); a checkpoint rewritten by
       ``grimgep upgrade`` from before 0.2 has no ``n_stored`` (the clustered states' count); before
       0.5 there were no ``history_lengths`` (the fair start's view of the clusters: each counted as
-      estimable, so it owes nothing until the next update refits them).
+      estimable, so it owes nothing until the next update refits them);
+    * before 0.5 the stored ground truth kept no rendered labels and rooms (``known``): every state's
+      are rendered again when first asked.
     """
     d = dict(d)
     buffer = dict(d.get("buffer", {}))
@@ -52,6 +54,11 @@ def upgrade_checkpoint(d: dict) -> dict:
             "truth", {"categories": cats.reshape(-1), "vectors": gt.reshape(cats.size, -1), "n_states": cats.size}
         )
         d["buffer"] = buffer
+    truth = d.get("truth")
+    if isinstance(truth, dict) and "known" not in truth:  # before 0.5: nothing rendered was kept
+        n = int(truth["n_states"])
+        labels = np.zeros((n, 1), bool)  # broadcast to the env's labels on load: unknown, so never read
+        d["truth"] = {**truth, "labels": labels, "rooms": np.zeros(n, np.int64), "known": np.zeros(n, bool)}
     sampler = d.get("sampler")
     if isinstance(sampler, dict) and "labels" in sampler and "inner" in sampler:
         d["sampler"] = _upgrade_grimgep(sampler)

@@ -199,13 +199,22 @@ class StoredGroundTruth:
 
     # -- checkpoints ---------------------------------------------------------------------------
     def state_dict(self) -> dict:
+        """What was collected and what was rendered since: a resumed run renders no state twice."""
         n = self.n_states
-        return {"categories": self._cats[:n], "vectors": self._vectors[:n], "n_states": n}
+        return {
+            "categories": self._cats[:n],
+            "vectors": self._vectors[:n],
+            "n_states": n,
+            "labels": self._labels[:n],
+            "rooms": self._rooms[:n],
+            "known": self._known[:n],
+        }
 
     def load_state_dict(self, d: dict) -> None:
         n = int(d["n_states"])
         self._cats[:n], self._vectors[:n] = d["categories"], d["vectors"]
-        self._known[:] = False
+        self._labels[:n], self._rooms[:n], self._known[:n] = d["labels"], d["rooms"], d["known"]
+        self._known[n:] = False
         self.n_states = n
         self._note_rooms(np.arange(n))
 
