@@ -73,7 +73,10 @@ TIME_PREFIX = "time_"
 #: as before 0.3. With it the code of 0.3 must reproduce a reference of 0.2 exactly: the logger's own
 #: generator is then shown to be the only change to what a run trains.
 LEGACY_LOG_RNG = (
-    "import sys; from grimgep.training import loop; loop.Trainer.log_rng = lambda self, epoch: self.rng; "
+    "import sys; from grimgep.training import loop; init = loop.Trainer.__init__\n"
+    "def legacy(self, *a, **k):\n"
+    "    init(self, *a, **k); self.recorder.log_rng = lambda epoch: self.rng\n"
+    "loop.Trainer.__init__ = legacy\n"
     "from grimgep.cli import main; main(sys.argv[1:])"
 )
 

@@ -91,6 +91,35 @@ def test_the_rule_catches_an_upward_import(tmp_path):
     ]
 
 
+#: The longest a function in ``src/`` may be, in lines (decorators and docstring included).
+MAX_FUNCTION_LINES = 60
+
+
+def long_functions(source: str, limit: int = MAX_FUNCTION_LINES) -> list[tuple[str, int]]:
+    """``(name, lines)`` of every function longer than ``limit`` lines whose first line does not
+    carry a ``# long:`` comment saying why."""
+    lines = source.splitlines()
+    out = []
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            n = node.end_lineno - node.lineno + 1
+            if n > limit and "# long:" not in lines[node.lineno - 1]:
+                out.append((node.name, n))
+    return out
+
+
+def test_no_function_is_longer_than_60_lines():
+    too_long = [f"{name}: {fn} ({n} lines)" for name, p in modules() for fn, n in long_functions(p.read_text())]
+    assert too_long == []
+
+
+def test_the_length_rule_catches_a_long_function():
+    body = "".join(f"    x{i} = {i}\n" for i in range(60))
+    assert long_functions(f"def f():\n{body}") == [("f", 61)]
+    assert long_functions(f"def f():  # long: one table, read top to bottom\n{body}") == []
+    assert long_functions(f"def f():\n{body[: -len('    x59 = 59') - 1]}") == []
+
+
 def test_config_and_cli_import_without_torch():
     code = (
         "import sys, grimgep.cli, grimgep.training.config as c; c.tiny().validate(); "

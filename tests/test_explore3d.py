@@ -243,7 +243,9 @@ def test_culled_counts_equal_the_counts_of_drawing_every_object(env):
     env.reset(seed=0)
     rng = np.random.default_rng(3)
     skipped = seen = 0
-    for x, z, d, on in zip(rng.uniform(0.3, 11.7, 400), rng.uniform(0.3, 11.7, 400), rng.uniform(-4, 4, 400), rng.random(400) < 0.5):
+    for x, z, d, on in zip(
+        rng.uniform(0.3, 11.7, 400), rng.uniform(0.3, 11.7, 400), rng.uniform(-4, 4, 400), rng.random(400) < 0.5
+    ):
         env.agent.pos, env.agent.dir, env.tv_on = np.array([x, 0.0, z]), d, bool(on)
         culled, drawn = env.pixel_counts(cull=True), env.pixel_counts(cull=False)
         assert culled == drawn, (x, z, d, on)
@@ -254,7 +256,9 @@ def test_culled_counts_equal_the_counts_of_drawing_every_object(env):
 
 def test_outside_frustum_by_hand():
     clip = np.eye(4)  # the clip volume is the cube [-1, 1]^3 (w = 1)
-    box = lambda lo, hi: np.array([[x, y, z, 1.0] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+    box = lambda lo, hi: np.array(
+        [[x, y, z, 1.0] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
+    )
     boxes = np.stack([
         box((-0.5, -0.5, -0.5), (0.5, 0.5, 0.5)),  # inside
         box((2.0, 0.0, 0.0), (3.0, 0.5, 0.5)),  # beyond x = w

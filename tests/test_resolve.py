@@ -153,6 +153,7 @@ def test_the_config_only_travels_down(tmp_path):
         ("lifecycle", "config"),  # save() into the run folder
         ("lifecycle", "loop"),  # Trainer(run)
         ("loop", "parts"),  # build_parts(run)
+        ("loop", "epoch"),  # EpochPhases.__init__(run, parts)
         ("parts", "policy"),  # build_agent(run), build_evaluation(run)
         ("lifecycle", "eta"),  # EpochEta(cfg), made in Trainer.run (whose own frames take no config)
     }

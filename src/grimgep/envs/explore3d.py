@@ -595,13 +595,19 @@ def entity_box(ent) -> np.ndarray:
     ``ImageFrame`` draws: its local extents through the transform its ``render`` applies
     (``glTranslatef(pos)``, a mesh's ``glScalef(scale)``, ``glRotatef(dir)`` about y)."""
     if isinstance(ent, MeshEnt):
-        lo, hi, scale = np.asarray(ent.mesh.min_coords, np.float64), np.asarray(ent.mesh.max_coords, np.float64), ent.scale
+        lo, hi, scale = (
+            np.asarray(ent.mesh.min_coords, np.float64),
+            np.asarray(ent.mesh.max_coords, np.float64),
+            ent.scale,
+        )
     elif isinstance(ent, ImageFrame):
         hy, hz = ent.height / 2, ent.width / 2
         lo, hi, scale = np.array([0.0, -hy, -hz]), np.array([ent.depth, hy, hz]), 1.0
     else:
         raise TypeError(f"no bounding box for {type(ent).__name__}: only MeshEnt and ImageFrame")
-    corners = np.array([[(lo, hi)[i][0], (lo, hi)[j][1], (lo, hi)[k][2]] for i in (0, 1) for j in (0, 1) for k in (0, 1)])
+    corners = np.array(
+        [[(lo, hi)[i][0], (lo, hi)[j][1], (lo, hi)[k][2]] for i in (0, 1) for j in (0, 1) for k in (0, 1)]
+    )
     c, s = math.cos(ent.dir), math.sin(ent.dir)
     rot = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])  # glRotatef(dir, 0, 1, 0)
     world = scale * corners @ rot.T + np.asarray(ent.pos, np.float64)  # (8, 3)
