@@ -9,12 +9,13 @@ A change that must not alter any result (a refactor) passes when every value is 
 
 ``--src DIR`` records with the package sources in ``DIR`` (e.g. a ``git worktree`` of an older
 commit: ``--src /tmp/old/src``) instead of this checkout's. The reference in
-``dev/same_numbers_ref`` was recorded on a 2-core AVX2-only AMD EPYC machine (torch
-2.13.0+cpu, numpy 2.4.6, scikit-learn 1.9.1) on 2026-12-17 with the code of 0.3, after
-``--legacy-log-rng`` runs of that code had reproduced the 0.2 code (``889467f``) value for value
-on that machine (the logger's own generator is 0.3's one change to what a run trains; earlier
-references: ``54122af``, ``e94d23a``, on an AMX machine). Floating-point results are only
-comparable on the same platform, package versions, torch build and thread count.
+``dev/same_numbers_ref`` was recorded on a 2-core Intel Xeon with AMX and AVX-512 (torch
+2.13.0+cpu, numpy 2.4.6, scikit-learn 1.9.1) on 2026-12-18, after the vector-env fix that changed
+every Explore3D run (the first step of an episode is no longer dropped); its PlaygroundRGB runs
+equal, value for value, those of the code before the fix on that machine. Earlier references:
+``54122af``, ``e94d23a`` (AMX), the one before this (AVX2-only AMD EPYC, the code of 0.3).
+Floating-point results are only comparable on the same platform, package versions, torch build and
+thread count.
 """
 
 from __future__ import annotations

@@ -54,3 +54,19 @@ class VectorObs(gym.Env):
 def dotworld(max_episode_steps: int = 12) -> gym.Env:
     """A factory, as a Python user hands the loop their env."""
     return gym.wrappers.TimeLimit(DotWorld(), max_episode_steps)
+
+
+class StepCounter(gym.Env):
+    """Observes how many steps its episode has taken (an image of that value); truncates after 3."""
+
+    observation_space = gym.spaces.Box(0, 255, (4, 4, 3), np.uint8)
+    action_space = gym.spaces.Discrete(2)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.t = 0
+        return np.zeros((4, 4, 3), np.uint8), {}
+
+    def step(self, action):
+        self.t += 1
+        return np.full((4, 4, 3), self.t, np.uint8), 0.0, False, self.t >= 3, {}

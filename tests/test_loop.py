@@ -9,9 +9,10 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch
-from fake_envs import DotWorld, VectorObs, dotworld
+from fake_envs import DotWorld, StepCounter, VectorObs, dotworld
 from gymnasium.utils.env_checker import check_env
 
+from grimgep.envs import make_vector_env
 from grimgep.envs.adapters import DiscreteActions, ResizeImage, adapt, check_pixel_env
 from grimgep.grim.wrapper import Grimgep
 from grimgep.imgep.samplers import EpochReport, categorical_sample
@@ -254,3 +255,20 @@ def test_the_sampler_hears_begin_epoch_once_per_epoch_first_and_in_order(tmp_pat
         assert all(c[1] == k for c in inside if c[0] == "refresh")
     # the inner sampler draws epoch 1's goals itself; GRIMGEP draws later ones through its own masked sampling
     assert log.count(("sample_goals",)) == (1 if inside_grimgep else 3)
+
+
+@pytest.mark.integration
+@pytest.mark.parametrize("own_process", [False, True])
+def test_the_first_step_after_a_reset_steps_the_episode(own_process):
+    """Each collection resets the vector env and steps it: the first step after a reset must step the
+    new episode, also when the last episode ended at the step before (gymnasium's next-step autoreset
+    then has a reset pending; a subprocess without shared memory kept it through reset() and reset
+    again, dropping the action)."""
+    envs = make_vector_env(StepCounter, 2, own_process=own_process)
+    try:
+        for seeds in ([0, 1], [2, 3], [4, 5]):
+            obs, _ = envs.reset(seed=seeds)
+            steps = [envs.step(np.zeros(2, np.int64))[0][:, 0, 0, 0].tolist() for _ in range(3)]
+            assert obs[:, 0, 0, 0].tolist() == [0, 0] and steps == [[1, 1], [2, 2], [3, 3]], seeds
+    finally:
+        envs.close()

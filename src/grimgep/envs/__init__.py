@@ -170,10 +170,13 @@ def _make_in_worker(make, own_process: bool):
 def make_vector_env(make, n: int, own_process: bool = False) -> gym.vector.VectorEnv:
     """n envs built by ``make()`` stepped together: in this process, or one ``spawn`` subprocess each
     (``own_process``, MiniWorld envs). Autoreset is gymnasium's default (next step): the loop reads
-    each env only up to the end of its episode."""
+    each env only up to the end of its episode. The subprocesses pass observations through shared
+    memory: without it gymnasium 1.4's worker keeps an episode's end pending through ``reset()``,
+    so the first ``step()`` after it resets again and drops the action (every episode but a
+    process's first lost its first step)."""
     import functools
 
     fns = [functools.partial(_make_in_worker, make, own_process) for _ in range(n)]
     if own_process:
-        return gym.vector.AsyncVectorEnv(fns, context="spawn", shared_memory=False)
+        return gym.vector.AsyncVectorEnv(fns, context="spawn", shared_memory=True)
     return gym.vector.SyncVectorEnv(fns)

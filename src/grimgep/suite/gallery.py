@@ -33,8 +33,8 @@ def cluster_rows(run_dir: pathlib.Path, per_cluster: int = 8, seed: int = 0) -> 
     run_dir = pathlib.Path(run_dir)
     if not (run_dir / runs.CHECKPOINT).exists():
         raise FileNotFoundError(f"{run_dir} has no {runs.CHECKPOINT}: train (or resume) the run first")
-    cfg = config_mod.load(run_dir / runs.CONFIG)
-    if not config_mod.SamplerName.parse(cfg.sampler.name).grim:
+    cfg, name = config_mod.load_named(run_dir / runs.CONFIG)  # the sampler name parsed once, by validate()
+    if not name.grim:
         raise ValueError(f"{run_dir} is a {cfg.sampler.name!r} run: only grim-* runs have clusters")
     snap = Snapshot.from_dict(runs.load_checkpoint(run_dir, "cpu"))
     grim = snap.clusters  # a grim-* run's sampler is its Grimgep

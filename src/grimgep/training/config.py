@@ -431,6 +431,13 @@ def load(path: pathlib.Path, sampler_by_name: bool = True, validate: bool = True
     """A run's ``config.json``; a :class:`grimgep.training.runs.RunFileError` names what is wrong with it.
     ``validate=False``: fields and types only, for a caller that resolves the run next
     (:func:`grimgep.training.resolve.resolve` validates it)."""
+    return load_named(path, sampler_by_name, validate)[0]
+
+
+def load_named(
+    path: pathlib.Path, sampler_by_name: bool = True, validate: bool = True
+) -> tuple[TrainConfig, SamplerName | None]:
+    """:func:`load`, with the sampler name its validation parsed (None: not validated, or not by name)."""
     from grimgep.training.runs import RunFileError
 
     path = pathlib.Path(path)
@@ -443,8 +450,7 @@ def load(path: pathlib.Path, sampler_by_name: bool = True, validate: bool = True
         raise RunFileError(path, f"is not valid JSON ({e})", remedy) from None
     try:
         cfg = from_dict(data)
-        if validate:
-            cfg.validate(sampler_by_name)
+        name = cfg.validate(sampler_by_name) if validate else None
     except ValueError as e:
         raise RunFileError(path, f"is not a valid config: {e}", remedy) from None
-    return cfg
+    return cfg, name
