@@ -46,7 +46,7 @@ run: setup
 ## fast suite (unit + integration) on two pytest-xdist workers (tests/conftest.py: the sweep tests
 ## run one after another on one of them).
 test: lint docs $(BROWSER_STAMP)
-	$(PY) -m pytest -q -n 2 --dist loadgroup
+	$(PY) -m pytest -q -n 2 --dist loadgroup --durations=15
 
 ## The documentation site into site/ (mkdocs-material, mkdocstrings), strict: a broken link, a
 ## missing page or reference, or a docstring that does not render fails the build.
