@@ -6,6 +6,7 @@ import ctypes
 import ctypes.util
 import enum
 import functools
+import time
 
 # glibc mallopt parameters (malloc.h)
 _M_TRIM_THRESHOLD, _M_TOP_PAD, _M_MMAP_THRESHOLD = -1, -2, -3
@@ -138,3 +139,18 @@ def bound_kernel_caches(entries: int = KERNEL_CACHE_ENTRIES) -> dict[str, str]:
     for var in KERNEL_CACHE_VARIABLES:
         os.environ.setdefault(var, str(entries))
     return {var: os.environ[var] for var in KERNEL_CACHE_VARIABLES}
+
+
+class Laps:
+    """Seconds between successive :meth:`lap` calls (the first from construction); a named lap is
+    also kept in :attr:`timings` (seeded with ``timings``)."""
+
+    def __init__(self, timings: dict[str, float] | None = None):
+        self.timings, self.last = dict(timings or {}), time.perf_counter()
+
+    def lap(self, name: str | None = None) -> float:
+        now = time.perf_counter()
+        seconds, self.last = now - self.last, now
+        if name is not None:
+            self.timings[name] = seconds
+        return seconds

@@ -41,6 +41,7 @@ from grimgep.grim.config import AlpEstimator, ClusterSampling, GrimConfig
 from grimgep.grim.records import ClusterState
 from grimgep.imgep.samplers import EpochReport, GoalSampler, categorical_sample, check_sampler
 from grimgep.imgep.vae import LATENT_CHUNK
+from grimgep.perf import Laps
 
 #: Permutations in the shuffled-epochs noise estimate written to ``clusters.jsonl``.
 SHUFFLES = 64
@@ -158,17 +159,6 @@ def _grow(a: np.ndarray, cap: int) -> np.ndarray:
     out = np.zeros((cap, *a.shape[1:]), a.dtype)
     out[: len(a)] = a
     return out
-
-
-class _Laps:
-    """Seconds between successive :meth:`lap` calls, by name (an update's ``timings``)."""
-
-    def __init__(self, timings: dict[str, float]):
-        self.timings, self.last = dict(timings), time.perf_counter()
-
-    def lap(self, name: str) -> None:
-        now = time.perf_counter()
-        self.timings[name], self.last = now - self.last, now
 
 
 class Grimgep:
@@ -358,7 +348,7 @@ class Grimgep:
         with the seconds each phase took (``timings``; ``add_states``: embedding the states
         stored since the last update, the warm-up's too at the first). Ground truth plays no part:
         the training loop logs each cluster's composition from :attr:`labels`."""
-        clock = _Laps({"add_states": self.time_add_states})
+        clock = Laps({"add_states": self.time_add_states})
         emb_stats, aics = self._refit(images, rng, clock)
         K = self.gmm.n_components
         values, lengths, alp_paper, noise, shuffled = self._histories(reward_encode, K)
@@ -389,7 +379,7 @@ class Grimgep:
         self.sampled = np.zeros(0, np.int64)
         return stats
 
-    def _refit(self, images: np.ndarray, rng: np.random.Generator, clock: _Laps) -> tuple[dict, dict]:
+    def _refit(self, images: np.ndarray, rng: np.random.Generator, clock: Laps) -> tuple[dict, dict]:
         """The clustering component: train the embedder, embed every stored state, fit the GMM on a
         subsample, label the goal candidates. Returns the embedder's statistics and the AICs."""
         n = len(images)

@@ -20,7 +20,7 @@ from tqdm import tqdm
 from grimgep.imgep.buffer import HERBatch
 from grimgep.imgep.sac import SACBatch, SACStats
 from grimgep.imgep.samplers import EpochOutcome, EpochReport, GoalSampler, RefreshContext
-from grimgep.perf import torch_dtype
+from grimgep.perf import Laps, torch_dtype
 from grimgep.training.collect import Episodes, TestSetResult
 from grimgep.training.parts import RunParts
 from grimgep.training.resolve import ResolvedRun
@@ -79,18 +79,6 @@ class EpochResult:
     report: EpochReport  # the sampler's
     tests: dict[str, TestSetResult]  # test set -> its evaluation ({}: not an evaluation epoch)
     times: PhaseTimes
-
-
-class _Laps:
-    """Seconds between successive calls of :meth:`lap`."""
-
-    def __init__(self):
-        self.last = time.perf_counter()
-
-    def lap(self) -> float:
-        now = time.perf_counter()
-        seconds, self.last = now - self.last, now
-        return seconds
 
 
 class EpochPhases:
@@ -276,7 +264,7 @@ class EpochPhases:
     def run_phases(self) -> EpochResult:
         """Epoch ``self.epoch + 1``, phase by phase (timed); the epoch then counts as done."""
         epoch = self.epoch + 1
-        laps = _Laps()
+        laps = Laps()
         self.begin_epoch(epoch)
         got = self.collect()  # sample goals, roll out, store
         t_roll = laps.lap()

@@ -7,6 +7,7 @@ column name is made. :class:`grimgep.training.logger.RunLogger` writes what it r
 
 from __future__ import annotations
 
+import dataclasses
 import time
 
 import numpy as np
@@ -87,7 +88,7 @@ class EpochRecorder:
         """The epoch's log: the ground truth of its clusters first (timed as ``time_log``), then its row."""
         t0 = time.perf_counter()
         quality = self.cluster_truth(r.report, r.epoch)
-        times = PhaseTimes(**{**vars(r.times), "log": time.perf_counter() - t0})
+        times = dataclasses.replace(r.times, log=time.perf_counter() - t0)
         row = self.row(r, quality, times)
         frames = {}
         if self.tensorboard:
