@@ -318,8 +318,9 @@ HORIZON_METHODS = (
 
 
 def playground_smoke() -> TrainConfig:
-    """Seconds per run: for tests of the sweep machinery (learns nothing)."""
-    return dataclasses.replace(config_mod.tiny(), torch_threads=1)
+    """Seconds per run: for tests of the sweep machinery (learns nothing). It evaluates its last
+    epoch only (``tiny`` evaluates every epoch, most of a `tiny` epoch's time)."""
+    return dataclasses.replace(config_mod.tiny(), torch_threads=1, eval_every=10)
 
 
 def _pairs(*methods: Method) -> tuple[Method, ...]:
