@@ -1,4 +1,4 @@
-"""Shows that three checks of the test suite can fail: each on a copy of this checkout broken on purpose.
+"""Shows that six checks of the test suite can fail: each on a copy of this checkout broken on purpose.
 
     python dev/mutation_check.py
 
@@ -8,7 +8,10 @@ it failed, as it must. The checkout itself is never changed.
 
 * the import-rule checker with its comparison inverted (``>`` to ``<``);
 * GRIMGEP that never fits (``end_epoch`` skips its update): the plug-in example test of docs/grimgep.md;
-* a bad-input checker that no longer checks the exit status.
+* a bad-input checker that no longer checks the exit status;
+* the resume diff of ``grimgep train --resume`` that skips negated flags (``--no-tensorboard``);
+* the embedders' registry that lets a built-in name be registered over;
+* the fused SAC whose policy loss takes the twin critics' mean: the test against the plain SAC.
 """
 
 from __future__ import annotations
@@ -31,7 +34,10 @@ MUTATIONS = [
         "",
         "tests/test_architecture.py::test_the_rule_catches_an_upward_import "
         "tests/test_architecture.py::test_plug_in_example_runs "
-        "tests/test_bad_input.py::test_the_checkers_fail_on_good_input_and_on_vague_messages",
+        "tests/test_bad_input.py::test_the_checkers_fail_on_good_input_and_on_vague_messages "
+        "tests/test_bad_input.py::test_a_negated_flag_on_resume_is_applied_or_refused_never_ignored "
+        "tests/test_registries.py::test_every_registry_refuses_built_in_names_and_replaces_yours "
+        "tests/test_sac_plain.py::test_fused_sac_equals_the_plain_one_on_the_same_weights_batches_and_noise",
     ),
     (
         "import rule inverted",
@@ -53,6 +59,27 @@ MUTATIONS = [
         '    assert code != 0, f"{name}: accepted: {text[-2000:]}"\n',
         "",
         "tests/test_bad_input.py::test_the_checkers_fail_on_good_input_and_on_vague_messages",
+    ),
+    (
+        "the resume diff skips negated flags",
+        "src/grimgep/cli.py",
+        'names = {dest.get(tok.split("=", 1)[0]) for tok in argv if tok.startswith("--")}',
+        'names = {dest.get(tok.split("=", 1)[0]) for tok in argv if tok.startswith("--") and not tok.startswith("--no-")}',
+        "tests/test_bad_input.py::test_a_negated_flag_on_resume_is_applied_or_refused_never_ignored",
+    ),
+    (
+        "a built-in embedder name can be registered over",
+        "src/grimgep/grim/clustering.py",
+        "    if name in BUILTIN_EMBEDDERS:\n",
+        "    if False:\n",
+        "tests/test_registries.py::test_every_registry_refuses_built_in_names_and_replaces_yours",
+    ),
+    (
+        "the fused SAC's policy loss takes the critics' mean, not their min",
+        "src/grimgep/imgep/sac.py",
+        "policy_loss = (alpha * logp - q_pi.min(0).values).mean()",
+        "policy_loss = (alpha * logp - q_pi.mean(0)).mean()",
+        "tests/test_sac_plain.py::test_fused_sac_equals_the_plain_one_on_the_same_weights_batches_and_noise",
     ),
 ]
 
