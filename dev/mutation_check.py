@@ -64,7 +64,8 @@ MUTATIONS = [
         "the resume diff skips negated flags",
         "src/grimgep/cli.py",
         'names = {dest.get(tok.split("=", 1)[0]) for tok in argv if tok.startswith("--")}',
-        'names = {dest.get(tok.split("=", 1)[0]) for tok in argv if tok.startswith("--") and not tok.startswith("--no-")}',
+        'names = {dest.get(tok.split("=", 1)[0]) for tok in argv if tok.startswith("--")'
+        ' and not tok.startswith("--no-")}',
         "tests/test_bad_input.py::test_a_negated_flag_on_resume_is_applied_or_refused_never_ignored",
     ),
     (

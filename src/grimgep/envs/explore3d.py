@@ -1,7 +1,8 @@
 """Explore3D: the paper's first-person 3D environment on MiniWorld, with a TV distractor.
 
 Importing this module sets pyglet to headless EGL rendering (before MiniWorld is imported)
-unless ``GRIMGEP_PYGLET_WINDOW=1`` is set, and replaces MiniWorld's texture loader by a PIL
+unless ``GRIMGEP_PYGLET_WINDOW=1`` is set, Mesa's llvmpipe to draw in the calling thread
+(``LP_NUM_THREADS=0`` unless set), and replaces MiniWorld's texture loader by a PIL
 one (pyglet's pure-Python pixel conversion made construction take seconds).
 
 Two MiniWorld envs in one process corrupt each other's rendering (MiniWorld records static
@@ -22,6 +23,12 @@ from ctypes import POINTER, byref, c_ubyte
 import numpy as np
 
 from grimgep.extras import require
+
+# Mesa's CPU rasterizer (llvmpipe) hands each draw to threads of its own, one per core; for these
+# small frames the hand-off costs more than it saves. Drawn in the calling thread, the same pixels
+# come 1.5-1.8x faster with a core free and as fast with every core busy (docs/benchmarks.md).
+# Read when MiniWorld creates its GL context, below; a value set by the user is kept.
+os.environ.setdefault("LP_NUM_THREADS", "0")
 
 pyglet = require("pyglet", "explore3d")
 
