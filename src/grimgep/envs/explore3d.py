@@ -25,8 +25,8 @@ import numpy as np
 from grimgep.extras import require
 
 # Mesa's CPU rasterizer (llvmpipe) hands each draw to threads of its own, one per core; for these
-# small frames the hand-off costs more than it saves. Drawn in the calling thread, the same pixels
-# come 1.5-1.8x faster with a core free and as fast with every core busy (docs/benchmarks.md).
+# small frames the hand-off costs more than it saves. Drawn in the calling thread, the pixels are
+# the same and come faster whenever a core is free (measured in docs/benchmarks.md).
 # Read when MiniWorld creates its GL context, below; a value set by the user is kept.
 os.environ.setdefault("LP_NUM_THREADS", "0")
 

@@ -319,7 +319,7 @@ HORIZON_METHODS = (
 
 def playground_smoke() -> TrainConfig:
     """Seconds per run: for tests of the sweep machinery (learns nothing). It evaluates its last
-    epoch only (``tiny`` evaluates every epoch, most of a `tiny` epoch's time)."""
+    epoch only: ``tiny`` evaluates every epoch, most of a ``tiny`` epoch's time."""
     return dataclasses.replace(config_mod.tiny(), torch_threads=1, eval_every=10)
 
 
