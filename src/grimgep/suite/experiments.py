@@ -318,8 +318,9 @@ HORIZON_METHODS = (
 
 
 def playground_smoke() -> TrainConfig:
-    """Seconds per run: for tests of the sweep machinery (learns nothing). It evaluates its last
-    epoch only: ``tiny`` evaluates every epoch, most of a ``tiny`` epoch's time."""
+    """Seconds per run: for tests of the sweep machinery (learns nothing). It evaluates every 10th
+    epoch and the last (the tests' runs of 2-5 epochs: the last only), where ``tiny`` evaluates
+    every epoch, most of a ``tiny`` epoch's time."""
     return dataclasses.replace(config_mod.tiny(), torch_threads=1, eval_every=10)
 
 
