@@ -119,6 +119,8 @@ def test_method_labels_keys_and_references() -> None:
     den = Method("grim-countbased", -1.0, "lp", "denoised")
     assert den.label == "GRIM-CountBased (α=-1), noise-aware ALP" and den.key == "grim-countbased-a1-denoised"
     assert den.reference == Method("countbased", -1.0) and den != Method("grim-countbased", -1.0)
+    fair = Method("grim-countbased", -1.0, fair_start=2)
+    assert fair.key == "grim-countbased-a1-fair2" and fair.reference == Method("grim-countbased", -1.0)
     cfg = den.apply(config.tiny())
     assert cfg.grim.alp_estimator == "denoised" and experiments.method_of(cfg) == den
     assert experiments.method_of(Method("grim-countbased", -1.0).apply(cfg)) == Method("grim-countbased", -1.0)
@@ -466,6 +468,31 @@ def _perf_report():
     from grimgep.suite import report
 
     return report
+
+
+def test_the_report_tests_ablations_against_their_reference_and_the_unwrapped_sampler() -> None:
+    """GRIM-X has one p (against X); GRIM-UNI-X and the fair start have two: against GRIM-X, then X."""
+    from grimgep.suite import report
+
+    cb, grim = Method("countbased", -1.0), Method("grim-countbased", -1.0)
+    uni, fair = Method("grim-countbased", -1.0, "uni"), Method("grim-countbased", -1.0, fair_start=2)
+    values = {cb: [0.1, 0.2, 0.3], grim: [0.5, 0.6, 0.7], uni: [0.2, 0.3, 0.5], fair: [0.6, 0.8, 0.9]}
+    per_run = {m: [{"perf": v} for v in vs] for m, vs in values.items()}
+    row = report.summary_lines(per_run, [("perf", "F1")])[2].split(" | ")[1:]
+
+    def p(a, b) -> str:
+        return report.fmt_p(float(stats.ttest_ind(values[a], values[b], equal_var=False).pvalue))
+
+    assert row[0] == "0.200 ± 0.100"
+    assert row[1] == f"0.600 ± 0.100 (p {p(grim, cb)})"
+    assert row[2] == f"0.333 ± 0.153 (p {p(uni, grim)}; p {p(uni, cb)} against CountBased (α=-1))"
+    assert row[3].rstrip(" |") == f"0.767 ± 0.153 (p {p(fair, grim)}; p {p(fair, cb)} against CountBased (α=-1))"
+    del per_run[grim]  # no reference among the runs: the unwrapped sampler's p only
+    assert (
+        report.summary_lines(per_run, [("perf", "F1")])[2]
+        .split(" | ")[2]
+        .endswith(f"(p {p(uni, cb)} against CountBased (α=-1))")
+    )
 
 
 def test_perf_report_statements_match_the_logged_curves(sweep_dir, tmp_path) -> None:

@@ -3,8 +3,8 @@
 An :class:`Experiment` is a grid of :class:`Method` x seeds over one base
 :class:`~grimgep.training.config.TrainConfig`. ``grimgep sweep <name>`` runs the grid; ``grimgep
 plot`` / ``grimgep table`` compare each method with its *reference* (a GRIM method with
-its unwrapped counterpart, GRIM-UNI with GRIM-LP), which is derived from the run configs
-alone by :func:`method_of`, so analysis never needs more than the run folders.
+its unwrapped counterpart, GRIM-UNI with GRIM-LP, the fair start with the paper's rule), which
+is derived from the run configs alone by :func:`method_of`, so analysis never needs more than the run folders.
 """
 
 from __future__ import annotations
@@ -90,10 +90,18 @@ class Method:
         return key
 
     @property
+    def baseline(self) -> Method | None:
+        """The unwrapped sampler a GRIM method runs around (Table 1's comparison), else none."""
+        return Method(self.underlying, self.alpha) if self.grim else None
+
+    @property
     def reference(self) -> Method | None:
-        """The method this one is tested against: GRIM -> unwrapped, GRIM-UNI -> GRIM-LP, else none."""
+        """The method this one is tested against: GRIM -> unwrapped, GRIM-UNI -> GRIM-LP, the fair start
+        -> the same GRIM method under the paper's rule (what part of it moves exploration), else none."""
         if not self.grim:
             return None
+        if self.fair_start:
+            return dataclasses.replace(self, fair_start=0)
         if self.cluster_sampling is ClusterSampling.uni:
             return Method(self.sampler, self.alpha, ClusterSampling.lp)
         return Method(self.underlying, self.alpha, ClusterSampling.lp)

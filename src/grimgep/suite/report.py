@@ -4,7 +4,7 @@
 
 Reads run folders only (``metrics.csv``, ``config.json``; a sweep still running is read as far as
 it is complete, and what was skipped is said). For each method, mean ± std over seeds and the
-two-sided Welch p against its reference (GRIM-X against X), of:
+two-sided Welch p against its reference (GRIM-X against X; GRIM-UNI-X and the fair start against GRIM-X), of:
 
 * the share of goals showing the active TV, over all epochs and over the last ``--last`` epochs
   (the paper: the TV share falls);
@@ -180,7 +180,8 @@ def measure_names(sets, epoch: int, last: int, start_room: str, rooms: tuple[str
 
 
 def summary_lines(per_run: dict, keys: list[tuple[str, str]]) -> list[str]:
-    """The table of every measure: mean ± std per method, Welch p against the method's reference."""
+    """The table of every measure: mean ± std per method, Welch p against the method's reference, and
+    against its unwrapped sampler too where that is not its reference (GRIM-UNI, the fair start)."""
     lines = [
         "| measure | " + " | ".join(f"{m.label} ({len(per_run[m])} seeds)" for m in per_run) + " |",
         "|---|" + "---:|" * len(per_run),
@@ -192,9 +193,13 @@ def summary_lines(per_run: dict, keys: list[tuple[str, str]]) -> list[str]:
         cells = []
         for m, x in cols.items():
             cell = fmt(x)
-            ref = m.reference if m.reference in per_run else None
-            p = float(analysis.welch_p(x[:, None], cols[ref][:, None])[0]) if ref is not None else math.nan
-            cells.append(cell + (f" (p {fmt_p(p)})" if cell != "-" and not math.isnan(p) else ""))
+            ps = []
+            for ref in dict.fromkeys([m.reference, m.baseline]):  # the baseline once, if not the reference
+                if ref in per_run and cell != "-":
+                    p = float(analysis.welch_p(x[:, None], cols[ref][:, None])[0])
+                    against = "" if ref == m.reference else f" against {ref.label}"
+                    ps += [] if math.isnan(p) else [f"p {fmt_p(p)}{against}"]
+            cells.append(cell + (f" ({'; '.join(ps)})" if ps else ""))
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return lines
 
@@ -247,7 +252,7 @@ def report(paths: list[pathlib.Path], start_room: str | None, last: int, rooms: 
     lines = [
         f"Runs: {sum(len(v) for v in per_run.values())} under {', '.join(map(str, paths))}; table epoch {epoch}; "
         f"start room `{start_room}`. mean ± std over seeds (ddof=1); p: two-sided Welch test against the "
-        "method's reference (GRIM-X against X); * p < 0.05.",
+        "method's reference (GRIM-X against X; GRIM-UNI-X and the fair start against GRIM-X); * p < 0.05.",
         "",
         *summary_lines(per_run, measure_names(sets, epoch, last, start_room, rooms)),
         *iqm_lines(per_run, sets, epoch),
