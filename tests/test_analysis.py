@@ -503,8 +503,9 @@ def test_perf_report_statements_match_the_logged_curves(sweep_dir, tmp_path) -> 
     gs, base = Method("grim-skewfit", -0.25), Method("skewfit", -0.25)
     for (m, seed), (perf, tv) in truth.items():
         outside = 1.0 - (1.0 - tv) / 3  # the fixture's goal_room_start is (1 - tv) / 3
-        cells = [tv.mean(), tv[-10:].mean(), outside.mean(), outside[-10:].mean(), perf[EPOCHS - 1], perf[4::5].max()]
-        cells += [1.0 - perf[EPOCHS - 1], (1.0 - perf[4::5]).max()]  # the start set: both test sets reported
+        evals = perf[4::5]  # (6,) the fixture evaluates every 5 epochs; recent: the last 10 of them, all 6
+        cells = [tv.mean(), tv[-10:].mean(), outside.mean(), outside[-10:].mean(), perf[EPOCHS - 1], evals.mean()]
+        cells += [evals.max(), 1.0 - perf[EPOCHS - 1], (1.0 - evals).mean(), (1.0 - evals).max()]  # both test sets
         assert f"| {m.key} | {seed} | {EPOCHS} | " + " | ".join(f"{v:.3f}" for v in cells) in text
     tv_all = {m: np.array([truth[(m, s)][1].mean() for s in range(3)]) for m in (gs, base)}
     p = stats.ttest_ind(tv_all[gs], tv_all[base], equal_var=False).pvalue
@@ -516,6 +517,15 @@ def test_perf_report_statements_match_the_logged_curves(sweep_dir, tmp_path) -> 
     assert f"| performance (start), epoch {EPOCHS} | " in text and cell in text
     lo, hi = analysis.stratified_bootstrap_ci(start[gs], np.random.default_rng(0))
     assert f"IQM {float(analysis.iqm(start[gs])):.3f} [{lo:.3f}, {hi:.3f}]" in text.split("performance (start) at")[1]
+    # the mean of the last 3 evaluations (every 5 epochs in the fixture)
+    text = _perf_report().report([root], None, 10, recent=3)
+    recent = {m: np.array([truth[(m, s)][0][4::5][-3:].mean() for s in range(3)]) for m in (gs, base)}
+    p = stats.ttest_ind(recent[gs], recent[base], equal_var=False).pvalue
+    cell = f"{recent[gs].mean():.3f} ± {recent[gs].std(ddof=1):.3f} (p {p:.2g}"
+    row = next(x for x in text.splitlines() if "the last 3 evaluations' mean to epoch" in x)
+    assert row.startswith("| performance (object),") and cell in row
+    with pytest.raises(ValueError, match="--recent must be > 0"):
+        _perf_report().report([root], None, 10, recent=0)
     with pytest.raises(ValueError, match="logs no goal_room_office"):
         _perf_report().report([root], "office", 10)
     # --room object: the share of goals in the object room, (1 - tv) / 3 in the fixture

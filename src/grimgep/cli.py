@@ -422,6 +422,8 @@ class ReportCommand:
     """Also the share of goals in these rooms (e.g. `object tv` in 2D)."""
     last: int = 20
     """Epochs of the late window."""
+    recent: int = 10
+    """Evaluations averaged for the recent performance (the last ones up to the table epoch)."""
     out: pathlib.Path | None = None
     """Also write statements.md into this folder."""
     overwrite: bool = False
@@ -432,7 +434,7 @@ def report_main(argv: list[str]) -> None:
     from grimgep.suite import report
 
     cmd = tyro.cli(ReportCommand, args=argv, prog="grimgep report")
-    text = report.report(list(cmd.paths), cmd.start_room, cmd.last, cmd.room)
+    text = report.report(list(cmd.paths), cmd.start_room, cmd.last, cmd.room, cmd.recent)
     print(text, end="")
     if cmd.out is not None:
         _check_out([cmd.out / "statements.md"], cmd.overwrite)

@@ -13,8 +13,10 @@ two-sided Welch p against its reference (GRIM-X against X; GRIM-UNI-X and the fa
   for each ``--room``, the share of goals in that room (in 2D the TV room is outside the start
   room too, so the Object room's share is the one that says whether goals went where there is
   something to learn);
-* test performance on each test set at the last epoch every run evaluated, and the best over
-  its evaluations (the paper: performance rises), with the interquartile mean and its 95% stratified-bootstrap
+* test performance on each test set at the last epoch every run evaluated, the mean of its last
+  ``--recent`` evaluations (one evaluation of 20 test goals is noisy: in `horizon-3d`'s runs the
+  F1 of consecutive evaluations differs by up to 0.17), and the best over its evaluations (the
+  paper: performance rises), with the interquartile mean and its 95% stratified-bootstrap
   interval at the last epoch (:func:`grimgep.suite.analysis.stratified_bootstrap_ci`);
 * the clusters' TV isolation and room purity (GRIM runs; means over epochs);
 * where the agent went, when the runs logged it (runs from 0.4.2 on): the shares of stored states
@@ -137,7 +139,9 @@ def fmt_p(p: float) -> str:
     return "" if math.isnan(p) else (f"{p:.2g}" + (" *" if p < 0.05 else ""))
 
 
-def run_measures(r: analysis.RunData, epoch: int, start_room: str, last: int, rooms: tuple[str, ...]) -> dict:
+def run_measures(
+    r: analysis.RunData, epoch: int, start_room: str, last: int, rooms: tuple[str, ...], recent: int = 10
+) -> dict:
     """One run's measures of the report (the keys of :func:`measure_names`), at the table ``epoch``."""
     tv = r.column(analysis.tv_column(r.columns))
     out = outside_share(r, start_room)
@@ -147,6 +151,8 @@ def run_measures(r: analysis.RunData, epoch: int, start_room: str, last: int, ro
     for ts in r.test_sets:
         curve = r.column(analysis.perf_column(ts))
         row[f"perf_{ts}"], row[f"best_{ts}"] = float(curve[at]), float(np.nanmax(curve[upto]))
+        evaluated = curve[upto][~np.isnan(curve[upto])]  # (n_evaluations,) up to the table epoch
+        row[f"recent_{ts}"] = float(evaluated[-recent:].mean())
     for room in rooms:
         share = room_share(r, room, "--room")
         row[f"in_{room}_all"] = window_mean(share[upto], r.epochs[upto], None)
@@ -161,10 +167,13 @@ def run_measures(r: analysis.RunData, epoch: int, start_room: str, last: int, ro
     return row
 
 
-def measure_names(sets, epoch: int, last: int, start_room: str, rooms: tuple[str, ...]) -> list[tuple[str, str]]:
+def measure_names(
+    sets, epoch: int, last: int, start_room: str, rooms: tuple[str, ...], recent: int = 10
+) -> list[tuple[str, str]]:
     """(key, what it is) of every measure of the summary table, in its order."""
     return [
         *[(f"perf_{ts}", f"performance ({ts}), epoch {epoch}") for ts in sets],
+        *[(f"recent_{ts}", f"performance ({ts}), the last {recent} evaluations' mean to epoch {epoch}") for ts in sets],
         *[(f"best_{ts}", f"best performance ({ts}) over the evaluations") for ts in sets],
         ("tv_all", f"goals with the active TV, epochs 1-{epoch}"),
         ("tv_last", f"goals with the active TV, last {last} epochs"),
@@ -221,11 +230,12 @@ def iqm_lines(per_run: dict, sets, epoch: int) -> list[str]:
 
 
 def per_seed_lines(per_run: dict, sets) -> list[str]:
-    extra = "".join(f" | perf ({ts}) | best ({ts})" for ts in sets[1:])
-    cols = ["tv_all", "tv_last", "out_all", "out_last", *[k for ts in sets for k in (f"perf_{ts}", f"best_{ts}")]]
+    extra = "".join(f" | perf ({ts}) | recent ({ts}) | best ({ts})" for ts in sets[1:])
+    perf = [k for ts in sets for k in (f"perf_{ts}", f"recent_{ts}", f"best_{ts}")]
+    cols = ["tv_all", "tv_last", "out_all", "out_last", *perf]
     lines = [
         "",
-        f"| method | seed | epochs | TV, all | TV, last | outside start room, all | last | perf | best{extra} "
+        f"| method | seed | epochs | TV, all | TV, last | outside start room, all | last | perf | recent | best{extra} "
         "| TV isolation | room purity | wall time (s) |",
         "|---|---:|---:|" + "---:|" * (len(cols) + 3),
     ]
@@ -236,10 +246,14 @@ def per_seed_lines(per_run: dict, sets) -> list[str]:
     return lines
 
 
-def report(paths: list[pathlib.Path], start_room: str | None, last: int, rooms: tuple[str, ...] = ()) -> str:
+def report(
+    paths: list[pathlib.Path], start_room: str | None, last: int, rooms: tuple[str, ...] = (), recent: int = 10
+) -> str:
     """The statements' measures of the runs under ``paths`` (module docstring), as Markdown."""
     if last <= 0:
         raise ValueError(f"--last must be > 0, got {last}")
+    if recent <= 0:
+        raise ValueError(f"--recent must be > 0, got {recent}")
     notes: list[str] = []
     groups = analysis.group_by_method(analysis.find_runs(paths, notes))
     first = next(iter(groups.values()))[0]
@@ -248,13 +262,13 @@ def report(paths: list[pathlib.Path], start_room: str | None, last: int, rooms: 
         raise ValueError(f"no start room known for {first.cfg.env_id}; give --start-room")
     epoch = analysis.table_epoch(groups)
     sets = first.test_sets  # every test set, the table's (the first) included
-    per_run = {m: [run_measures(r, epoch, start_room, last, rooms) for r in rs] for m, rs in groups.items()}
+    per_run = {m: [run_measures(r, epoch, start_room, last, rooms, recent) for r in rs] for m, rs in groups.items()}
     lines = [
         f"Runs: {sum(len(v) for v in per_run.values())} under {', '.join(map(str, paths))}; table epoch {epoch}; "
         f"start room `{start_room}`. mean ± std over seeds (ddof=1); p: two-sided Welch test against the "
         "method's reference (GRIM-X against X; GRIM-UNI-X and the fair start against GRIM-X); * p < 0.05.",
         "",
-        *summary_lines(per_run, measure_names(sets, epoch, last, start_room, rooms)),
+        *summary_lines(per_run, measure_names(sets, epoch, last, start_room, rooms, recent)),
         *iqm_lines(per_run, sets, epoch),
         *per_seed_lines(per_run, sets),
         *outside_clusters(groups, start_room),
