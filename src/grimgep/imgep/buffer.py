@@ -79,6 +79,13 @@ class EpisodeBuffer:
     def n_states(self) -> int:
         return self.n_episodes * (self.T + 1)
 
+    def episode_ids(self) -> np.ndarray:
+        """(n_episodes,) int64: which episode ever stored (0, 1, ...) each slot holds now. A state's
+        identity across the ring's overwrites is ``episode_ids()[e] * (T + 1) + t``."""
+        slots = np.arange(self.n_episodes)
+        M, A = self.max_episodes, self.episodes_added
+        return slots + M * ((A - 1 - slots) // M)  # the latest g < A with g % M == slot
+
     # goal_candidates (capacity,) bool: which flat states may be goals (and reward-VAE training
     # data). As in rlkit's online VAE replay buffer, goals and VAE batches are drawn from next
     # observations only, so step 0 of every episode (the reset frame, identical in every episode)

@@ -21,8 +21,8 @@ from grimgep.training.tensorboard import EVAL_FRAMES
 
 #: Stored states whose ground truth feeds the per-cluster composition and quality log.
 COMPOSITION_SAMPLE = 2000
-#: Third word of the logger's own generator seed ``[seed, epoch, LOG_STREAM]``: the logs never draw
-#: from the run's generator, so what is logged cannot change what is trained.
+#: Salt of the logger's sample keys (:func:`sample_keys`): the logs never draw from the run's
+#: generator, so what is logged cannot change what is trained.
 LOG_STREAM = 0x106
 #: SAC's statistics as ``metrics.csv`` columns.
 SAC_COLUMNS = {
@@ -32,6 +32,40 @@ SAC_COLUMNS = {
     "entropy": "entropy",
     "q_mean": "q_mean",
 }
+
+
+def splitmix64(x: np.ndarray) -> np.ndarray:
+    """SplitMix64's output function on uint64 ``x`` (n,), elementwise (arithmetic modulo 2**64): a
+    bijection that scatters consecutive integers over [0, 2**64)."""
+    z = np.atleast_1d(np.asarray(x, np.uint64)) + np.uint64(0x9E3779B97F4A7C15)
+    z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    return z ^ (z >> np.uint64(31))
+
+
+def sample_keys(seed: int, state_ids: np.ndarray) -> np.ndarray:
+    """(n,) uint64 key of each stored state, from the run's seed and the state's identity (n,) alone."""
+    salt = splitmix64(np.uint64(seed % 2**64) ^ splitmix64(LOG_STREAM))  # (1,)
+    return splitmix64(np.asarray(state_ids, np.uint64) ^ salt)
+
+
+def composition_sample(buffer, seed: int, size: int = COMPOSITION_SAMPLE) -> np.ndarray:
+    """Flat indices (at most ``size``,) sorted: the stored goal candidates of the ``size`` smallest
+    keys (every candidate while there are no more).
+
+    Keys are i.i.d. in the states, so each epoch's sample is a uniform ``size``-subset of the
+    candidates, as a fresh draw would be; and a state keeps its key while it is stored, so the
+    sample changes only where the ring replaced states (about ``size`` x 510 / 100,000 = 10 of
+    2,000 an epoch at `horizon-3d`'s design, against ~400 not yet rendered in a fresh draw): few
+    states need rendering. A resumed run draws the same sample (no state but the buffer's).
+    """
+    cand = np.flatnonzero(buffer.goal_candidates[: buffer.n_states])  # (Nc,)
+    if len(cand) <= size:
+        return cand
+    S = buffer.T + 1
+    ids = buffer.episode_ids()[cand // S] * S + cand % S  # (Nc,) identity across the ring's overwrites
+    pick = np.argpartition(sample_keys(seed, ids), size - 1)[:size]
+    return np.sort(cand[pick])
 
 
 class EpochRecorder:
@@ -60,19 +94,12 @@ class EpochRecorder:
             goal_names = (truth.categories, truth.label_names)
         self.goal_names, self.tensorboard = goal_names, tensorboard
 
-    def log_rng(self, epoch: int) -> np.random.Generator:
-        """The logger's generator for epoch ``epoch``: its own stream, never the run's (resumable
-        without state: it depends on the seed and the epoch alone)."""
-        return np.random.default_rng([self.seed, epoch, LOG_STREAM])
-
-    def cluster_truth(self, report: EpochReport, epoch: int) -> dict[str, float]:
-        """Ground truth of the sampler's clusters on at most ``COMPOSITION_SAMPLE`` goal candidates
-        drawn by the logger's own generator: added to the report's record; returns the quality columns."""
+    def cluster_truth(self, report: EpochReport) -> dict[str, float]:
+        """Ground truth of the sampler's clusters on the :func:`composition_sample` of the stored goal
+        candidates: added to the report's record; returns the quality columns."""
         if self.truth is None or report.record is None:
             return {}
-        cand = np.flatnonzero(self.buffer.goal_candidates[: self.buffer.n_states])
-        pick = self.log_rng(epoch).choice(len(cand), min(len(cand), COMPOSITION_SAMPLE), replace=False)
-        sample = cand[np.sort(pick)]
+        sample = composition_sample(self.buffer, self.seed)
         labelled = self.sampler.cluster_labels(sample)
         if labelled is None:
             return {}
@@ -87,7 +114,7 @@ class EpochRecorder:
     def record(self, r: EpochResult) -> EpochLog:
         """The epoch's log: the ground truth of its clusters first (timed as ``time_log``), then its row."""
         t0 = time.perf_counter()
-        quality = self.cluster_truth(r.report, r.epoch)
+        quality = self.cluster_truth(r.report)
         times = dataclasses.replace(r.times, log=time.perf_counter() - t0)
         row = self.row(r, quality, times)
         frames = {}
@@ -133,4 +160,4 @@ class EpochRecorder:
         return out
 
 
-__all__ = ["COMPOSITION_SAMPLE", "LOG_STREAM", "EpochRecorder"]
+__all__ = ["COMPOSITION_SAMPLE", "LOG_STREAM", "EpochRecorder", "composition_sample", "sample_keys", "splitmix64"]
