@@ -104,7 +104,7 @@ class Method:
             return dataclasses.replace(self, fair_start=0)
         if self.cluster_sampling is ClusterSampling.uni:
             return Method(self.sampler, self.alpha, ClusterSampling.lp)
-        return Method(self.underlying, self.alpha, ClusterSampling.lp)
+        return self.baseline
 
     def apply(self, cfg: TrainConfig) -> TrainConfig:
         sampler = dataclasses.replace(cfg.sampler, name=self.sampler, alpha=self.alpha)
