@@ -3,9 +3,10 @@
 #   setsid nohup docs/horizon/experiment-run.sh TAG "METHOD_KEY METHOD_KEY" > /work/exp/h3d.out 2>&1 < /dev/null &
 # It (1) makes the frozen checkout of TAG (a tag or a commit) outside the work tree (git worktree +
 # its own .venv) unless it is there, (2) restores the runs archived in the repository
-# (docs/horizon/runs) into the sweep folder, so they are skipped, (3) trains the first unfinished
+# (docs/horizon/runs) into the sweep folders, so they are skipped, (3) trains the first unfinished
 # seed of each method given (a method given twice: its first two), side by side (one torch thread
-# each, one sweep of 2 workers), and (4) archives every run as it finishes into docs/horizon/runs
+# each; one sweep folder per method, since a sweep goes seed by seed and would start another
+# method's lower seeds first), and (4) archives every run as it finishes into docs/horizon/runs
 # (commit it). Each stretch's start and end, the CPU and the commit go to
 # docs/horizon/experiment-wall.log. Re-running the same command resumes from checkpoints while the
 # machine lives. HORIZON_PRESET, HORIZON_EXP, HORIZON_ARCHIVE and HORIZON_WALL change the preset,
@@ -20,41 +21,51 @@ PRESET=${HORIZON_PRESET:-horizon-3d}  # another preset only to try the script (s
 SRC=$EXP/src-$TAG
 ARCHIVE=${HORIZON_ARCHIVE:-$REPO/docs/horizon/runs}
 case $ARCHIVE in /*) ;; *) ARCHIVE=$REPO/$ARCHIVE ;; esac  # relative: to the repository
-SWEEP=$EXP/sweep
 WALL=${HORIZON_WALL:-$REPO/docs/horizon/experiment-wall.log}  # every stretch of the experiment, kept in the repository
 mkdir -p "$EXP" "$ARCHIVE"
 if [ ! -x "$SRC/.venv/bin/grimgep" ]; then
   git -C "$REPO" worktree add --detach "$SRC" "$TAG" && make -C "$SRC" setup > "$EXP/setup-$TAG.log" 2>&1 || { echo "setup of $TAG failed: $EXP/setup-$TAG.log"; exit 1; }
 fi
 G=$SRC/.venv/bin/grimgep
-[ -n "$(ls -A "$ARCHIVE" 2>/dev/null)" ] && $G archive "$ARCHIVE" "$SWEEP" --restore
+sweep_of() { echo "$EXP/sweep-$1"; }  # the sweep folder of method key $1
+for m in $METHODS; do
+  [ -n "$(ls -A "$ARCHIVE" 2>/dev/null)" ] && $G archive "$ARCHIVE" "$(sweep_of $m)" --restore
+done
 # the first unfinished seed of each method given, not picked yet (a key given twice: its next two seeds)
 todo=()
 for m in $METHODS; do
   for s in 0 1 2 3; do
-    if [ ! -e "$SWEEP/$m/seed$s/DONE" ] && [[ " ${todo[*]} " != *" $m:$s "* ]]; then todo+=("$m:$s"); break; fi
+    if [ ! -e "$(sweep_of $m)/$m/seed$s/DONE" ] && [[ " ${todo[*]} " != *" $m:$s "* ]]; then todo+=("$m:$s"); break; fi
   done
 done
 [ ${#todo[@]} -gt 0 ] || { echo "every seed of $METHODS is finished"; exit 0; }
 line="$(date -u +%FT%TZ) start $TAG $(git -C "$SRC" rev-parse --short HEAD) ${todo[*]} |$(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2)"
 echo "$line" | tee -a "$EXP/wall.log" >> "$WALL"
-top=0
-for ms in "${todo[@]}"; do s=${ms##*:}; [ $((s + 1)) -gt $top ] && top=$((s + 1)); done
-# one driver per sweep folder (the sweep's lock): both runs in one local pool of 2 workers
-$G sweep $PRESET --methods $METHODS --seeds $top --out "$SWEEP" --backend local --jobs 2 > "$EXP/sweep.out" 2>&1 &
-sweep=$!
+# one sweep (one driver: the sweep's lock) per method key, over its seeds up to its last todo seed;
+# the lower seeds are finished (restored), so it trains exactly the todo seeds of that key
+pids=()
+for m in $(printf '%s\n' $METHODS | awk '!seen[$0]++'); do
+  top=0
+  for ms in "${todo[@]}"; do [ "${ms%%:*}" = "$m" ] && [ $((${ms##*:} + 1)) -gt $top ] && top=$((${ms##*:} + 1)); done
+  [ $top -gt 0 ] || continue
+  jobs=$(printf '%s\n' "${todo[@]}" | grep -c "^$m:")
+  $G sweep $PRESET --methods $m --seeds $top --out "$(sweep_of $m)" --backend local --jobs $jobs > "$EXP/sweep-$m.out" 2>&1 &
+  pids+=($!)
+done
 archived=""
 while :; do  # archive each run as it finishes
-  alive=1; kill -0 $sweep 2>/dev/null || alive=0
+  alive=0
+  for p in "${pids[@]}"; do kill -0 $p 2>/dev/null && alive=1; done
   for ms in "${todo[@]}"; do
     m=${ms%%:*}; s=${ms##*:}
-    if [ -e "$SWEEP/$m/seed$s/DONE" ] && [[ " $archived " != *" $ms "* ]]; then
-      $G archive "$SWEEP" "$ARCHIVE" && archived="$archived $ms" && \
+    if [ -e "$(sweep_of $m)/$m/seed$s/DONE" ] && [[ " $archived " != *" $ms "* ]]; then
+      $G archive "$(sweep_of $m)" "$ARCHIVE" && archived="$archived $ms" && \
         echo "$(date -u +%FT%TZ) end $m seed$s" | tee -a "$EXP/wall.log" >> "$WALL"
     fi
   done
   [ $alive = 1 ] || break
   sleep 60
 done
-wait $sweep; rc=$?
+rc=0
+for p in "${pids[@]}"; do wait $p || rc=$?; done
 echo "$(date -u +%FT%TZ) sweep exit $rc" | tee -a "$EXP/wall.log" >> "$WALL"
