@@ -28,7 +28,8 @@ if [ ! -x "$SRC/.venv/bin/grimgep" ]; then
 fi
 G=$SRC/.venv/bin/grimgep
 sweep_of() { echo "$EXP/sweep-$1"; }  # the sweep folder of method key $1
-for m in $METHODS; do
+keys=$(printf '%s\n' $METHODS | awk '!seen[$0]++')  # the method keys given, each once
+for m in $keys; do
   [ -n "$(ls -A "$ARCHIVE" 2>/dev/null)" ] && $G archive "$ARCHIVE" "$(sweep_of $m)" --restore
 done
 # the first unfinished seed of each method given, not picked yet (a key given twice: its next two seeds)
@@ -44,7 +45,7 @@ echo "$line" | tee -a "$EXP/wall.log" >> "$WALL"
 # one sweep (one driver: the sweep's lock) per method key, over its seeds up to its last todo seed;
 # the lower seeds are finished (restored), so it trains exactly the todo seeds of that key
 pids=()
-for m in $(printf '%s\n' $METHODS | awk '!seen[$0]++'); do
+for m in $keys; do
   top=0
   for ms in "${todo[@]}"; do [ "${ms%%:*}" = "$m" ] && [ $((${ms##*:} + 1)) -gt $top ] && top=$((${ms##*:} + 1)); done
   [ $top -gt 0 ] || continue
