@@ -20,15 +20,14 @@ import os
 import pathlib
 import time
 
+from grimgep.suite import reaper
 from grimgep.training import runs
 
 
 def parse_stat(text: str, ticks: int) -> tuple[int, float]:
-    """``(parent pid, user + system CPU seconds)`` of one ``/proc/PID/stat`` line (``ticks`` a second).
-
-    The command name (field 2) is in parentheses and may hold spaces and parentheses, so the
-    fields are counted from its last ``)``."""
-    rest = text.rsplit(")", 1)[1].split()  # rest[0] is the state, field 3
+    """``(parent pid, user + system CPU seconds)`` of one ``/proc/PID/stat`` line (``ticks`` a second):
+    fields 4, 14 and 15 of proc(5)."""
+    rest = reaper.stat_fields(text)
     return int(rest[1]), (int(rest[11]) + int(rest[12])) / ticks
 
 

@@ -35,3 +35,11 @@ def test_per_epoch_divides_by_the_epochs_between_readings():
     assert r == {"process": 10.0, "workers": 2.0, "wall": 12.0}
     with pytest.raises(ValueError, match="measure for longer"):
         rc.per_epoch((0.0, 0.0, 0), (1.0, 1.0, 0), epochs=0, seconds=5.0)
+
+
+def test_the_reapers_fields_are_counted_from_the_last_parenthesis():
+    from grimgep.suite import reaper
+
+    f = reaper.stat_fields(stat_line(7, "x) (y", 3, 250, 50) + " 4242 0")  # fields 22 (start time), 23
+    # proc(5) field k is f[k - 3]: state (3), parent (4), utime (14), stime (15), start time (22)
+    assert (f[0], f[1], f[11], f[12], f[19]) == ("R", "3", "250", "50", "4242")

@@ -19,11 +19,19 @@ import sys
 import time
 
 
+def stat_fields(text: str) -> list[str]:
+    """The fields of one ``/proc/PID/stat`` line from the state (field 3) on.
+
+    The command name (field 2) is in parentheses and may hold spaces and parentheses, so the
+    fields are counted from its last ``)``: field ``k`` of proc(5) is ``stat_fields(text)[k - 3]``."""
+    return text.rsplit(")", 1)[1].split()
+
+
 def _stat(pid: int) -> tuple[str, int, int] | None:
     """(state, parent pid, start time) of a process, None when it is gone."""
     try:
         with open(f"/proc/{pid}/stat") as f:
-            fields = f.read().rsplit(")", 1)[1].split()
+            fields = stat_fields(f.read())
     except OSError:
         return None
     return fields[0], int(fields[1]), int(fields[19])
