@@ -611,6 +611,10 @@ def test_finer_measures_and_floors_in_the_table(tmp_path):
         np.testing.assert_allclose(rows[grim].values[n], a)
         assert rows[grim].p[n] == pytest.approx(stats.ttest_ind(a, b, equal_var=False).pvalue)
         assert math.isnan(rows[cb].p[n])
+    lines = _perf_report().per_seed_measure_lines(groups, 10, "objects")  # the report's per-run table
+    assert lines[3] == "| method | seed | room_gallery | in_goal_room | distance | stored_outside_start |"
+    assert "| grim-countbased-a1 | 1 | 0.700 | 0.400 | 1.50 | 0.100 |" in lines
+    assert "| countbased-a1 | 2 | 0.300 | 0.200 | 2.50 | 0.020 |" in lines and len(lines) == 5 + 6
     md = analysis.measures_markdown(list(rows.values()), 10)
     line = next(x for x in md.splitlines() if x.startswith("| GRIM-CountBased"))
     assert "0.600 ± 0.100" in line and "1.00 ± 0.50" in line  # the gallery score; the distance in 2 digits

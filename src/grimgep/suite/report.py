@@ -246,6 +246,29 @@ def per_seed_lines(per_run: dict, sets) -> list[str]:
     return lines
 
 
+def per_seed_measure_lines(groups: dict, epoch: int, test_set: str) -> list[str]:
+    """Per run at ``epoch``: the finer measures of ``test_set`` (score by goal room, where its test
+    episodes ended, distance and heading error) and where the agent went, the columns of
+    :func:`grimgep.suite.analysis.measure_columns` (`grimgep table`'s second part, there over seeds)."""
+    columns = analysis.measure_columns(groups, test_set)
+    if not columns:
+        return []
+    rows = analysis.measure_rows(groups, epoch, columns)
+    lines = [
+        "",
+        f"Per run at epoch {epoch}: the finer measures of the test set `{test_set}` and where the agent went "
+        "(`grimgep table` gives them over seeds):",
+        "",
+        "| method | seed | " + " | ".join(c.removeprefix(f"eval_{test_set}_") for c in columns) + " |",
+        "|---|---:|" + "---:|" * len(columns),
+    ]
+    for row in rows:
+        for i, r in enumerate(groups[row.method]):  # the seeds in measure_rows' order
+            v = [f"{row.values[c][i]:.{2 if c.endswith(('_distance', '_heading_deg')) else 3}f}" for c in columns]
+            lines.append(f"| {row.method.key} | {r.cfg.seed} | " + " | ".join(v) + " |")
+    return lines
+
+
 def report(
     paths: list[pathlib.Path], start_room: str | None, last: int, rooms: tuple[str, ...] = (), recent: int = 10
 ) -> str:
@@ -271,6 +294,7 @@ def report(
         *summary_lines(per_run, measure_names(sets, epoch, last, start_room, rooms, recent)),
         *iqm_lines(per_run, sets, epoch),
         *per_seed_lines(per_run, sets),
+        *per_seed_measure_lines(groups, epoch, sets[0]),
         *outside_clusters(groups, start_room),
     ]
     for room in rooms:
