@@ -349,6 +349,11 @@ WHERE_COLUMNS = ("stored_outside_start", "stored_episodes_left_start")
 OUTCOME_SUFFIXES = ("in_goal_room", "distance", "heading_deg")
 
 
+def measure_digits(column: str) -> int:
+    """Decimals of a finer measure in a table: 2 for the distance (m) and heading (degrees), 3 else."""
+    return 2 if column.endswith(("_distance", "_heading_deg")) else 3
+
+
 @dataclasses.dataclass
 class MeasureRow:
     """One method's finer measures at the table's epoch: column -> (S,) values over seeds, and
@@ -414,7 +419,7 @@ def measures_markdown(rows: list[MeasureRow], epoch: int, alpha: float = 0.05) -
     for r in rows:
         cells = []
         for c in columns:
-            m, sd = _pm(r.values[c], 2 if c.endswith(("_distance", "_heading_deg")) else 3)
+            m, sd = _pm(r.values[c], measure_digits(c))
             p = r.p[c]
             cells.append(f"{m} ± {sd}" + ("" if math.isnan(p) else f" (p {_p(p)}{' *' * (p < alpha)})"))
         lines.append(f"| {r.method.label} | " + " | ".join(cells) + " |")

@@ -22,7 +22,9 @@ two-sided Welch p against its reference (GRIM-X against X; GRIM-UNI-X and the fa
 * where the agent went, when the runs logged it (runs from 0.4.2 on): the shares of stored states
   and of stored episodes outside the start room at the table epoch.
 
-Then the same per seed. ``--out`` writes ``statements.md`` there (refusing to replace it unless
+Then the same per seed, and per run the finer measures of the first test set (score by goal
+room, the test episodes ending in their goal's room, distance and heading error) beside where
+the agent went. ``--out`` writes ``statements.md`` there (refusing to replace it unless
 ``--overwrite``); the text is always printed.
 
 ``--start-room``: the room every episode starts in; default from the env: ``tv_room`` for
@@ -264,7 +266,7 @@ def per_seed_measure_lines(groups: dict, epoch: int, test_set: str) -> list[str]
     ]
     for row in rows:
         for i, r in enumerate(groups[row.method]):  # the seeds in measure_rows' order
-            v = [f"{row.values[c][i]:.{2 if c.endswith(('_distance', '_heading_deg')) else 3}f}" for c in columns]
+            v = [f"{row.values[c][i]:.{analysis.measure_digits(c)}f}" for c in columns]
             lines.append(f"| {row.method.key} | {r.cfg.seed} | " + " | ".join(v) + " |")
     return lines
 
