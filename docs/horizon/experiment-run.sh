@@ -8,8 +8,8 @@
 # each; one sweep folder per method, since a sweep goes seed by seed and would start another
 # method's lower seeds first), and (4) archives every run as it finishes into docs/horizon/runs
 # (commit it). Each stretch's start and end, the CPU and the commit go to
-# docs/horizon/experiment-wall.log. Re-running the same command resumes from checkpoints while the
-# machine lives. HORIZON_PRESET, HORIZON_EXP, HORIZON_ARCHIVE and HORIZON_WALL change the preset,
+# docs/horizon/experiment-wall.log; a stretch its session left open is closed first (wall_time.py
+# --close). Re-running the same command resumes from checkpoints while the machine lives. HORIZON_PRESET, HORIZON_EXP, HORIZON_ARCHIVE and HORIZON_WALL change the preset,
 # the folder outside the work tree, the archive and the log (the oracle probe:
 # HORIZON_PRESET=horizon-probe HORIZON_EXP=/work/exp/horizon-probe HORIZON_ARCHIVE=docs/horizon/probe).
 set -u
@@ -23,6 +23,12 @@ ARCHIVE=${HORIZON_ARCHIVE:-$REPO/docs/horizon/runs}
 case $ARCHIVE in /*) ;; *) ARCHIVE=$REPO/$ARCHIVE ;; esac  # relative: to the repository
 WALL=${HORIZON_WALL:-$REPO/docs/horizon/experiment-wall.log}  # every stretch of the experiment, kept in the repository
 mkdir -p "$EXP" "$ARCHIVE"
+if pgrep -f -- "--out $EXP/sweep-" > /dev/null; then
+  echo "a sweep of $EXP is still running (pgrep -af -- '--out $EXP/sweep-'): let it end, or stop it, first"; exit 1
+fi
+# a stretch its session left open: closed at its runs' last row (before the restore below rewrites the folders)
+closing=$(python3 "$REPO/docs/horizon/wall_time.py" "$WALL" --close "$EXP") || { echo "cannot read $WALL"; exit 1; }
+[ -z "$closing" ] || echo "$closing" | tee -a "$EXP/wall.log" >> "$WALL"
 if [ ! -x "$SRC/.venv/bin/grimgep" ]; then
   git -C "$REPO" worktree add --detach "$SRC" "$TAG" && make -C "$SRC" setup > "$EXP/setup-$TAG.log" 2>&1 || { echo "setup of $TAG failed: $EXP/setup-$TAG.log"; exit 1; }
 fi
