@@ -495,6 +495,16 @@ def test_the_report_tests_ablations_against_their_reference_and_the_unwrapped_sa
     )
 
 
+def test_the_report_header_counts_one_seed_in_the_singular() -> None:
+    """A method with one run so far is headed "(1 seed)", one with three "(3 seeds)"."""
+    from grimgep.suite import report
+
+    cb, fair = Method("countbased", -1.0), Method("grim-countbased", -1.0, fair_start=2)
+    per_run = {cb: [{"perf": v} for v in (0.1, 0.2, 0.3)], fair: [{"perf": 0.25}]}
+    header = report.summary_lines(per_run, [("perf", "F1")])[0]
+    assert header == f"| measure | {cb.label} (3 seeds) | {fair.label} (1 seed) |"
+
+
 def test_perf_report_statements_match_the_logged_curves(sweep_dir, tmp_path) -> None:
     """grimgep report (grimgep.suite.report): the windows' shares, the last epoch's performance and the Welch p
     against the reference, computed by hand from the curves the fixture wrote."""

@@ -190,11 +190,16 @@ def measure_names(
     ]
 
 
+def seeds_label(n: int) -> str:
+    """'1 seed', '4 seeds': a method's number of runs, as the table headers give it."""
+    return f"{n} seed" if n == 1 else f"{n} seeds"
+
+
 def summary_lines(per_run: dict, keys: list[tuple[str, str]]) -> list[str]:
     """The table of every measure: mean ± std per method, Welch p against the method's reference, and
     against its unwrapped sampler too where that is not its reference (GRIM-UNI, the fair start)."""
     lines = [
-        "| measure | " + " | ".join(f"{m.label} ({len(per_run[m])} seeds)" for m in per_run) + " |",
+        "| measure | " + " | ".join(f"{m.label} ({seeds_label(len(per_run[m]))})" for m in per_run) + " |",
         "|---|" + "---:|" * len(per_run),
     ]
     for k, name in keys:
