@@ -576,12 +576,37 @@ def test_perf_report_finds_the_clusters_outside_the_start_room(tmp_path) -> None
     (run / runs.CLUSTERS).write_text("".join(json.dumps(r) + "\n" for r in recs))
     groups = analysis.group_by_method(analysis.find_runs([tmp_path]))
     lines = _perf_report().outside_clusters(groups, "start")
-    assert lines[-1] == "| grim-skewfit-a0.25 | 0 | 1 of 2 | 2 | 7 to 7 | 0.100 to 0.100 |"
+    # lines without history lengths or exploration goals (older runs): nothing to count the new clusters by
+    assert lines[-1] == "| grim-skewfit-a0.25 | 0 | 1 of 2 | 2 | 7 to 7 | 0.100 to 0.100 | 0 | - |"
     lines = _perf_report().room_clusters(groups, "start")  # most states *in* start: cluster 0 both epochs, 1 in epoch 1
     # summed probability: (0.5 + 0.5) / 2 and 0.9; share of clusters 2/2 and 1/2; of states 12/12 and 5/12
     assert lines[-1] == (
         f"| grim-skewfit-a0.25 | 0 | 2 of 2 | 1 | 5 to 7 | 0.500 to 0.900 | 0.950 | 0.750 | {(1 + 5 / 12) / 2:.3f} |"
     )
+
+
+def test_perf_report_counts_whether_the_clusters_outside_last_and_are_drawn(tmp_path) -> None:
+    """The out-of-room clusters' last two columns, by hand: epochs 2, 3 and 4 have one (3 follows 2, 4 follows 3);
+    of the not-yet-estimable ones (history < 2 epochs) with a next record, epoch 2's cluster 1
+    (history 0) is among epoch 3's exploration goals, epoch 3's cluster 0 (history 1) is not among
+    epoch 4's, epoch 3's cluster 1 (history 2) is estimable, and epoch 4 has no next record."""
+    m = Method("grim-countbased", -1.0, fair_start=2)
+    run = tmp_path / m.key / "seed0"
+    write_run(run, m, 0, np.full(4, 0.5), np.full(4, 0.1))
+    rooms, base = ["start", "object"], {"probs": [0.5, 0.5], "alp": [0.0, 0.0], "sizes": [5, 7]}
+    recs = [
+        {"epoch": 1, "rooms": rooms, "room_composition": [[1, 0], [1, 0]], "history_lengths": [3, 3], **base},
+        {"epoch": 2, "rooms": rooms, "room_composition": [[1, 0], [0, 1]], "history_lengths": [3, 0],
+         "exploration_clusters": [0, 0], **base},
+        {"epoch": 3, "rooms": rooms, "room_composition": [[0, 1], [0.2, 0.8]], "history_lengths": [1, 2],
+         "exploration_clusters": [1, 0], **base},
+        {"epoch": 4, "rooms": rooms, "room_composition": [[1, 0], [0, 1]], "history_lengths": [3, 1],
+         "exploration_clusters": [1, 1], **base},
+    ]  # fmt: skip
+    (run / runs.CLUSTERS).write_text("".join(json.dumps(r) + "\n" for r in recs))
+    groups = analysis.group_by_method(analysis.find_runs([tmp_path]))
+    line = _perf_report().outside_clusters(groups, "start")[-1]
+    assert line == f"| {m.key} | 0 | 3 of 4 | 2 | 5 to 7 | 0.500 to 0.500 | 2 | 1 of 2 |"
 
 
 def test_finer_measures_and_floors_in_the_table(tmp_path):

@@ -24,7 +24,10 @@ two-sided Welch p against its reference (GRIM-X against X; GRIM-UNI-X and the fa
 
 Then the same per seed, and per run the finer measures of the first test set (score by goal
 room, the test episodes ending in their goal's room, distance and heading error) beside where
-the agent went. ``--out`` writes ``statements.md`` there (refusing to replace it unless
+the agent went; per GRIM run, its clusters of states outside the start room (``clusters.jsonl``):
+in how many epochs one exists, whether it is still there the epoch after, and whether the next
+epoch drew one of its goals while its ALP could not be estimated (the fair start's premise).
+``--out`` writes ``statements.md`` there (refusing to replace it unless
 ``--overwrite``); the text is always printed.
 
 ``--start-room``: the room every episode starts in; default from the env: ``tv_room`` for
@@ -74,7 +77,9 @@ def outside_share(r: analysis.RunData, start_room: str) -> np.ndarray:
 
 def outside_clusters(groups: dict, start_room: str) -> list[str]:
     """Per GRIM run (``clusters.jsonl``): the epochs with a cluster most of whose logged states lie
-    outside ``start_room``, those clusters' sizes and bandit probabilities."""
+    outside ``start_room``, those clusters' sizes and bandit probabilities, how many of those epochs
+    the next epoch has such a cluster too, and of those clusters whose ALP could not be estimated
+    yet (fewer than two epochs of history), how many got one of the next epoch's exploration goals."""
     return room_clusters(groups, start_room, outside=True)
 
 
@@ -91,8 +96,10 @@ def room_clusters(groups: dict, room: str, outside: bool = False) -> list[str]:
             if not path.exists():
                 continue
             records, _ = runs.read_cluster_records(path)
+            after = {rec.epoch - 1: rec for rec in records}  # the record of the epoch after each epoch
             epochs, sizes, probs = [], [], []
             mass, k_share, n_share = [], [], []  # per epoch: summed probability, share of clusters, of states
+            n_new, n_new_drawn = 0, 0  # clusters whose ALP is not estimable yet; those the next epoch drew
             for rec in records:
                 if rec.room_composition is None:
                     continue
@@ -105,6 +112,13 @@ def room_clusters(groups: dict, room: str, outside: bool = False) -> list[str]:
                     epochs.append(rec.epoch)
                     sizes += [rec.sizes[k] for k in out]
                     probs += [rec.probs[k] for k in out]
+                nxt = after.get(rec.epoch)
+                if rec.history_lengths is not None and nxt is not None and nxt.exploration_clusters is not None:
+                    # the next epoch's goals were drawn among this epoch's clusters (its indices)
+                    unestimated = [k for k in out if rec.history_lengths[k] < 2]
+                    n_new += len(unestimated)
+                    n_new_drawn += int(np.isin(unestimated, nxt.exploration_clusters).sum())
+            kept = sum(e + 1 in set(epochs) for e in epochs)  # epochs whose next epoch has one too
             if not lines:
                 lines += [
                     "",
@@ -113,17 +127,21 @@ def room_clusters(groups: dict, room: str, outside: bool = False) -> list[str]:
                     "",
                     "| method | seed | epochs with one | first | their sizes (states) | their bandit probability |"
                     + (
-                        ""
+                        " epochs whose next has one | ALP not estimable: drawn the next epoch |"
                         if outside
                         else " summed probability (mean) | share of clusters (mean) | share of states (mean) |"
                     ),
-                    "|---|---:|---:|---:|---|---|" + ("" if outside else "---:|---:|---:|"),
+                    "|---|---:|---:|---:|---|---|" + ("---:|---:|" if outside else "---:|---:|---:|"),
                 ]
             span = lambda v, d: f"{min(v):.{d}f} to {max(v):.{d}f}" if v else "-"
             lines.append(
                 f"| {m.key} | {r.cfg.seed} | {len(epochs)} of {len(records)} | {epochs[0] if epochs else '-'} "
                 f"| {span(sizes, 0)} | {span(probs, 3)} |"
-                + ("" if outside else f" {np.mean(mass):.3f} | {np.mean(k_share):.3f} | {np.mean(n_share):.3f} |")
+                + (
+                    f" {kept} | {f'{n_new_drawn} of {n_new}' if n_new else '-'} |"
+                    if outside
+                    else f" {np.mean(mass):.3f} | {np.mean(k_share):.3f} | {np.mean(n_share):.3f} |"
+                )
             )
     return lines
 
