@@ -71,22 +71,28 @@ def summary(rooms: np.ndarray, n_episodes: int, names: tuple[str, ...], reach: t
 
 def rooms_of_run(run: pathlib.Path) -> tuple[np.ndarray, int, tuple[str, ...]]:
     """``(rooms (n,), stored episodes, room names)`` of a run folder's last checkpoint."""
-    import gymnasium as gym
-
-    import grimgep  # noqa: F401  (registers the envs)
-
     if not (run / runs.CHECKPOINT).exists():
         raise FileNotFoundError(f"{run} has no {runs.CHECKPOINT}; give run folders of a sweep, not of an archive")
     cfg = config_mod.load(run / runs.CONFIG, validate=False)
     ckpt = runs.load_checkpoint(run)
+    rooms, names = rooms_of_checkpoint(ckpt, cfg.env_id, str(run))
+    return rooms, int(ckpt["buffer"]["n_episodes"]), names
+
+
+def rooms_of_checkpoint(ckpt: dict, env_id: str, what: str = "the checkpoint") -> tuple[np.ndarray, tuple[str, ...]]:
+    """``(rooms (n,), room names)`` of the n stored states of a loaded checkpoint of ``env_id``."""
+    import gymnasium as gym
+
+    import grimgep  # noqa: F401  (registers the envs)
+
     truth = ckpt.get("truth")
     if truth is None:
-        raise ValueError(f"{run}'s checkpoint holds no ground truth (it was trained with --no-ground-truth)")
+        raise ValueError(f"{what}'s checkpoint holds no ground truth (it was trained with --no-ground-truth)")
     n = int(truth["n_states"])
-    env = gym.make(cfg.env_id).unwrapped
+    env = gym.make(env_id).unwrapped
     try:
         if not hasattr(env, "room_names"):
-            raise ValueError(f"{cfg.env_id} names no rooms (room_names): nothing to count")
+            raise ValueError(f"{env_id} names no rooms (room_names): nothing to count")
         vectors = _array(truth["vectors"])[:n]
         if hasattr(env, "rooms_of_vectors"):
             rooms = env.rooms_of_vectors(vectors)
@@ -95,7 +101,7 @@ def rooms_of_run(run: pathlib.Path) -> tuple[np.ndarray, int, tuple[str, ...]]:
         names = tuple(env.room_names)
     finally:
         env.close()
-    return np.asarray(rooms, np.int64), int(ckpt["buffer"]["n_episodes"]), names
+    return np.asarray(rooms, np.int64), names
 
 
 def checkpointed_runs(paths) -> list[pathlib.Path]:

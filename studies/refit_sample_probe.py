@@ -1,0 +1,127 @@
+"""Do clusters of rare states survive GRIMGEP's refit? A refit alone, on a checkpoint's features.
+
+Run: ``.venv/bin/python studies/refit_sample_probe.py RUN [--fit 2000 0] [--repeats 3] [--seed 0]``
+(RUN: a GRIM run folder of a sweep, with its checkpoint; read, never written). Nothing is trained.
+
+`horizon-3d`'s GRIM runs fit the PCA and the GMM each epoch on a random sample of
+``fit_max_states`` (2,000) of up to 100,000 stored goal candidates, then label every candidate
+with that fit; the paper fits both on all the encountered states. Their clusters of states
+outside the start room last one epoch (``grimgep report``). This refits ``--repeats`` times from
+the checkpoint's backbone features (each refit with a fresh sample: successive epochs' refits
+without the training in between) for each ``--fit`` size (0: every candidate, the paper's words),
+with the run's own PCA dimension, GMM settings and fit function, and reports per refit:
+
+* the clusters most of whose states lie outside the start room, and their sizes;
+* the share of the out-of-room states they hold;
+* between one refit and the next, the share of the out-of-room states held by such a cluster in
+  the first that the second holds in one too (1: the clusters outside last; 0: they vanish).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import pathlib
+import time
+
+import numpy as np
+import torch
+from sklearn.decomposition import PCA
+
+from grimgep.grim.clustering import fit_gmm
+from grimgep.suite.report import start_room_of
+from grimgep.suite.rooms import _array, rooms_of_checkpoint
+from grimgep.training import config as config_mod
+from grimgep.training import runs
+
+
+@dataclasses.dataclass(frozen=True)
+class Refit:
+    """One refit's clusters outside the start room."""
+
+    sizes: list[int]  # stored candidates in each cluster most of whose states lie outside the start room
+    held: np.ndarray  # (Nc,) bool: the out-of-room candidates such a cluster holds
+    held_share: float  # held.sum() / out-of-room candidates
+    seconds: float  # wall time of the refit (PCA, GMM, labels)
+
+
+def refit(
+    features: np.ndarray,  # (Nc, F) backbone features of the goal candidates
+    outside: np.ndarray,  # (Nc,) bool: the candidate lies outside the start room
+    fit: int,  # states the PCA and the GMM are fitted on; 0: all
+    clustering,  # the run's ClusteringConfig
+    rng: np.random.Generator,
+) -> Refit:
+    """The run's clustering step (:meth:`PretrainedEmbedder.train` and ``Grimgep._refit``) on a sample of ``fit``."""
+    t0 = time.perf_counter()
+    n = len(features)
+
+    def sample() -> np.ndarray:  # the PCA's and the GMM's, drawn apart as in the run
+        return np.arange(n) if fit == 0 or fit >= n else np.sort(rng.choice(n, fit, replace=False))
+
+    sub = sample()
+    pca = PCA(min(clustering.pca_dim, len(sub), features.shape[1]), random_state=int(rng.integers(2**31)))
+    pca.fit(features[sub])
+    x = pca.transform(features)  # (Nc, d)
+    gmm, _ = fit_gmm(x[sample()], clustering, rng)
+    labels = gmm.predict(x)  # (Nc,)
+    k = gmm.n_components
+    size = np.bincount(labels, minlength=k)
+    out_share = np.bincount(labels, weights=outside.astype(float), minlength=k) / np.maximum(size, 1)
+    out_clusters = np.flatnonzero((size > 0) & (out_share > 0.5))
+    held = outside & np.isin(labels, out_clusters)
+    return Refit(
+        sizes=[int(size[c]) for c in out_clusters],
+        held=held,
+        held_share=float(held.sum() / max(outside.sum(), 1)),
+        seconds=time.perf_counter() - t0,
+    )
+
+
+def kept_share(before: Refit, after: Refit) -> float:
+    """Of the out-of-room states ``before``'s clusters outside held, the share ``after``'s hold too (nan: none held)."""
+    return float((before.held & after.held).sum() / before.held.sum()) if before.held.any() else float("nan")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("run", type=pathlib.Path, help="a GRIM run folder of a sweep (with checkpoint.pt)")
+    ap.add_argument("--fit", type=int, nargs="+", default=[2000, 0], help="fit sample sizes; 0: every candidate")
+    ap.add_argument("--repeats", type=int, default=3, help="refits per fit size")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--threads", type=int, default=1, help="torch (and so BLAS) threads")
+    a = ap.parse_args()
+    torch.set_num_threads(a.threads)
+    cfg = config_mod.load(a.run / runs.CONFIG, validate=False)
+    ckpt = runs.load_checkpoint(a.run)
+    if "labels" not in ckpt.get("sampler", {}) or cfg.grim.clustering.embedder != "pretrained":
+        raise SystemExit(f"{a.run} is not a GRIM run with the pretrained embedder: nothing to refit")
+    rooms, names = rooms_of_checkpoint(ckpt, cfg.env_id, str(a.run))
+    start = start_room_of(cfg.env_id)
+    labels = _array(ckpt["sampler"]["labels"])[: len(rooms)]
+    cand = np.flatnonzero(labels >= 0)  # the goal candidates: every one is labelled once GRIMGEP has fitted
+    features = _array(ckpt["sampler"]["embedder"]["features"])[cand]
+    outside = rooms[cand] != names.index(start)
+    print(
+        f"{a.run}: epoch {ckpt['epoch']}, {len(cand)} goal candidates, {int(outside.sum())} outside `{start}` "
+        f"({outside.mean():.4f}); the run fits on {cfg.grim.clustering.fit_max_states}; k = "
+        f"{cfg.grim.clustering.n_clusters}, PCA {cfg.grim.clustering.pca_dim}, {cfg.grim.clustering.gmm_covariance}"
+    )
+    print(
+        "\n| fit on | refit | clusters outside | their sizes | out-of-room states they hold | kept by the next refit |"
+    )
+    print("|---|---:|---:|---|---:|---:|")
+    rng = np.random.default_rng(a.seed)
+    for fit in a.fit:
+        fits = [refit(features, outside, fit, cfg.grim.clustering, rng) for _ in range(a.repeats)]
+        for i, f in enumerate(fits):
+            kept = f"{kept_share(f, fits[i + 1]):.3f}" if i + 1 < len(fits) else "-"
+            print(
+                f"| {fit or 'all'} | {i + 1} | {len(f.sizes)} | {', '.join(map(str, f.sizes)) or '-'} "
+                f"| {f.held_share:.3f} | {kept} |"
+            )
+        print(f"(fit on {fit or 'all'}: {np.mean([f.seconds for f in fits]):.1f} s a refit)", flush=True)
+
+
+if __name__ == "__main__":
+    main()
