@@ -96,7 +96,7 @@ def main() -> None:
     ckpt = runs.load_checkpoint(a.run)
     if "labels" not in ckpt.get("sampler", {}) or cfg.grim.clustering.embedder != "pretrained":
         raise SystemExit(f"{a.run} is not a GRIM run with the pretrained embedder: nothing to refit")
-    rooms, names = rooms_of_checkpoint(ckpt, cfg.env_id, str(a.run))
+    rooms, names = rooms_of_checkpoint(ckpt, cfg.env_id, f"{a.run}'s checkpoint")
     start = start_room_of(cfg.env_id)
     labels = _array(ckpt["sampler"]["labels"])[: len(rooms)]
     cand = np.flatnonzero(labels >= 0)  # the goal candidates: every one is labelled once GRIMGEP has fitted

@@ -118,7 +118,8 @@ def room_clusters(groups: dict, room: str, outside: bool = False) -> list[str]:
                     unestimated = [k for k in out if rec.history_lengths[k] < 2]
                     n_new += len(unestimated)
                     n_new_drawn += int(np.isin(unestimated, nxt.exploration_clusters).sum())
-            kept = sum(e + 1 in set(epochs) for e in epochs)  # epochs whose next epoch has one too
+            with_one = set(epochs)
+            kept = sum(e + 1 in with_one for e in epochs)  # epochs whose next epoch has one too
             if not lines:
                 lines += [
                     "",

@@ -75,7 +75,7 @@ def rooms_of_run(run: pathlib.Path) -> tuple[np.ndarray, int, tuple[str, ...]]:
         raise FileNotFoundError(f"{run} has no {runs.CHECKPOINT}; give run folders of a sweep, not of an archive")
     cfg = config_mod.load(run / runs.CONFIG, validate=False)
     ckpt = runs.load_checkpoint(run)
-    rooms, names = rooms_of_checkpoint(ckpt, cfg.env_id, str(run))
+    rooms, names = rooms_of_checkpoint(ckpt, cfg.env_id, f"{run}'s checkpoint")
     return rooms, int(ckpt["buffer"]["n_episodes"]), names
 
 
@@ -87,7 +87,7 @@ def rooms_of_checkpoint(ckpt: dict, env_id: str, what: str = "the checkpoint") -
 
     truth = ckpt.get("truth")
     if truth is None:
-        raise ValueError(f"{what}'s checkpoint holds no ground truth (it was trained with --no-ground-truth)")
+        raise ValueError(f"{what} holds no ground truth (it was trained with --no-ground-truth)")
     n = int(truth["n_states"])
     env = gym.make(env_id).unwrapped
     try:
