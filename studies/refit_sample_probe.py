@@ -12,7 +12,8 @@ without the training in between) for each ``--fit`` size (0: every candidate, th
 with the run's own PCA dimension, GMM settings and fit function, and reports per refit:
 
 * the clusters most of whose states lie outside the start room, and their sizes;
-* the share of the out-of-room states they hold;
+* the share of the out-of-room states they hold, and the cluster with the highest share of them
+  (its share and size), to say how far the fit is from such a cluster when it has none;
 * between one refit and the next, the share of the out-of-room states held by such a cluster in
   the first that the second holds in one too (1: the clusters outside last; 0: they vanish).
 """
@@ -42,6 +43,8 @@ class Refit:
     sizes: list[int]  # stored candidates in each cluster most of whose states lie outside the start room
     held: np.ndarray  # (Nc,) bool: the out-of-room candidates such a cluster holds
     held_share: float  # held.sum() / out-of-room candidates
+    top_share: float  # the highest share of out-of-room states in any cluster
+    top_size: int  # that cluster's size
     seconds: float  # wall time of the refit (PCA, GMM, labels)
 
 
@@ -70,10 +73,13 @@ def refit(
     out_share = np.bincount(labels, weights=outside.astype(float), minlength=k) / np.maximum(size, 1)
     out_clusters = np.flatnonzero((size > 0) & (out_share > 0.5))
     held = outside & np.isin(labels, out_clusters)
+    top = int(np.argmax(out_share))
     return Refit(
         sizes=[int(size[c]) for c in out_clusters],
         held=held,
         held_share=float(held.sum() / max(outside.sum(), 1)),
+        top_share=float(out_share[top]),
+        top_size=int(size[top]),
         seconds=time.perf_counter() - t0,
     )
 
@@ -107,10 +113,13 @@ def main() -> None:
         f"({outside.mean():.4f}); the run fits on {cfg.grim.clustering.fit_max_states}; k = "
         f"{cfg.grim.clustering.n_clusters}, PCA {cfg.grim.clustering.pca_dim}, {cfg.grim.clustering.gmm_covariance}"
     )
+    where = ", ".join(f"{names[r]} {int(np.sum(rooms[cand] == r))}" for r in np.unique(rooms[cand][outside]))
+    print(f"the out-of-room candidates by room: {where or '-'}")
     print(
-        "\n| fit on | refit | clusters outside | their sizes | out-of-room states they hold | kept by the next refit |"
+        "\n| fit on | refit | clusters outside | their sizes | out-of-room states they hold | kept by the next refit "
+        "| most out-of-room cluster: share outside (size) |"
     )
-    print("|---|---:|---:|---|---:|---:|")
+    print("|---|---:|---:|---|---:|---:|---:|")
     rng = np.random.default_rng(a.seed)
     for fit in a.fit:
         fits = [refit(features, outside, fit, cfg.grim.clustering, rng) for _ in range(a.repeats)]
@@ -118,7 +127,7 @@ def main() -> None:
             kept = f"{kept_share(f, fits[i + 1]):.3f}" if i + 1 < len(fits) else "-"
             print(
                 f"| {fit or 'all'} | {i + 1} | {len(f.sizes)} | {', '.join(map(str, f.sizes)) or '-'} "
-                f"| {f.held_share:.3f} | {kept} |"
+                f"| {f.held_share:.3f} | {kept} | {f.top_share:.3f} ({f.top_size}) |"
             )
         print(f"(fit on {fit or 'all'}: {np.mean([f.seconds for f in fits]):.1f} s a refit)", flush=True)
 

@@ -29,12 +29,13 @@ def test_a_refit_on_every_state_holds_the_rare_group_and_keeps_it() -> None:
     cfg = ClusteringConfig(embedder="pretrained", n_clusters=3, pca_dim=3)
     a, b = (probe.refit(x, outside, 0, cfg, rng) for _ in range(2))
     assert a.sizes == [30] and a.held_share == 1.0 and a.held.sum() == 30
+    assert a.top_share == 1.0 and a.top_size == 30
     assert probe.kept_share(a, b) == 1.0
 
 
 def test_kept_share_by_hand() -> None:
     probe = _probe()
     held = lambda *i: np.isin(np.arange(6), i)  # noqa: E731
-    refit = lambda h: probe.Refit(sizes=[], held=h, held_share=0.0, seconds=0.0)  # noqa: E731
+    refit = lambda h: probe.Refit(sizes=[], held=h, held_share=0.0, top_share=0.0, top_size=0, seconds=0.0)  # noqa: E731
     assert probe.kept_share(refit(held(0, 1, 2, 3)), refit(held(1, 3, 5))) == pytest.approx(0.5)  # 2 of 4 kept
     assert np.isnan(probe.kept_share(refit(held()), refit(held(1))))  # nothing held before
