@@ -1,6 +1,6 @@
 """Do clusters of rare states survive GRIMGEP's refit? A refit alone, on a checkpoint's features.
 
-Run: ``.venv/bin/python studies/refit_sample_probe.py RUN [--fit 2000 0] [--repeats 3] [--seed 0]``
+Run: ``.venv/bin/python studies/refit_sample_probe.py RUN [--fit 2000 0] [--k 0] [--repeats 3] [--seed 0]``
 (RUN: a GRIM run folder of a sweep, with its checkpoint; read, never written). Nothing is trained.
 
 `horizon-3d`'s GRIM runs fit the PCA and the GMM each epoch on a random sample of
@@ -9,7 +9,8 @@ with that fit; the paper fits both on all the encountered states. Their clusters
 outside the start room last one epoch (``grimgep report``). This refits ``--repeats`` times from
 the checkpoint's backbone features (each refit with a fresh sample: successive epochs' refits
 without the training in between) for each ``--fit`` size (0: every candidate, the paper's words),
-with the run's own PCA dimension, GMM settings and fit function, and reports per refit:
+and each ``--k`` (GMM components; 0: the run's), with the run's own PCA dimension, GMM settings
+and fit function, and reports per refit:
 
 * the clusters most of whose states lie outside the start room, and their sizes;
 * the share of the out-of-room states they hold, and the cluster with the highest share of them
@@ -22,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import itertools
 import pathlib
 import time
 
@@ -94,6 +96,7 @@ def main() -> None:
     ap.add_argument("run", type=pathlib.Path, help="a GRIM run folder of a sweep (with checkpoint.pt)")
     ap.add_argument("--fit", type=int, nargs="+", default=[2000, 0], help="fit sample sizes; 0: every candidate")
     ap.add_argument("--repeats", type=int, default=3, help="refits per fit size")
+    ap.add_argument("--k", type=int, nargs="+", default=[0], help="GMM components; 0: the run's")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threads", type=int, default=1, help="torch (and so BLAS) threads")
     a = ap.parse_args()
@@ -116,20 +119,25 @@ def main() -> None:
     where = ", ".join(f"{names[r]} {int(np.sum(rooms[cand] == r))}" for r in np.unique(rooms[cand][outside]))
     print(f"the out-of-room candidates by room: {where or '-'}")
     print(
-        "\n| fit on | refit | clusters outside | their sizes | out-of-room states they hold | kept by the next refit "
-        "| most out-of-room cluster: share outside (size) |"
+        "\n| k | fit on | refit | clusters outside | their sizes | out-of-room states they hold "
+        "| kept by the next refit | most out-of-room cluster: share outside (size) |"
     )
-    print("|---|---:|---:|---|---:|---:|---:|")
+    print("|---:|---|---:|---:|---|---:|---:|---:|")
     rng = np.random.default_rng(a.seed)
-    for fit in a.fit:
-        fits = [refit(features, outside, fit, cfg.grim.clustering, rng) for _ in range(a.repeats)]
+    for k, fit in itertools.product(a.k, a.fit):
+        clustering = dataclasses.replace(cfg.grim.clustering, n_clusters=k or cfg.grim.clustering.n_clusters)
+        fits = [refit(features, outside, fit, clustering, rng) for _ in range(a.repeats)]
         for i, f in enumerate(fits):
             kept = f"{kept_share(f, fits[i + 1]):.3f}" if i + 1 < len(fits) else "-"
             print(
-                f"| {fit or 'all'} | {i + 1} | {len(f.sizes)} | {', '.join(map(str, f.sizes)) or '-'} "
+                f"| {clustering.n_clusters} | {fit or 'all'} | {i + 1} | {len(f.sizes)} "
+                f"| {', '.join(map(str, f.sizes)) or '-'} "
                 f"| {f.held_share:.3f} | {kept} | {f.top_share:.3f} ({f.top_size}) |"
             )
-        print(f"(fit on {fit or 'all'}: {np.mean([f.seconds for f in fits]):.1f} s a refit)", flush=True)
+        print(
+            f"(k {clustering.n_clusters}, fit on {fit or 'all'}: {np.mean([f.seconds for f in fits]):.1f} s a refit)",
+            flush=True,
+        )
 
 
 if __name__ == "__main__":
