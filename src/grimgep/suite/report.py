@@ -36,11 +36,13 @@ Explore3D (the agent starts at (3.0, 4.2), in the TV room), ``start`` for Playgr
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import pathlib
 
 import numpy as np
 
+from grimgep.grim.records import ClusterRecord
 from grimgep.suite import analysis
 from grimgep.training import runs
 
@@ -83,10 +85,57 @@ def outside_clusters(groups: dict, start_room: str) -> list[str]:
     return room_clusters(groups, start_room, outside=True)
 
 
+@dataclasses.dataclass
+class RoomClusters:
+    """One GRIM run's clusters most of whose logged states lie in (or outside) a room, over its epochs."""
+
+    records: int  # clusters.jsonl lines read
+    epochs: list[int] = dataclasses.field(default_factory=list)  # the epochs with such a cluster
+    sizes: list[int] = dataclasses.field(default_factory=list)  # their sizes, every epoch's
+    probs: list[float] = dataclasses.field(default_factory=list)  # their bandit probabilities
+    mass: list[float] = dataclasses.field(default_factory=list)  # per epoch: their summed probability
+    k_share: list[float] = dataclasses.field(default_factory=list)  # per epoch: their share of the clusters
+    n_share: list[float] = dataclasses.field(default_factory=list)  # per epoch: their share of the states
+    unestimated: int = 0  # such clusters whose ALP is not estimable yet (history < 2 epochs), with a next epoch
+    unestimated_drawn: int = 0  # of those, the ones among the next epoch's exploration goals
+
+    @property
+    def kept(self) -> int:
+        """The epochs whose next epoch has such a cluster too."""
+        with_one = set(self.epochs)
+        return sum(e + 1 in with_one for e in self.epochs)
+
+
+def room_cluster_counts(records: list[ClusterRecord], room: str, outside: bool = False) -> RoomClusters:
+    """:class:`RoomClusters` of a run's ``clusters.jsonl`` records (lines without ground truth skipped)."""
+    c = RoomClusters(records=len(records))
+    after = {rec.epoch - 1: rec for rec in records}  # the record of the epoch after each epoch
+    for rec in records:
+        if rec.room_composition is None:
+            continue
+        inside = np.asarray(rec.room_composition, float)[:, rec.rooms.index(room)]  # (K,)
+        out = np.flatnonzero(inside < 0.5 if outside else inside > 0.5)
+        c.mass.append(float(np.sum(np.asarray(rec.probs, float)[out])))
+        c.k_share.append(len(out) / len(inside))
+        c.n_share.append(float(np.sum(np.asarray(rec.sizes, float)[out]) / max(np.sum(rec.sizes), 1)))
+        if len(out):
+            c.epochs.append(rec.epoch)
+            c.sizes += [rec.sizes[k] for k in out]
+            c.probs += [rec.probs[k] for k in out]
+        nxt = after.get(rec.epoch)
+        if rec.history_lengths is not None and nxt is not None and nxt.exploration_clusters is not None:
+            # the next epoch's goals were drawn among this epoch's clusters (its indices)
+            unestimated = [k for k in out if rec.history_lengths[k] < 2]
+            c.unestimated += len(unestimated)
+            c.unestimated_drawn += int(np.isin(unestimated, nxt.exploration_clusters).sum())
+    return c
+
+
 def room_clusters(groups: dict, room: str, outside: bool = False) -> list[str]:
     """Per GRIM run (``clusters.jsonl``): the epochs with a cluster most of whose logged states lie
-    in ``room`` (``outside``: outside it), those clusters' sizes and bandit probabilities; for a
-    room (not ``outside``), also the means over epochs of the bandit's probability summed over
+    in ``room`` (``outside``: outside it), those clusters' sizes and bandit probabilities; outside,
+    also the epochs whose next epoch has one too and how many of the not-yet-estimable ones the
+    next epoch drew; in a room, the means over epochs of the bandit's probability summed over
     those clusters, of their share of the clusters (what a uniform cluster choice would give them)
     and of their share of the clustered states (0 in an epoch with none)."""
     lines = []
@@ -95,31 +144,7 @@ def room_clusters(groups: dict, room: str, outside: bool = False) -> list[str]:
             path = r.path / runs.CLUSTERS
             if not path.exists():
                 continue
-            records, _ = runs.read_cluster_records(path)
-            after = {rec.epoch - 1: rec for rec in records}  # the record of the epoch after each epoch
-            epochs, sizes, probs = [], [], []
-            mass, k_share, n_share = [], [], []  # per epoch: summed probability, share of clusters, of states
-            n_new, n_new_drawn = 0, 0  # clusters whose ALP is not estimable yet; those the next epoch drew
-            for rec in records:
-                if rec.room_composition is None:
-                    continue
-                inside = np.asarray(rec.room_composition, float)[:, rec.rooms.index(room)]  # (K,)
-                out = np.flatnonzero(inside < 0.5 if outside else inside > 0.5)
-                mass.append(float(np.sum(np.asarray(rec.probs, float)[out])))
-                k_share.append(len(out) / len(inside))
-                n_share.append(float(np.sum(np.asarray(rec.sizes, float)[out]) / max(np.sum(rec.sizes), 1)))
-                if len(out):
-                    epochs.append(rec.epoch)
-                    sizes += [rec.sizes[k] for k in out]
-                    probs += [rec.probs[k] for k in out]
-                nxt = after.get(rec.epoch)
-                if rec.history_lengths is not None and nxt is not None and nxt.exploration_clusters is not None:
-                    # the next epoch's goals were drawn among this epoch's clusters (its indices)
-                    unestimated = [k for k in out if rec.history_lengths[k] < 2]
-                    n_new += len(unestimated)
-                    n_new_drawn += int(np.isin(unestimated, nxt.exploration_clusters).sum())
-            with_one = set(epochs)
-            kept = sum(e + 1 in with_one for e in epochs)  # epochs whose next epoch has one too
+            c = room_cluster_counts(runs.read_cluster_records(path)[0], room, outside)
             if not lines:
                 lines += [
                     "",
@@ -135,13 +160,14 @@ def room_clusters(groups: dict, room: str, outside: bool = False) -> list[str]:
                     "|---|---:|---:|---:|---|---|" + ("---:|---:|" if outside else "---:|---:|---:|"),
                 ]
             span = lambda v, d: f"{min(v):.{d}f} to {max(v):.{d}f}" if v else "-"
+            drawn = f"{c.unestimated_drawn} of {c.unestimated}" if c.unestimated else "-"
             lines.append(
-                f"| {m.key} | {r.cfg.seed} | {len(epochs)} of {len(records)} | {epochs[0] if epochs else '-'} "
-                f"| {span(sizes, 0)} | {span(probs, 3)} |"
+                f"| {m.key} | {r.cfg.seed} | {len(c.epochs)} of {c.records} | {c.epochs[0] if c.epochs else '-'} "
+                f"| {span(c.sizes, 0)} | {span(c.probs, 3)} |"
                 + (
-                    f" {kept} | {f'{n_new_drawn} of {n_new}' if n_new else '-'} |"
+                    f" {c.kept} | {drawn} |"
                     if outside
-                    else f" {np.mean(mass):.3f} | {np.mean(k_share):.3f} | {np.mean(n_share):.3f} |"
+                    else f" {np.mean(c.mass):.3f} | {np.mean(c.k_share):.3f} | {np.mean(c.n_share):.3f} |"
                 )
             )
     return lines
