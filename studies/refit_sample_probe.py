@@ -31,7 +31,7 @@ import numpy as np
 import torch
 from sklearn.decomposition import PCA
 
-from grimgep.grim.clustering import fit_gmm
+from grimgep.grim.clustering import blas_threads, fit_gmm
 from grimgep.suite.report import start_room_of
 from grimgep.suite.rooms import _array, rooms_of_checkpoint
 from grimgep.training import config as config_mod
@@ -66,10 +66,11 @@ def refit(
 
     sub = sample()
     pca = PCA(min(clustering.pca_dim, len(sub), features.shape[1]), random_state=int(rng.integers(2**31)))
-    pca.fit(features[sub])
-    x = pca.transform(features)  # (Nc, d)
-    gmm, _ = fit_gmm(x[sample()], clustering, rng)
-    labels = gmm.predict(x)  # (Nc,)
+    with blas_threads():  # as many BLAS threads as torch has (--threads), as in the run
+        pca.fit(features[sub])
+        x = pca.transform(features)  # (Nc, d)
+        gmm, _ = fit_gmm(x[sample()], clustering, rng)
+        labels = gmm.predict(x)  # (Nc,)
     k = gmm.n_components
     size = np.bincount(labels, minlength=k)
     out_share = np.bincount(labels, weights=outside.astype(float), minlength=k) / np.maximum(size, 1)
