@@ -125,20 +125,20 @@ def main() -> None:
     )
     print("|---:|---|---:|---:|---|---:|---:|---:|")
     rng = np.random.default_rng(a.seed)
+    seconds = []  # printed below the table
     for k, fit in itertools.product(a.k, a.fit):
         clustering = dataclasses.replace(cfg.grim.clustering, n_clusters=k or cfg.grim.clustering.n_clusters)
         fits = [refit(features, outside, fit, clustering, rng) for _ in range(a.repeats)]
         for i, f in enumerate(fits):
-            kept = f"{kept_share(f, fits[i + 1]):.3f}" if i + 1 < len(fits) else "-"
+            kept = kept_share(f, fits[i + 1]) if i + 1 < len(fits) else float("nan")  # nan: none held, or no next
+            kept = "-" if np.isnan(kept) else f"{kept:.3f}"
             print(
                 f"| {clustering.n_clusters} | {fit or 'all'} | {i + 1} | {len(f.sizes)} "
                 f"| {', '.join(map(str, f.sizes)) or '-'} "
                 f"| {f.held_share:.3f} | {kept} | {f.top_share:.3f} ({f.top_size}) |"
             )
-        print(
-            f"(k {clustering.n_clusters}, fit on {fit or 'all'}: {np.mean([f.seconds for f in fits]):.1f} s a refit)",
-            flush=True,
-        )
+        seconds.append(f"k {clustering.n_clusters}, fit on {fit or 'all'}: {np.mean([f.seconds for f in fits]):.1f} s")
+    print(f"\nseconds a refit: {'; '.join(seconds)}")
 
 
 if __name__ == "__main__":
