@@ -49,9 +49,10 @@ test: lint docs $(BROWSER_STAMP)
 	$(PY) -m pytest -q -n 2 --dist loadgroup --durations=15
 
 ## The documentation site into site/ (mkdocs-material, mkdocstrings), strict: a broken link, a
-## missing page or reference, or a docstring that does not render fails the build.
+## missing page or reference, or a docstring that does not render fails the build. Not --quiet:
+## that drops mkdocs' warnings before strict mode can count them, and the build passes.
 docs: setup
-	NO_MKDOCS_2_WARNING=1 $(VENV)/bin/mkdocs build --strict --quiet
+	NO_MKDOCS_2_WARNING=1 $(VENV)/bin/mkdocs build --strict
 
 docs-serve: setup
 	NO_MKDOCS_2_WARNING=1 $(VENV)/bin/mkdocs serve

@@ -10,6 +10,7 @@ not_in_nav: |
   **/table.md
   **/statements.md
   **/buffer_rooms.md
+  horizon/refit_probe.md
   probe/landscape/pixels.md
 theme:
   name: material
