@@ -128,6 +128,17 @@ def test_method_labels_keys_and_references() -> None:
         Method("countbased", -1.0, "lp", "denoised")
 
 
+def test_a_probe_run_is_its_own_group_after_the_methods() -> None:
+    probe = Method("onlinerig", probe=True)
+    assert probe.label == "OnlineRIG, oracle goals (probe)" and probe.key == "onlinerig"
+    assert probe != Method("onlinerig") and probe.reference is None
+    cfg = probe.apply(config.tiny())
+    assert cfg.probe and experiments.method_of(cfg) == probe
+    assert not Method("onlinerig").apply(cfg).probe  # the method decides, not the base config
+    ms = [probe, Method("grim-countbased", -1.0), Method("onlinerig"), Method("countbased", -1.0)]
+    assert sorted(ms, key=analysis.method_order) == [ms[2], ms[3], ms[1], probe]
+
+
 @pytest.mark.parametrize("name", sorted(experiments.EXPERIMENTS))
 def test_every_experiment_builds_valid_configs(name: str) -> None:
     exp = experiments.get(name)

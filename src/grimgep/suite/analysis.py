@@ -95,10 +95,12 @@ def find_runs(paths: list[pathlib.Path] | tuple[pathlib.Path, ...], notes: list[
 
 
 def method_order(m: experiments.Method) -> tuple:
-    """Sort key: each underlying method, then its GRIM-LP and GRIM-UNI versions next to it."""
+    """Sort key: each underlying method, then its GRIM-LP and GRIM-UNI versions next to it; the
+    probe's ceilings last."""
     names = list(experiments.SAMPLER_NAMES)
     rank = names.index(m.underlying) if m.underlying in names else len(names)
     return (
+        m.probe,
         rank,
         m.underlying,
         -m.alpha,

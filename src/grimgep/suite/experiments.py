@@ -37,6 +37,9 @@ class Method:
     """GRIMGEP's ALP: the paper's, or `denoised` (less its noise estimate, floored at 0)."""
     fair_start: int = 0
     """GRIMGEP's fair start for new clusters (``GrimConfig.fair_start_goals``); 0: the paper's rule."""
+    probe: bool = False
+    """The learnability probe's oracle exploration goals (``TrainConfig.probe``): a ceiling beside the
+    methods, never one of them. Its runs keep their sampler's folder key."""
     name: SamplerName = dataclasses.field(init=False, compare=False, repr=False)
     """``sampler`` parsed once, at construction."""
 
@@ -71,6 +74,8 @@ class Method:
             name += ", noise-aware ALP"
         if self.fair_start:
             name += f", fair start ({self.fair_start})"
+        if self.probe:
+            name += ", oracle goals (probe)"
         return name
 
     @property
@@ -109,7 +114,9 @@ class Method:
     def apply(self, cfg: TrainConfig) -> TrainConfig:
         sampler = dataclasses.replace(cfg.sampler, name=self.sampler, alpha=self.alpha)
         grim = dataclasses.replace(cfg.grim, alp_estimator=self.alp_estimator, fair_start_goals=self.fair_start)
-        return dataclasses.replace(cfg, sampler=sampler, cluster_sampling=self.cluster_sampling, grim=grim)
+        return dataclasses.replace(
+            cfg, sampler=sampler, cluster_sampling=self.cluster_sampling, grim=grim, probe=self.probe
+        )
 
 
 def method_of(cfg: TrainConfig) -> Method:
@@ -119,7 +126,8 @@ def method_of(cfg: TrainConfig) -> Method:
     mode = ClusterSampling(cfg.cluster_sampling) if name.grim else ClusterSampling.lp
     lp = name.grim and mode is ClusterSampling.lp
     estimator = AlpEstimator(cfg.grim.alp_estimator) if lp else AlpEstimator.paper
-    return Method(cfg.sampler.name, alpha, mode, estimator, int(cfg.grim.fair_start_goals) if lp else 0)
+    fair = int(cfg.grim.fair_start_goals) if lp else 0
+    return Method(cfg.sampler.name, alpha, mode, estimator, fair, bool(cfg.probe))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -441,7 +449,7 @@ EXPERIMENTS: dict[str, Experiment] = {
             "horizon-3d's ceiling: the learnability probe's oracle goals (OnlineRIG's agent) at horizon-3d's "
             "design, one seed",
             explore3d_horizon_probe,
-            (Method("onlinerig"),),
+            (Method("onlinerig", probe=True),),
             seeds=1,
         ),
         Experiment(
