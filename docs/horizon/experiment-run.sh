@@ -30,7 +30,8 @@ fi
 closing=$(python3 "$REPO/docs/horizon/wall_time.py" "$WALL" --close "$EXP") || { echo "cannot read $WALL"; exit 1; }
 [ -z "$closing" ] || echo "$closing" | tee -a "$EXP/wall.log" >> "$WALL"
 if [ ! -x "$SRC/.venv/bin/grimgep" ]; then
-  git -C "$REPO" worktree add --detach "$SRC" "$TAG" && make -C "$SRC" setup > "$EXP/setup-$TAG.log" 2>&1 || { echo "setup of $TAG failed: $EXP/setup-$TAG.log"; exit 1; }
+  # a checkout the machine's restore brought back without its .venv: set up in place
+  { [ -e "$SRC/.git" ] || git -C "$REPO" worktree add --detach "$SRC" "$TAG"; } && make -C "$SRC" setup > "$EXP/setup-$TAG.log" 2>&1 || { echo "setup of $TAG failed: $EXP/setup-$TAG.log"; exit 1; }
 fi
 G=$SRC/.venv/bin/grimgep
 sweep_of() { echo "$EXP/sweep-$1"; }  # the sweep folder of method key $1
