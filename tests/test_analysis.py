@@ -30,10 +30,11 @@ def write_run(
     eval_every: int = 5,
     labels: bool = False,
     extra: dict[str, np.ndarray] | None = None,
+    rooms: bool = True,
     **cfg_fields,
 ) -> None:
     """A run folder: config.json of ``method``/``seed`` (and ``cfg_fields``), metrics.csv with the
-    given columns (``extra``: more columns, (epochs,) each)."""
+    given columns (``extra``: more columns, (epochs,) each; ``rooms``: the goals' rooms too)."""
     path.mkdir(parents=True)
     cfg = dataclasses.replace(
         method.apply(config.tiny()), seed=seed, epochs=len(tv), eval_every=eval_every, **cfg_fields
@@ -51,7 +52,8 @@ def write_run(
         row["test_start"] = 1.0 - row["test_success"]  # the second test set (tiny's: object, start)
         rest = (1.0 - tv[e - 1]) / 3
         row.update({f"goal_frac_{c}": (tv[e - 1] if c == "tv_on" else rest) for c in CATS})
-        row.update({"goal_room_start": rest, "goal_room_object": rest, "goal_room_tv": rest + tv[e - 1]})
+        if rooms:
+            row.update({"goal_room_start": rest, "goal_room_object": rest, "goal_room_tv": rest + tv[e - 1]})
         if labels:  # the multi-label shares (here the TV share twice the exclusive one, capped)
             row.update({f"goal_share_{c}": (min(1.0, 2 * tv[e - 1]) if c == "tv_on" else rest) for c in CATS})
         row.update({k: float(v[e - 1]) for k, v in (extra or {}).items()})
@@ -137,6 +139,24 @@ def test_a_probe_run_is_its_own_group_after_the_methods() -> None:
     assert not Method("onlinerig").apply(cfg).probe  # the method decides, not the base config
     ms = [probe, Method("grim-countbased", -1.0), Method("onlinerig"), Method("countbased", -1.0)]
     assert sorted(ms, key=analysis.method_order) == [ms[2], ms[3], ms[1], probe]
+
+
+def test_a_probe_that_logged_no_goal_rooms_is_left_out_of_the_rooms_figure_only(tmp_path) -> None:
+    """The probe's goals come from the env, not from stored states: no ``goal_room_*`` columns."""
+    from grimgep.suite import plots
+
+    rng = np.random.default_rng(0)
+    rig, probe = Method("onlinerig"), Method("onlinerig", probe=True)
+    for m, rooms in ((probe, False), (rig, True)):  # the probe first: its columns do not decide the panels
+        for seed in range(2):
+            write_run(tmp_path / ("probe" if m.probe else "rig") / f"seed{seed}", m, seed,
+                      rng.random(EPOCHS), rng.random(EPOCHS), rooms=rooms)  # fmt: skip
+    groups = analysis.group_by_method(analysis.find_runs([tmp_path]))
+    kept, left_out = plots.logged_groups(groups, ["goal_room_start", "goal_room_tv"])
+    assert list(kept) == [rig] and left_out == [probe.label]
+    assert plots.logged_groups(groups, ["goal_frac_tv_on"]) == (groups, [])
+    written = {f.name for f in plots.plot_all(groups, tmp_path / "fig", window=5)}
+    assert {"rooms.png", "categories.png", "performance.png"} <= written
 
 
 @pytest.mark.parametrize("name", sorted(experiments.EXPERIMENTS))

@@ -212,29 +212,42 @@ def performance_figure(a: _FigureArgs, title: str, floors) -> list[pathlib.Path]
     return _finish(fig, axes[0, 0], caption, a.out, "performance", a.overwrite)
 
 
+def logged_groups(groups: dict, columns: list[str]) -> tuple[dict, list[str]]:
+    """The groups whose every run logged all of ``columns``, and the labels of those left out (a
+    probe's runs, for one, draw their goals from the env, not from stored states, so they log no
+    goal rooms)."""
+    kept = {m: rs for m, rs in groups.items() if all(c in r.columns for r in rs for c in columns)}
+    return kept, [m.label for m in groups if m not in kept]
+
+
 def share_figures(a: _FigureArgs) -> list[pathlib.Path]:
-    """``categories`` (and ``rooms`` where the runs logged them): the share of goals in each, a panel each."""
-    first = next(iter(a.groups.values()))[0]
+    """``categories`` (and ``rooms`` where runs logged them): the share of goals in each, a panel
+    each, over the groups that logged those columns (the caption names any left out)."""
     prefix, cats = categories_of(a.groups)
     shares = [("categories", prefix, cats, "goals", "showing each category")]
-    rooms = [c[len(ROOM_PREFIX) :] for c in first.columns if c.startswith(ROOM_PREFIX)]
+    logged = dict.fromkeys(c for rs in a.groups.values() for r in rs for c in r.columns if c.startswith(ROOM_PREFIX))
+    rooms = [c[len(ROOM_PREFIX) :] for c in logged]  # in the order the runs logged them
     if rooms:
         shares.append(("rooms", ROOM_PREFIX, rooms, "goals in room", "by the room the goal's agent stands in"))
     written = []
     for stem, col_prefix, names, label, what in shares:
+        groups, left_out = logged_groups(a.groups, [f"{col_prefix}{c}" for c in names])
+        if not groups:
+            continue
         ncol = min(4, len(names))
         nrow = -(-len(names) // ncol)
         fig, axes = _pyplot().subplots(nrow, ncol, figsize=(3.6 * ncol, 3.0 * nrow), squeeze=False)
         for k, c in enumerate(names):
             ylabel = "% of goals" if k % ncol == 0 else ""
             panel(
-                axes[k // ncol, k % ncol], a.groups, f"{col_prefix}{c}", f"{label}: {c}", a.window, a.p, a.colors,
+                axes[k // ncol, k % ncol], groups, f"{col_prefix}{c}", f"{label}: {c}", a.window, a.p, a.colors,
                 100.0, ylabel, a.stat,
             )  # fmt: skip
         for k in range(len(names), nrow * ncol):
             axes[k // ncol, k % ncol].axis("off")
         caption = f"percentage of sampled goals {what}; {a.band} {a.window}-epoch smoothing; "
         caption += f"dots: Welch p < {a.p} vs reference"
+        caption += f"; not logged by: {', '.join(left_out)}" if left_out else ""
         written += _finish(fig, axes[0, 0], caption, a.out, stem, a.overwrite)
     return written
 
