@@ -703,6 +703,21 @@ def test_finer_measures_and_floors_in_the_table(tmp_path):
     assert analysis.measure_columns(groups_2d, "object") == ["stored_outside_start"]
 
 
+def test_the_report_gives_a_probe_without_goal_rooms_no_room_measures(tmp_path) -> None:
+    """A probe's goals are the env's, not stored states: '-' where the others have their goal rooms."""
+    rig, probe = Method("onlinerig"), Method("onlinerig", probe=True)
+    tv = np.full(EPOCHS, 0.4)  # goal_room_start = (1 - 0.4) / 3 = 0.2: 0.8 of the goals outside it
+    for m, rooms in ((rig, True), (probe, False)):
+        for seed in range(2):
+            write_run(tmp_path / ("probe" if m.probe else "rig") / f"seed{seed}", m, seed,
+                      np.full(EPOCHS, 0.5), tv, rooms=rooms)  # fmt: skip
+    text = _perf_report().report([tmp_path], "start", last=5)
+    line = next(x for x in text.splitlines() if x.startswith("| goals outside the start room (start), epochs 1-30"))
+    assert line.split(" | ")[1:] == ["0.800 ± 0.000", "- |"]
+    with pytest.raises(ValueError, match="logs no goal_room_gallery"):  # a method's run still must log its rooms
+        _perf_report().report([tmp_path / "rig"], "gallery", last=5)
+
+
 def test_report_subcommand_prints_writes_and_refuses(sweep_dir, tmp_path, capsys) -> None:
     from grimgep import cli
 

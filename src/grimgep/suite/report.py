@@ -58,13 +58,17 @@ def start_room_of(env_id: str) -> str | None:
 def window_mean(values: np.ndarray, epochs: np.ndarray, last: int | None) -> float:
     """Mean of ``values (E,)`` over all epochs, or the last ``last`` logged ones (epochs sorted)."""
     keep = np.ones(len(epochs), bool) if last is None else epochs > epochs.max() - last
-    return float(np.nanmean(values[keep]))
+    kept = values[keep]
+    return math.nan if np.all(np.isnan(kept)) else float(np.nanmean(kept))  # all NaN: a measure not logged
 
 
 def room_share(r: analysis.RunData, room: str, option: str = "--start-room") -> np.ndarray:
-    """(E,) share of each epoch's goals whose state lies in ``room``."""
+    """(E,) share of each epoch's goals whose state lies in ``room``; NaN for a probe run that logged
+    no goal rooms (its goals come from the env, not from stored states)."""
     col = f"goal_room_{room}"
     rooms = sorted(c[len("goal_room_") :] for c in r.columns if c.startswith("goal_room_"))
+    if r.method.probe and not rooms:
+        return np.full(len(r.epochs), np.nan)
     if col not in r.columns:
         raise ValueError(
             f"{r.path} logs no {col} (its rooms: {rooms or 'none; runs before 0.4.1'}); give {option} one of them"
