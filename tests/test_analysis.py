@@ -714,6 +714,7 @@ def test_the_report_gives_a_probe_without_goal_rooms_no_room_measures(tmp_path) 
     text = _perf_report().report([tmp_path], "start", last=5)
     line = next(x for x in text.splitlines() if x.startswith("| goals outside the start room (start), epochs 1-30"))
     assert line.split(" | ")[1:] == ["0.800 ± 0.000", "- |"]
+    assert "| onlinerig | 1 | 30 |" in text and "| onlinerig (probe) | 1 | 30 |" in text  # per-run rows apart
     with pytest.raises(ValueError, match="logs no goal_room_gallery"):  # a method's run still must log its rooms
         _perf_report().report([tmp_path / "rig"], "gallery", last=5)
 

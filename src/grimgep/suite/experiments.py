@@ -95,6 +95,11 @@ class Method:
         return key
 
     @property
+    def row_key(self) -> str:
+        """The method in per-run rows: :attr:`key`, marked for a probe, whose runs keep their sampler's key."""
+        return f"{self.key} (probe)" if self.probe else self.key
+
+    @property
     def baseline(self) -> Method | None:
         """The unwrapped sampler a GRIM method runs around (Table 1's comparison), else none."""
         return Method(self.underlying, self.alpha) if self.grim else None

@@ -166,7 +166,7 @@ def room_clusters(groups: dict, room: str, outside: bool = False) -> list[str]:
             span = lambda v, d: f"{min(v):.{d}f} to {max(v):.{d}f}" if v else "-"
             drawn = f"{c.unestimated_drawn} of {c.unestimated}" if c.unestimated else "-"
             lines.append(
-                f"| {m.key} | {r.cfg.seed} | {len(c.epochs)} of {c.records} | {c.epochs[0] if c.epochs else '-'} "
+                f"| {m.row_key} | {r.cfg.seed} | {len(c.epochs)} of {c.records} | {c.epochs[0] if c.epochs else '-'} "
                 f"| {span(c.sizes, 0)} | {span(c.probs, 3)} |"
                 + (
                     f" {c.kept} | {drawn} |"
@@ -298,7 +298,8 @@ def per_seed_lines(per_run: dict, sets) -> list[str]:
     for m, rows in per_run.items():
         for row in rows:
             v = [f"{row[k]:.3f}" if not math.isnan(row[k]) else "-" for k in (*cols, "iso", "purity")]
-            lines.append(f"| {m.key} | {row['seed']} | {row['epochs']} | " + " | ".join(v) + f" | {row['wall']:.0f} |")
+            cells = " | ".join(v)
+            lines.append(f"| {m.row_key} | {row['seed']} | {row['epochs']} | {cells} | {row['wall']:.0f} |")
     return lines
 
 
@@ -321,7 +322,7 @@ def per_seed_measure_lines(groups: dict, epoch: int, test_set: str) -> list[str]
     for row in rows:
         for i, r in enumerate(groups[row.method]):  # the seeds in measure_rows' order
             v = [f"{row.values[c][i]:.{analysis.measure_digits(c)}f}" for c in columns]
-            lines.append(f"| {row.method.key} | {r.cfg.seed} | " + " | ".join(v) + " |")
+            lines.append(f"| {row.method.row_key} | {r.cfg.seed} | " + " | ".join(v) + " |")
     return lines
 
 
