@@ -33,13 +33,14 @@ def test_playground_probe_states_cover_the_test_regions():
 
 def test_probe_goals_are_rendered_with_their_ground_truth():
     env = gym.make("grimgep/PlaygroundRGB-v1", height=48, width=48).unwrapped
-    images, cats, labels = GroundTruthProbe(env).goals(20, np.random.default_rng(1))
-    assert images.shape == (20, 48, 48, 3) and images.dtype == np.uint8
+    goals = GroundTruthProbe(env).goals(20, np.random.default_rng(1))
+    assert goals.images.shape == (20, 48, 48, 3) and goals.images.dtype == np.uint8
     states = env.probe_states(20, np.random.default_rng(1))
     want = [env.categories.index("object" if s.room == OBJECT else "start") for s in states]
-    np.testing.assert_array_equal(cats, want)
-    np.testing.assert_array_equal(labels, np.eye(len(env.categories), dtype=bool)[want])
-    np.testing.assert_array_equal(images[0], env.render_state(states[0]))
+    np.testing.assert_array_equal(goals.categories, want)
+    np.testing.assert_array_equal(goals.labels, np.eye(len(env.categories), dtype=bool)[want])
+    np.testing.assert_array_equal(goals.rooms, [s.room for s in states])  # the room each goal's state is in
+    np.testing.assert_array_equal(goals.images[0], env.render_state(states[0]))
 
 
 def test_probe_needs_an_env_that_draws_probe_states():
@@ -66,6 +67,9 @@ def test_tiny_probe_run_draws_goals_in_both_test_regions(tmp_path):
     frac = {c: np.mean([float(r[f"goal_frac_{c}"]) for r in rows]) for c in ("start", "object", "tv_on")}
     assert frac["object"] > 0 and frac["start"] > 0 and frac["tv_on"] == 0
     assert frac["object"] + frac["start"] == pytest.approx(1.0)
+    # the goals' rooms are logged as for stored goals: the Start room's share is the start category's
+    room = {r: [float(row[f"goal_room_{r}"]) for row in rows] for r in ("start", "object", "tv")}
+    assert room["start"] == [float(row["goal_frac_start"]) for row in rows] and set(room["tv"]) == {0.0}
     assert config_mod.load(tmp_path / "run" / runs.CONFIG).probe is True
 
 
@@ -76,8 +80,9 @@ def test_explore3d_probe_states_spread_over_the_three_rooms():
         states = env.probe_states(60, np.random.default_rng(0))
         rooms = {env.room_of(s["pos"]) for s in states}
         assert rooms == {"tv_room", "gallery", "office"}
-        cats, labels = env.truth_of_states(states[:5])
+        cats, labels, room_idx = env.truth_of_states(states[:5])
         assert cats.shape == (5,) and labels.shape == (5, len(env.label_names))
+        np.testing.assert_array_equal(room_idx, [env.room_names.index(env.room_of(s["pos"])) for s in states[:5]])
         np.testing.assert_array_equal(
             cats, env.categories_of_vectors(np.array([[s["pos"][0], s["pos"][2], s["dir"], 0.0] for s in states[:5]]))
         )

@@ -536,11 +536,12 @@ class Explore3DEnv(mw.MiniWorldEnv):
             )
         return out
 
-    def truth_of_states(self, states: Sequence[dict]) -> tuple[np.ndarray, np.ndarray]:
-        """Category indices (n,) and labels (n, len(LABELS)) bool of env states, one render each."""
+    def truth_of_states(self, states: Sequence[dict]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Category indices (n,), labels (n, len(LABELS)) bool and room indices (n,) (into
+        ``room_names``) of env states, one render each."""
         vectors = np.array([[s["pos"][0], s["pos"][2], s["dir"], float(s["tv_on"])] for s in states], np.float64)
-        cats, labels = self._ground_truth_of_vectors(vectors.reshape(-1, 4))
-        return cats.astype(np.int64), labels
+        cats, labels, rooms = self.ground_truth(np.full(len(vectors), -1, np.int8), vectors.reshape(-1, 4))
+        return cats.astype(np.int64), labels, rooms
 
     def render_state(self, state: dict) -> np.ndarray:
         check_state(state)

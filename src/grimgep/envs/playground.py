@@ -415,11 +415,11 @@ class PlaygroundRGBEnv(gym.Env):
             for i in range(n)
         ]
 
-    def truth_of_states(self, states: Sequence[PlaygroundState]) -> tuple[np.ndarray, np.ndarray]:
-        """Category indices (n,) and labels (n, len(label_names)) bool of env states (as the
-        loop stores them for a state it reached)."""
+    def truth_of_states(self, states: Sequence[PlaygroundState]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Category indices (n,), labels (n, len(label_names)) bool and room indices (n,) (into
+        ``room_names``) of env states, as :meth:`ground_truth` gives them for a state the loop stored."""
         cats = np.array([self.categories.index(self.category_of_state(s)) for s in states], np.int64)
-        return cats, np.eye(len(self.categories), dtype=bool)[cats]
+        return self.ground_truth(cats, np.zeros((len(cats), 0), np.float32))
 
     categories = CATEGORIES
     test_set_names = tuple(TEST_SETS)

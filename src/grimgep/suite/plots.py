@@ -214,8 +214,7 @@ def performance_figure(a: _FigureArgs, title: str, floors) -> list[pathlib.Path]
 
 def logged_groups(groups: dict, columns: list[str]) -> tuple[dict, list[str]]:
     """The groups whose every run logged all of ``columns``, and the labels of those left out (a
-    probe's runs, for one, draw their goals from the env, not from stored states, so they log no
-    goal rooms)."""
+    probe run from before the probe logged its goals' rooms, for one: `horizon-probe`'s at `704cae7`)."""
     kept = {m: rs for m, rs in groups.items() if all(c in r.columns for r in rs for c in columns)}
     return kept, [m.label for m in groups if m not in kept]
 

@@ -64,7 +64,7 @@ def window_mean(values: np.ndarray, epochs: np.ndarray, last: int | None) -> flo
 
 def room_share(r: analysis.RunData, room: str, option: str = "--start-room") -> np.ndarray:
     """(E,) share of each epoch's goals whose state lies in ``room``; NaN for a probe run that logged
-    no goal rooms (its goals come from the env, not from stored states)."""
+    no goal rooms (a run from before the probe logged them: `horizon-probe`'s, at `704cae7`)."""
     col = f"goal_room_{room}"
     rooms = sorted(c[len("goal_room_") :] for c in r.columns if c.startswith("goal_room_"))
     if r.method.probe and not rooms:

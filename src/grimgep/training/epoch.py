@@ -228,7 +228,9 @@ class EpochPhases:
         cats = labels = rooms = None
         if self.probe is not None:  # the learnability probe: ground-truth goals, rendered (not buffer states)
             goal_idx = np.full(n, -1, np.int64)
-            goal_images, cats, labels = self.probe.goals(n, self.rng)
+            probed = self.probe.goals(n, self.rng)
+            goal_images, cats, labels = probed.images, probed.categories, probed.labels
+            rooms = probed.rooms if self.truth is not None and self.truth.room_names else None
         else:
             goal_idx = self.sampler.sample_goals(n, self.rng)
             goal_images = self.buffer.flat_obs()[goal_idx].copy()  # before the buffer may overwrite them

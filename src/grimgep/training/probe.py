@@ -13,9 +13,21 @@ run's own: HER replacement goals and the reward VAE's batches come from the run'
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from grimgep.envs.protocol import GroundTruthEnv
+
+
+@dataclasses.dataclass(frozen=True)
+class ProbeGoals:
+    """An epoch's probe goals and their ground truth (the logs' goal shares, as for stored goals)."""
+
+    images: np.ndarray  # (n, H, W, 3) uint8
+    categories: np.ndarray  # (n,) category indices
+    labels: np.ndarray  # (n, len(label_names)) bool
+    rooms: np.ndarray  # (n,) room indices into the env's room_names
 
 
 class GroundTruthProbe:
@@ -30,9 +42,8 @@ class GroundTruthProbe:
             )
         self.env = env
 
-    def goals(self, n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """n goals: images (n, H, W, 3) uint8, category indices (n,), labels (n, len(label_names)) bool."""
+    def goals(self, n: int, rng: np.random.Generator) -> ProbeGoals:
+        """n goals, rendered, with their ground truth."""
         states = self.env.probe_states(n, rng)
         images = np.stack([self.env.render_state(s) for s in states])
-        cats, labels = self.env.truth_of_states(states)
-        return images, cats, labels
+        return ProbeGoals(images, *self.env.truth_of_states(states))
