@@ -31,7 +31,7 @@ class ProbeGoals:
 
 
 class GroundTruthProbe:
-    """Exploration goals (images, categories, labels) from an env's :meth:`probe_states`."""
+    """Exploration goals (:class:`ProbeGoals`: images, categories, labels, rooms) from an env's :meth:`probe_states`."""
 
     def __init__(self, env: GroundTruthEnv):
         missing = [m for m in ("probe_states", "truth_of_states", "render_state") if not hasattr(env, m)]
