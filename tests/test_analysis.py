@@ -608,11 +608,12 @@ def test_perf_report_finds_the_clusters_outside_the_start_room(tmp_path) -> None
     groups = analysis.group_by_method(analysis.find_runs([tmp_path]))
     lines = _perf_report().outside_clusters(groups, "start")
     # lines without history lengths or exploration goals (older runs): nothing to count the new clusters by
-    assert lines[-1] == "| grim-skewfit-a0.25 | 0 | 1 of 2 | 2 | 7 to 7 | 0.100 to 0.100 | 0 | - |"
+    assert lines[-1] == "| grim-skewfit-a0.25 | 0 | 1 of 2 | 2 | 7 to 7 | 0.100 to 0.100 | 0 | - | 0 | - | - |"
     lines = _perf_report().room_clusters(groups, "start")  # most states *in* start: cluster 0 both epochs, 1 in epoch 1
     # summed probability: (0.5 + 0.5) / 2 and 0.9; share of clusters 2/2 and 1/2; of states 12/12 and 5/12
     assert lines[-1] == (
-        f"| grim-skewfit-a0.25 | 0 | 2 of 2 | 1 | 5 to 7 | 0.500 to 0.900 | 0.950 | 0.750 | {(1 + 5 / 12) / 2:.3f} |"
+        f"| grim-skewfit-a0.25 | 0 | 2 of 2 | 1 | 5 to 7 | 0.500 to 0.900 | 0.950 | 0.750 | {(1 + 5 / 12) / 2:.3f} "
+        "| 0 | - | - |"
     )
 
 
@@ -637,7 +638,50 @@ def test_perf_report_counts_whether_the_clusters_outside_last_and_are_drawn(tmp_
     (run / runs.CLUSTERS).write_text("".join(json.dumps(r) + "\n" for r in recs))
     groups = analysis.group_by_method(analysis.find_runs([tmp_path]))
     line = _perf_report().outside_clusters(groups, "start")[-1]
-    assert line == f"| {m.key} | 0 | 3 of 4 | 2 | 5 to 7 | 0.500 to 0.500 | 2 | 1 of 2 |"
+    assert line == f"| {m.key} | 0 | 3 of 4 | 2 | 5 to 7 | 0.500 to 0.500 | 2 | 1 of 2 | 0 | - | - |"
+
+
+def test_cluster_sides_by_hand() -> None:
+    """A cluster none of whose states is in the composition sample (a row of zeros) is of unknown
+    room, not outside; a tie at exactly half is neither side; rooms (start, object, tv)."""
+    comp = [[0, 0, 0], [1, 0, 0], [0.5, 0.5, 0], [0.3, 0.2, 0.5], [0.5001, 0.4999, 0], [0.4999, 0, 0.5001]]
+    side = _perf_report().cluster_sides(np.array(comp), 0)
+    r = _perf_report()
+    assert side.tolist() == [r.UNKNOWN, r.INSIDE, r.TIED, r.OUTSIDE, r.INSIDE, r.OUTSIDE]
+    # against the object room: the zero row is still unknown; every other cluster has < 0.5 there, tie included
+    against_object = r.cluster_sides(np.array(comp), 1).tolist()
+    assert against_object == [r.UNKNOWN, r.OUTSIDE, r.TIED, r.OUTSIDE, r.OUTSIDE, r.OUTSIDE]
+
+
+def test_perf_report_counts_clusters_of_unknown_room_apart(tmp_path) -> None:
+    """Epoch 1: cluster 0 has no sampled state (unknown), 1 lies in start, 2 is tied, 3 lies 70% outside;
+    epoch 2: clusters 0 and 1 unknown, 2 and 3 in start. Outside: one cluster, epoch 1 only (size 4);
+    unknown: 1 and 2 clusters in epochs 1 and 2, of sizes 1, then 1 and 2.
+    In start: epochs 1 (cluster 1) and 2 (clusters 2 and 3). Epoch 1's unknown cluster 0 (history 0) is
+    among epoch 2's exploration goals; epoch 1's outside cluster 3 is estimable (history 5)."""
+    m = Method("grim-countbased", -1.0)
+    run = tmp_path / m.key / "seed0"
+    write_run(run, m, 0, np.full(2, 0.5), np.full(2, 0.1))
+    rooms = ["start", "object"]
+    recs = [
+        {"epoch": 1, "rooms": rooms, "room_composition": [[0, 0], [1, 0], [0.5, 0.5], [0.3, 0.7]],
+         "sizes": [1, 2, 3, 4], "probs": [0.4, 0.3, 0.2, 0.1], "alp": [0, 0, 0, 0], "history_lengths": [0, 5, 5, 5]},
+        {"epoch": 2, "rooms": rooms, "room_composition": [[0, 0], [0, 0], [0.9, 0.1], [0.6, 0.4]],
+         "sizes": [1, 2, 3, 4], "probs": [0.4, 0.3, 0.2, 0.1], "alp": [0, 0, 0, 0], "history_lengths": [1, 1, 5, 5],
+         "exploration_clusters": [0, 2]},
+    ]  # fmt: skip
+    (run / runs.CLUSTERS).write_text("".join(json.dumps(r) + "\n" for r in recs))
+    records = runs.read_cluster_records(run / runs.CLUSTERS)[0]
+    out = _perf_report().room_cluster_counts(records, "start", outside=True)
+    assert (out.epochs, out.sizes, out.probs) == ([1], [4], [0.1])
+    assert out.unknown == [1, 2] and out.unknown_sizes == [1, 1, 2]
+    assert out.mass == pytest.approx([0.1, 0.0]) and out.n_share == pytest.approx([0.4, 0.0])
+    inside = _perf_report().room_cluster_counts(records, "start")
+    assert (inside.epochs, inside.sizes) == ([1, 2], [2, 3, 4])
+    assert inside.mass == pytest.approx([0.3, 0.3]) and inside.k_share == pytest.approx([0.25, 0.5])
+    groups = analysis.group_by_method(analysis.find_runs([tmp_path]))
+    line = _perf_report().outside_clusters(groups, "start")[-1]
+    assert line == f"| {m.key} | 0 | 1 of 2 | 1 | 4 to 4 | 0.100 to 0.100 | 0 | - | 2 | 1 to 2 | 1 of 1 |"
 
 
 def test_finer_measures_and_floors_in_the_table(tmp_path):

@@ -85,8 +85,27 @@ def outside_clusters(groups: dict, start_room: str) -> list[str]:
     """Per GRIM run (``clusters.jsonl``): the epochs with a cluster most of whose logged states lie
     outside ``start_room``, those clusters' sizes and bandit probabilities, how many of those epochs
     the next epoch has such a cluster too, and of those clusters whose ALP could not be estimated
-    yet (fewer than two epochs of history), how many got one of the next epoch's exploration goals."""
+    yet (fewer than two epochs of history), how many got one of the next epoch's exploration goals;
+    beside them, the clusters of unknown room (none of their states in the composition sample)."""
     return room_clusters(groups, start_room, outside=True)
+
+
+#: A cluster's side of a room, from the states of the logger's composition sample that it holds
+#: (:func:`cluster_sides`): more than half of them outside the room, more than half in it, exactly
+#: half, or none of its states in the sample (its row of ``room_composition`` is all zeros).
+OUTSIDE, INSIDE, TIED, UNKNOWN = 1, 0, 2, -1
+
+
+def cluster_sides(room_composition: np.ndarray, room: int) -> np.ndarray:
+    """(K,) side of each cluster against room index ``room``: :data:`OUTSIDE`, :data:`INSIDE`,
+    :data:`TIED` or :data:`UNKNOWN`. ``room_composition`` (K, R): each cluster's share of its sampled
+    states in each room, a row of zeros for a cluster with no sampled state. Such a cluster is of
+    unknown room, never outside: its share in ``room`` is 0 only because nothing of it was seen."""
+    comp = np.asarray(room_composition, float)  # (K, R)
+    inside = comp[:, room]  # (K,)
+    seen = comp.sum(1) > 0  # (K,)
+    side = np.where(inside > 0.5, INSIDE, np.where(inside < 0.5, OUTSIDE, TIED))
+    return np.where(seen, side, UNKNOWN)
 
 
 @dataclasses.dataclass
@@ -100,8 +119,12 @@ class RoomClusters:
     mass: list[float] = dataclasses.field(default_factory=list)  # per epoch: their summed probability
     k_share: list[float] = dataclasses.field(default_factory=list)  # per epoch: their share of the clusters
     n_share: list[float] = dataclasses.field(default_factory=list)  # per epoch: their share of the states
+    unknown: list[int] = dataclasses.field(default_factory=list)  # per epoch: clusters of unknown room
+    unknown_sizes: list[int] = dataclasses.field(default_factory=list)  # their sizes, every epoch's
     unestimated: int = 0  # such clusters whose ALP is not estimable yet (history < 2 epochs), with a next epoch
     unestimated_drawn: int = 0  # of those, the ones among the next epoch's exploration goals
+    unknown_unestimated: int = 0  # the same two counts for the clusters of unknown room
+    unknown_drawn: int = 0
 
     @property
     def kept(self) -> int:
@@ -111,17 +134,23 @@ class RoomClusters:
 
 
 def room_cluster_counts(records: list[ClusterRecord], room: str, outside: bool = False) -> RoomClusters:
-    """:class:`RoomClusters` of a run's ``clusters.jsonl`` records (lines without ground truth skipped)."""
+    """:class:`RoomClusters` of a run's ``clusters.jsonl`` records (lines without ground truth skipped).
+    A cluster counts when :func:`cluster_sides` puts it :data:`OUTSIDE` (``outside``) or :data:`INSIDE`
+    the room; clusters of :data:`UNKNOWN` room are counted apart, tied ones in neither."""
     c = RoomClusters(records=len(records))
     after = {rec.epoch - 1: rec for rec in records}  # the record of the epoch after each epoch
     for rec in records:
         if rec.room_composition is None:
             continue
-        inside = np.asarray(rec.room_composition, float)[:, rec.rooms.index(room)]  # (K,)
-        out = np.flatnonzero(inside < 0.5 if outside else inside > 0.5)
+        side = cluster_sides(rec.room_composition, rec.rooms.index(room))  # (K,)
+        sizes = np.asarray(rec.sizes, float)  # (K,)
+        out = np.flatnonzero(side == (OUTSIDE if outside else INSIDE))
+        unknown = side == UNKNOWN
         c.mass.append(float(np.sum(np.asarray(rec.probs, float)[out])))
-        c.k_share.append(len(out) / len(inside))
-        c.n_share.append(float(np.sum(np.asarray(rec.sizes, float)[out]) / max(np.sum(rec.sizes), 1)))
+        c.k_share.append(len(out) / len(side))
+        c.n_share.append(float(np.sum(sizes[out]) / max(np.sum(sizes), 1)))
+        c.unknown.append(int(unknown.sum()))
+        c.unknown_sizes += [rec.sizes[k] for k in np.flatnonzero(unknown)]
         if len(out):
             c.epochs.append(rec.epoch)
             c.sizes += [rec.sizes[k] for k in out]
@@ -132,6 +161,9 @@ def room_cluster_counts(records: list[ClusterRecord], room: str, outside: bool =
             unestimated = [k for k in out if rec.history_lengths[k] < 2]
             c.unestimated += len(unestimated)
             c.unestimated_drawn += int(np.isin(unestimated, nxt.exploration_clusters).sum())
+            unknown_new = [k for k in np.flatnonzero(unknown) if rec.history_lengths[k] < 2]
+            c.unknown_unestimated += len(unknown_new)
+            c.unknown_drawn += int(np.isin(unknown_new, nxt.exploration_clusters).sum())
     return c
 
 
@@ -141,7 +173,9 @@ def room_clusters(groups: dict, room: str, outside: bool = False) -> list[str]:
     also the epochs whose next epoch has one too and how many of the not-yet-estimable ones the
     next epoch drew; in a room, the means over epochs of the bandit's probability summed over
     those clusters, of their share of the clusters (what a uniform cluster choice would give them)
-    and of their share of the clustered states (0 in an epoch with none)."""
+    and of their share of the clustered states (0 in an epoch with none). Both end with the
+    clusters of unknown room: the epochs with one, their sizes, and how many of the not-yet-estimable
+    ones the next epoch drew."""
     lines = []
     for m, rs in groups.items():
         for r in rs:
@@ -153,26 +187,32 @@ def room_clusters(groups: dict, room: str, outside: bool = False) -> list[str]:
                 lines += [
                     "",
                     f"GRIM runs: clusters most of whose logged states lie {'outside' if outside else 'in'} `{room}` "
-                    "(clusters.jsonl):",
+                    "(clusters.jsonl); a cluster none of whose states is in the composition sample is of unknown "
+                    "room, counted in the last three columns only:",
                     "",
                     "| method | seed | epochs with one | first | their sizes (states) | their bandit probability |"
                     + (
                         " epochs whose next has one | ALP not estimable: drawn the next epoch |"
                         if outside
                         else " summed probability (mean) | share of clusters (mean) | share of states (mean) |"
-                    ),
-                    "|---|---:|---:|---:|---|---|" + ("---:|---:|" if outside else "---:|---:|---:|"),
+                    )
+                    + " unknown room: epochs with one | their sizes (states) |"
+                    + " ALP not estimable: drawn the next epoch |",
+                    "|---|---:|---:|---:|---|---|" + ("---:|---:|" if outside else "---:|---:|---:|") + "---:|" * 3,
                 ]
             span = lambda v, d: f"{min(v):.{d}f} to {max(v):.{d}f}" if v else "-"
-            drawn = f"{c.unestimated_drawn} of {c.unestimated}" if c.unestimated else "-"
+            of = lambda a, b: f"{a} of {b}" if b else "-"
+            mean = lambda v: f"{np.mean(v):.3f}" if v else "-"
             lines.append(
                 f"| {m.row_key} | {r.cfg.seed} | {len(c.epochs)} of {c.records} | {c.epochs[0] if c.epochs else '-'} "
                 f"| {span(c.sizes, 0)} | {span(c.probs, 3)} |"
                 + (
-                    f" {c.kept} | {drawn} |"
+                    f" {c.kept} | {of(c.unestimated_drawn, c.unestimated)} |"
                     if outside
-                    else f" {np.mean(c.mass):.3f} | {np.mean(c.k_share):.3f} | {np.mean(c.n_share):.3f} |"
+                    else f" {mean(c.mass)} | {mean(c.k_share)} | {mean(c.n_share)} |"
                 )
+                + f" {sum(n > 0 for n in c.unknown)} | {span(c.unknown_sizes, 0)} |"
+                + f" {of(c.unknown_drawn, c.unknown_unestimated)} |"
             )
     return lines
 
