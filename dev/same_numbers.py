@@ -211,8 +211,8 @@ def compare_clusters(name: str, ref: pathlib.Path, new: pathlib.Path) -> list[st
     out = []
     for la, lb in zip(a, b):
         ka, kb = set(la) - set(TIME_KEYS), set(lb) - set(TIME_KEYS)
-        if ka != kb:
-            out.append(f"{name} clusters.jsonl epoch {la.get('epoch')}: keys differ {sorted(ka ^ kb)}")
+        if ka - kb:  # keys only in new are new log fields: nothing the reference can check, nothing it loses
+            out.append(f"{name} clusters.jsonl epoch {la.get('epoch')}: keys only in the reference {sorted(ka - kb)}")
         out += [
             f"{name} clusters.jsonl epoch {la.get('epoch')} {k}: reference {la[k]}, new {lb[k]}"
             for k in sorted(ka & kb)

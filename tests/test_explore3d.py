@@ -422,8 +422,13 @@ def test_tiny_grim_countbased_pretrained_run_on_explore3d(tmp_path):
     for r in rows:  # the goals' rooms: one room (or the doorway) per goal
         shares = [float(r[f"goal_room_{room}"]) for room in ("tv_room", "gallery", "office", "doorway")]
         assert sum(shares) == pytest.approx(1.0) and all(0 <= s <= 1 for s in shares)
+    for r in rows:  # whether an episode left the TV room, by its goal's room (NaN: no such goal this epoch)
+        for col in ("left_start_goal_outside", "left_start_goal_inside"):
+            assert r[col] == "" or 0 <= float(r[col]) <= 1, col
     rec = runs.read_jsonl(tmp_path / "run" / runs.CLUSTERS)[-1]
     assert rec["rooms"] == ["tv_room", "gallery", "office", "doorway"] and len(rec["tv_on_fraction"]) == 3
+    # every stored goal candidate counted by cluster and room: the clusters' sizes exactly
+    assert [sum(c) for c in rec["room_counts"]] == rec["sizes"] and all(len(c) == 4 for c in rec["room_counts"])
 
 
 def test_building_the_env_prints_no_msaa_fallback_line():

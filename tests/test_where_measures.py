@@ -134,3 +134,17 @@ def test_a_checkpoint_from_before_the_kept_renders_renders_every_state_again():
     again_env.rendered = 0
     np.testing.assert_array_equal(again.labels_of(np.arange(3)), truth.labels_of(np.arange(3)))
     assert again_env.rendered == 3
+
+
+def test_left_by_goal_and_rooms_now_by_hand():
+    """Episodes 0-2 of 3 states: 0 stays home (goal outside), 1 leaves (goal outside), 2 leaves (goal home)."""
+    truth = StoredGroundTruth(RoomsByCategory(), capacity=12)
+    cats = np.array([[0, 0, 0], [0, 1, 0], [0, 0, 2]], np.int8)
+    truth.store(np.arange(9), StepRecord(cats, np.zeros((3, 3, 0), np.float32)))
+    got = truth.left_by_goal(3, np.arange(9), np.array([1, 1, 0]))
+    assert got == {"left_start_goal_outside": 0.5, "left_start_goal_inside": 1.0}
+    got = truth.left_by_goal(3, np.arange(9), np.array([0, 0, 0]))  # no goal outside: NaN, not 0
+    assert np.isnan(got["left_start_goal_outside"]) and got["left_start_goal_inside"] == 2 / 3
+    with pytest.raises(ValueError, match="2 goal rooms for 3 episodes"):
+        truth.left_by_goal(3, np.arange(9), np.array([0, 1]))
+    assert truth.rooms_now(np.array([4, 8, 0])).tolist() == [1, 1, 0]

@@ -444,6 +444,37 @@ def report_main(argv: list[str]) -> None:
 
 
 @dataclasses.dataclass
+class ChainCommand:
+    """The chain from stored states to exploration, link by link, per run and window of epochs, from the
+    logs alone: stored states outside the start room, the clusters that hold them, the bandit's weight on
+    them, goals outside, episodes leaving given their goal's room, and the clusters' ALP against its null."""
+
+    paths: Annotated[tuple[pathlib.Path, ...], tyro.conf.Positional]
+    """Sweep folders, method folders or run folders (searched recursively)."""
+    window: int = 150
+    """Epochs per window."""
+    start_room: str | None = None
+    """The room every episode starts in (default from the env: `tv_room` for Explore3D, `start` for PlaygroundRGB)."""
+    out: pathlib.Path | None = None
+    """Also write chain.md into this folder."""
+    overwrite: bool = False
+    """Replace an existing chain.md."""
+
+
+def chain_main(argv: list[str]) -> None:
+    from grimgep.suite import chain
+
+    cmd = tyro.cli(ChainCommand, args=argv, prog="grimgep chain")
+    text = chain.chain(list(cmd.paths), cmd.window, cmd.start_room)
+    print(text, end="")
+    if cmd.out is not None:
+        _check_out([cmd.out / "chain.md"], cmd.overwrite)
+        cmd.out.mkdir(parents=True, exist_ok=True)
+        (cmd.out / "chain.md").write_text(text)
+        print(f"wrote {cmd.out / 'chain.md'}")
+
+
+@dataclasses.dataclass
 class RoomsCommand:
     """Where each run's agent went: the rooms of the states in its replay buffer at its last checkpoint
     (states per room, stored episodes leaving the start room, and reaching each --room)."""
@@ -499,6 +530,12 @@ def subcommands() -> dict[str, Subcommand]:
         "report": Subcommand(
             "the paper's statements checked on run folders (TV share, rooms, performance), per method and seed",
             report_main,
+            (KeyError,),
+        ),
+        "chain": Subcommand(
+            "the chain from stored states to exploration, link by link (supply, clusters, bandit, goals, "
+            "reaching, ALP signal), per run and window of epochs",
+            chain_main,
             (KeyError,),
         ),
         "rooms": Subcommand(

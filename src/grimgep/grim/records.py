@@ -68,6 +68,9 @@ class ClusterRecord:
     """Ground truth: each cluster's share of states in each room (K, rooms)."""
     rooms: list[str] | None = None
     """Ground truth: the room names (the columns of ``room_composition``)."""
+    room_counts: list[list[int]] | None = None
+    """Ground truth: every stored goal candidate of each cluster counted by room (K, rooms), for envs
+    that know a state's room without rendering (Explore3D); exact where ``room_composition`` is a sample's."""
 
     def to_json(self) -> dict[str, Any]:
         """The line as the file holds it: fields in order, ``None`` ones left out, the embedder's flattened."""

@@ -148,6 +148,25 @@ class StoredGroundTruth:
             "episodes_left_start": float(new.any(1).mean()) if len(new) else float("nan"),
         }
 
+    def left_by_goal(self, states_per_episode: int, new_idx: np.ndarray, goal_rooms: np.ndarray) -> dict[str, float]:
+        """Of the episodes just stored at ``new_idx`` (n * states_per_episode,), whose goals lie in the
+        rooms ``goal_rooms`` (n,), the share that left the start room among those whose goal lies
+        outside it and among those whose goal lies in it (NaN where there is no such goal); ``{}`` for
+        an env whose rooms cost a render. What the chain's reaching link reads (``grimgep chain``)."""
+        if self._room_now is None:
+            return {}
+        left = (self._room_now[new_idx].reshape(-1, states_per_episode) != 0).any(1)  # (n,)
+        goal_out = np.asarray(goal_rooms) != 0  # (n,)
+        if goal_out.shape != left.shape:
+            raise ValueError(f"{len(goal_out)} goal rooms for {len(left)} episodes")
+        share = lambda m: float(left[m].mean()) if m.any() else float("nan")
+        return {"left_start_goal_outside": share(goal_out), "left_start_goal_inside": share(~goal_out)}
+
+    def rooms_now(self, flat_idx: np.ndarray) -> np.ndarray | None:
+        """Room index (n,) of stored states, known at collection without rendering; None for an env
+        whose rooms cost a render (then :meth:`rooms_of` renders them)."""
+        return None if self._room_now is None else self._room_now[flat_idx].astype(np.int64)
+
     # -- queries -------------------------------------------------------------------------------
     def _fill(self, flat_idx: np.ndarray) -> None:
         missing = np.unique(flat_idx[~self._known[flat_idx]])

@@ -15,7 +15,7 @@ import numpy as np
 from grimgep.imgep.samplers import EpochReport, GoalSampler
 from grimgep.training.collect import outcome_columns
 from grimgep.training.epoch import EpochResult, PhaseTimes
-from grimgep.training.ground_truth import StoredGroundTruth
+from grimgep.training.ground_truth import StoredGroundTruth, composition
 from grimgep.training.logger import EpochLog
 from grimgep.training.tensorboard import EVAL_FRAMES
 
@@ -105,6 +105,12 @@ class EpochRecorder:
             return {}
         clusters, K = labelled
         gt = self.truth.cluster_record(sample, clusters, K)
+        candidates = np.flatnonzero(self.buffer.goal_candidates[: self.buffer.n_states])  # (Nc,)
+        rooms = self.truth.rooms_now(candidates)  # (Nc,) None: rooms cost a render, the sample's only
+        if rooms is not None:
+            every, _ = self.sampler.cluster_labels(candidates)
+            counts = composition(every, rooms, K, len(self.truth.room_names))  # (K, R)
+            gt["room_counts"] = counts.astype(np.int64).tolist()
         report.record.update(gt)
         return {
             f"grim_{k}": gt["quality"][k] if "quality" in gt else float("nan")
@@ -157,6 +163,8 @@ class EpochRecorder:
                 out[f"goal_room_{room}"] = float(np.mean(got.goal_rooms == i))  # where the goal's agent stands
         if self.truth is not None:  # where the agent went: stored states and episodes outside the start room
             out.update(self.truth.where_stored(self.states_per_episode, got.flat_idx))
+            if got.goal_rooms is not None:  # and whether an episode left it, by where its goal lies
+                out.update(self.truth.left_by_goal(self.states_per_episode, got.flat_idx, got.goal_rooms))
         return out
 
 
