@@ -242,10 +242,18 @@ def mix_rows(inside: np.ndarray, outside: np.ndarray, size: int, share: float, r
 
 
 def largest_mix(n_inside: int, n_outside: int, share: float, cap: int) -> int:
-    """The largest size <= ``cap`` whose mix (:func:`mix_rows`) needs no state twice."""
+    """The largest size <= ``cap`` whose mix (:func:`mix_rows`) needs no state twice (both group sizes grow with
+    the size, so the sizes that need none are 0 .. that one)."""
+
+    def fits(size: int) -> bool:
+        n_out = round(share * size)
+        return size - n_out <= n_inside and n_out <= n_outside
+
     size = int(min(cap, n_inside / (1 - share) if share < 1 else cap, n_outside / share if share > 0 else cap))
-    while size > 0 and (size - round(share * size) > n_inside or round(share * size) > n_outside):
+    while size > 0 and not fits(size):
         size -= 1
+    while size < cap and fits(size + 1):  # rounding may let a few more in
+        size += 1
     return size
 
 

@@ -68,6 +68,9 @@ class ClusterRecord:
     """Ground truth: each cluster's share of states in each room (K, rooms)."""
     rooms: list[str] | None = None
     """Ground truth: the room names (the columns of ``room_composition``)."""
+    lean: list[float] | None = None
+    """Diagnostic (``--oracle-lean``): ``[cluster, share]``, the share of the next epoch's draws given to
+    that cluster besides the bandit's ``probs``."""
     room_counts: list[list[int]] | None = None
     """Ground truth: every stored goal candidate of each cluster counted by room (K, rooms), for envs
     that know a state's room without rendering (Explore3D); exact where ``room_composition`` is a sample's."""

@@ -228,6 +228,7 @@ class Grimgep:
         # exploration goals: (flat indices, their clusters or None, their embedder cache or None)
         self.time_add_states = 0.0  # seconds in add_states since the last update (embedding new states)
         self.gmm_warm: dict[int, dict] = {}  # each k's last GMM fit, the next fit's warm start (gmm_warm_start)
+        self.leaning: tuple[int, float] | None = None  # (cluster, share) of the draws until the next update
 
     @property
     def active(self) -> bool:
@@ -253,7 +254,7 @@ class Grimgep:
             owed = bandit.fair_start_clusters(
                 self.history_lengths, self.sizes > 0, min(self.cfg.fair_start_goals, n), rng
             )
-            drawn = categorical_sample(self.probs, n - len(owed), rng)
+            drawn = categorical_sample(self.draw_probs(), n - len(owed), rng)
             clusters = np.concatenate([owed, drawn])
             idx = self.states_in(self.inner.goal_probs(), clusters, rng)
         elif self.active:
@@ -307,7 +308,28 @@ class Grimgep:
         mass = np.bincount(labels[inside], weights=p[inside], minlength=K)  # (K,) p_imgep's mass per cluster
         count = np.bincount(labels[inside], minlength=K)  # (K,) states per cluster
         share = np.where(mass[c] > 0, p / np.where(mass[c] > 0, mass[c], 1.0), 1.0 / np.maximum(count[c], 1))
-        return np.where(inside, self.probs[c] * share, 0.0)
+        return np.where(inside, self.draw_probs()[c] * share, 0.0)
+
+    def lean(self, cluster: int, share: float) -> None:
+        """A diagnostic, not the paper's method: until the next update, ``share`` of every cluster draw
+        (exploration, HER and VAE goals alike) goes to ``cluster`` of the current clustering, the bandit
+        drawing the rest (``(1 - share) P + share 1_cluster``). The caller chooses the cluster (the
+        training loop's ``--oracle-lean``, from ground truth GRIMGEP never sees); an update clears it."""
+        if not 0.0 <= share < 1.0:
+            raise ValueError(f"share must be in [0, 1), got {share}")
+        if not 0 <= cluster < len(self.sizes):
+            raise ValueError(f"cluster must be in [0, {len(self.sizes)}), got {cluster}")
+        self.leaning = (int(cluster), float(share))
+
+    def draw_probs(self) -> np.ndarray:
+        """(K,) the probability of drawing each cluster: the bandit's, with the :meth:`lean` if one is set
+        and its cluster still holds states."""
+        if self.leaning is None or self.sizes[self.leaning[0]] == 0:
+            return self.probs
+        k, share = self.leaning
+        p = (1.0 - share) * self.probs
+        p[k] += share
+        return p
 
     def cluster_labels(self, flat_idx: np.ndarray) -> tuple[np.ndarray, int]:
         """The cluster of each stored state at ``flat_idx`` (-1: none), and the number of clusters."""
@@ -349,6 +371,7 @@ class Grimgep:
         stored since the last update, the warm-up's too at the first). Ground truth plays no part:
         the training loop logs each cluster's composition from :attr:`labels`."""
         clock = Laps({"add_states": self.time_add_states})
+        self.leaning = None  # the lean named a cluster of the clustering this refit replaces
         emb_stats, aics = self._refit(images, rng, clock)
         K = self.gmm.n_components
         values, lengths, alp_paper, noise, shuffled = self._histories(reward_encode, K)
@@ -426,7 +449,7 @@ class Grimgep:
 
         ``p_imgep=None`` means uniform. Returns (flat state indices (n,), clusters (n,)).
         """
-        clusters = categorical_sample(self.probs, n, rng)
+        clusters = categorical_sample(self.draw_probs(), n, rng)
         return self.states_in(p_imgep, clusters, rng), clusters
 
     def states_in(self, p_imgep: np.ndarray | None, clusters: np.ndarray, rng: np.random.Generator) -> np.ndarray:
@@ -457,20 +480,24 @@ class Grimgep:
         )
 
     def state_dict(self) -> dict:
-        return {
-            "inner": self.inner.state_dict(),
-            "embedder": self.embedder.state_dict(),
-            "history": self.history.state_dict(),
-            "labels": self.labels,
-            "sizes": self.sizes,
-            "fitted": self.fitted,
-            "probs": self.probs,
-            "alp": self.alp,
-            "gmm": estimator_arrays(self.gmm),
-            "sampled_counts": self.sampled,
-            "n_stored": self.n_stored,
-            "history_lengths": self.history_lengths,
-        } | ({"gmm_warm": {str(k): v for k, v in self.gmm_warm.items()}} if self.gmm_warm else {})
+        return (
+            {
+                "inner": self.inner.state_dict(),
+                "embedder": self.embedder.state_dict(),
+                "history": self.history.state_dict(),
+                "labels": self.labels,
+                "sizes": self.sizes,
+                "fitted": self.fitted,
+                "probs": self.probs,
+                "alp": self.alp,
+                "gmm": estimator_arrays(self.gmm),
+                "sampled_counts": self.sampled,
+                "n_stored": self.n_stored,
+                "history_lengths": self.history_lengths,
+            }
+            | ({"gmm_warm": {str(k): v for k, v in self.gmm_warm.items()}} if self.gmm_warm else {})
+            | ({"leaning": np.array(self.leaning)} if self.leaning is not None else {})
+        )
 
     def load_state_dict(self, d: dict) -> None:
         self.inner.load_state_dict(d["inner"])
@@ -485,3 +512,5 @@ class Grimgep:
         self.gmm_warm = {int(k): v for k, v in d.get("gmm_warm", {}).items()}  # saved only when there is one
         self.n_stored = int(d["n_stored"])
         self.history_lengths = np.asarray(d["history_lengths"], np.int64)
+        lean = d.get("leaning")  # saved only when a lean is set
+        self.leaning = None if lean is None else (int(lean[0]), float(lean[1]))

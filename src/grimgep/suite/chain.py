@@ -13,7 +13,8 @@ checkpoint):
 2. **clustering**: the share of the out-of-room states that sit in clusters whose majority is
    outside, and the highest share outside of any cluster (the most-outside cluster);
 3. **bandit**: the bandit-weighted out-of-room share of the clusters, ``sum_k P(k) out_k``, and its
-   ratio to the out-of-room share of the clustered states (1: the bandit leans neither way);
+   ratio to the out-of-room share of the clustered states (1: the bandit leans neither way); ``P``
+   includes a diagnostic ``--oracle-lean`` where the record has one;
 4. **goals**: the share of exploration goals outside the start room (``goal_room_*``);
 5. **reaching**: the probability that an episode leaves the start room given a goal outside it,
    and given a goal in it;
@@ -107,7 +108,11 @@ def cluster_links(rec: ClusterRecord, start_room: str) -> ClusterLinks | None:
     if cr is None:
         return None
     total_out = float(cr.out[cr.known].sum())
-    probs = np.asarray(rec.probs, float)  # (K,)
+    probs = np.asarray(rec.probs, float)  # (K,) the bandit's, plus a diagnostic lean where one was set
+    if rec.lean is not None:
+        k, share = int(rec.lean[0]), float(rec.lean[1])
+        probs = (1.0 - share) * probs
+        probs[k] += share
     p_known = probs[cr.known].sum()
     states = float(cr.size[cr.known].sum())
     alp: dict[str, list[tuple[float, float]]] = {c: [] for c in ALP_CLASSES}

@@ -40,6 +40,9 @@ class Method:
     probe: bool = False
     """The learnability probe's oracle exploration goals (``TrainConfig.probe``): a ceiling beside the
     methods, never one of them. Its runs keep their sampler's folder key."""
+    oracle_lean: float = 0.0
+    """A diagnostic, never a method (``TrainConfig.oracle_lean``): this share of GRIMGEP's cluster draws
+    goes to the cluster holding the most stored states outside the start room, by ground truth."""
     name: SamplerName = dataclasses.field(init=False, compare=False, repr=False)
     """``sampler`` parsed once, at construction."""
 
@@ -53,6 +56,8 @@ class Method:
             raise ValueError(f"alp_estimator {self.alp_estimator} needs a GRIM-LP method, not {self.sampler!r}")
         if self.fair_start and not (self.grim and self.cluster_sampling is ClusterSampling.lp):
             raise ValueError(f"fair_start {self.fair_start} needs a GRIM-LP method, not {self.sampler!r}")
+        if self.oracle_lean and not self.grim:
+            raise ValueError(f"oracle_lean {self.oracle_lean} needs a GRIM method, not {self.sampler!r}")
 
     @property
     def grim(self) -> bool:
@@ -76,6 +81,8 @@ class Method:
             name += f", fair start ({self.fair_start})"
         if self.probe:
             name += ", oracle goals (probe)"
+        if self.oracle_lean:
+            name += f", {self.oracle_lean:.0%} of draws to the most-outside cluster (oracle lean)"
         return name
 
     @property
@@ -92,6 +99,8 @@ class Method:
             key += "-denoised"
         if self.fair_start:
             key += f"-fair{self.fair_start}"
+        if self.oracle_lean:
+            key += f"-lean{self.oracle_lean:g}"
         return key
 
     @property
@@ -110,6 +119,8 @@ class Method:
         -> the same GRIM method under the paper's rule (what part of it moves exploration), else none."""
         if not self.grim:
             return None
+        if self.oracle_lean:
+            return dataclasses.replace(self, oracle_lean=0.0)
         if self.fair_start:
             return dataclasses.replace(self, fair_start=0)
         if self.cluster_sampling is ClusterSampling.uni:
@@ -120,7 +131,12 @@ class Method:
         sampler = dataclasses.replace(cfg.sampler, name=self.sampler, alpha=self.alpha)
         grim = dataclasses.replace(cfg.grim, alp_estimator=self.alp_estimator, fair_start_goals=self.fair_start)
         return dataclasses.replace(
-            cfg, sampler=sampler, cluster_sampling=self.cluster_sampling, grim=grim, probe=self.probe
+            cfg,
+            sampler=sampler,
+            cluster_sampling=self.cluster_sampling,
+            grim=grim,
+            probe=self.probe,
+            oracle_lean=self.oracle_lean,
         )
 
 
@@ -132,7 +148,8 @@ def method_of(cfg: TrainConfig) -> Method:
     lp = name.grim and mode is ClusterSampling.lp
     estimator = AlpEstimator(cfg.grim.alp_estimator) if lp else AlpEstimator.paper
     fair = int(cfg.grim.fair_start_goals) if lp else 0
-    return Method(cfg.sampler.name, alpha, mode, estimator, fair, bool(cfg.probe))
+    lean = float(cfg.oracle_lean) if name.grim else 0.0
+    return Method(cfg.sampler.name, alpha, mode, estimator, fair, bool(cfg.probe), lean)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -328,6 +345,16 @@ def explore3d_horizon_probe() -> TrainConfig:
     return dataclasses.replace(explore3d_horizon_3d(), probe=True)
 
 
+#: Epochs of the clustering issue's diagnostic and pilot (``docs/horizon``): each run of `horizon-3d`'s
+#: design finishes within about 3 hours of a 2-core machine.
+HORIZON_SHORT_EPOCHS = 300
+
+
+def explore3d_horizon_short() -> TrainConfig:
+    """`horizon-3d`'s design for :data:`HORIZON_SHORT_EPOCHS` epochs (its diagnostic and pilots)."""
+    return dataclasses.replace(explore3d_horizon_3d(), epochs=HORIZON_SHORT_EPOCHS)
+
+
 #: `horizon-3d`'s methods, in the order they run: the CountBased pair, the paper's GRIM-UNI ablation,
 #: then the fair start for new clusters (beyond the paper, 2 goals an epoch at most).
 HORIZON_METHODS = (
@@ -466,6 +493,15 @@ EXPERIMENTS: dict[str, Experiment] = {
             explore3d_horizon_3d,
             HORIZON_METHODS,
             seeds=4,
+        ),
+        Experiment(
+            "horizon-lean",
+            "does a lean of the bandit reach the other rooms? GRIM-CountBased at horizon-3d's design with 30% of "
+            f"its cluster draws sent to the cluster holding the most stored states outside the TV room (ground "
+            f"truth: a diagnostic), {HORIZON_SHORT_EPOCHS} epochs, one seed",
+            explore3d_horizon_short,
+            (Method("grim-countbased", -1.0, oracle_lean=0.3),),
+            seeds=1,
         ),
         Experiment(
             "smoke-2d",

@@ -146,6 +146,11 @@ class TrainConfig:
     truth, spread over the regions its test sets cover (`probe_states`), rendered even where the agent has
     never been; HER and VAE batches still come from `sampler`. It answers what this agent learns at this
     budget when goal choice is perfect (`grimgep.training.probe`)."""
+    oracle_lean: float = 0.0
+    """Diagnostic, never a method (GRIMGEP runs, envs whose rooms are known without rendering): after each
+    refit, this share of GRIMGEP's cluster draws (every use) goes to the cluster holding the most stored
+    states outside the start room by ground truth, the bandit keeping the rest. It answers whether the links
+    after the bandit carry a lean towards the other rooms into stored states there (`grimgep chain`)."""
     tensorboard: bool = False
     """Also write TensorBoard event files into the run folder's `tb/` while training: every `metrics.csv`
     column as a scalar, the epoch's goal images and the test goals' final frames as images, and for
@@ -198,6 +203,13 @@ class TrainConfig:
             raise ValueError(
                 f"--probe replaces the exploration goals, so GRIMGEP ({self.sampler.name}) would learn nothing "
                 "from them; give the probe an underlying sampler (e.g. --sampler.name onlinerig)"
+            )
+        if not 0.0 <= self.oracle_lean < 1.0:
+            raise ValueError(f"oracle_lean must be in [0, 1), got {self.oracle_lean}")
+        if self.oracle_lean and name is not None and not name.grim:
+            raise ValueError(
+                f"--oracle-lean leans GRIMGEP's cluster draws; {self.sampler.name} draws no clusters "
+                "(give a grim-* sampler, e.g. --sampler.name grim-countbased)"
             )
         self.grim.validate()
         self.vae.validate()

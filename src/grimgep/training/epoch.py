@@ -258,7 +258,28 @@ class EpochPhases:
         outcome = EpochOutcome(
             epoch, got.goal_idx, got.goal_images, got.episodes.last_obs, self.buffer.flat_obs(), self.encode, self.rng
         )
-        return self.sampler.end_epoch(outcome)
+        report = self.sampler.end_epoch(outcome)
+        if self.cfg.oracle_lean:
+            self.lean_outside(report)
+        return report
+
+    def lean_outside(self, report: EpochReport) -> None:
+        """``--oracle-lean`` (a diagnostic): after GRIMGEP's refit, the cluster holding the most stored
+        goal candidates outside the start room by ground truth gets that share of the next draws. Logged
+        as ``grim_lean_cluster`` (-1: none outside yet), ``grim_lean_outside`` (that cluster's share of
+        its states outside) and the record's ``lean``."""
+        cand = np.flatnonzero(self.buffer.goal_candidates[: self.buffer.n_states])  # (Nc,)
+        labels, K = self.sampler.cluster_labels(cand)
+        outside = (self.truth.rooms_now(cand) != 0) & (labels >= 0)
+        counts = np.bincount(labels[outside], minlength=K)  # (K,) out-of-room candidates per cluster
+        k, share_out = -1, float("nan")
+        if counts.any():
+            k = int(np.argmax(counts))
+            share_out = float(counts[k] / max(int(np.sum(labels == k)), 1))
+            self.sampler.lean(k, self.cfg.oracle_lean)
+            if report.record is not None:
+                report.record["lean"] = [k, self.cfg.oracle_lean]
+        report.metrics.update({"grim_lean_cluster": k, "grim_lean_outside": share_out})
 
     def evaluation_due(self, epoch: int) -> bool:
         return epoch % self.cfg.eval_every == 0 or epoch == self.cfg.epochs

@@ -125,6 +125,10 @@ def _modules(run: ResolvedRun, say: Callable[[str], None]) -> RunParts:
     factory = run.sampler_factory
     sampler: GoalSampler = build_sampler(ctx, run.sampler_name) if factory is None else factory(ctx)
     check_sampler(sampler)
+    if cfg.oracle_lean and not callable(getattr(sampler, "lean", None)):
+        raise ValueError(
+            f"--oracle-lean leans GRIMGEP's cluster draws; the sampler {type(sampler).__name__} has no lean()"
+        )
     sampler_gen = torch.Generator(device=run.device).manual_seed(cfg.seed + 1)
     probe = GroundTruthProbe(tool_env) if cfg.probe else None
     if probe is not None:

@@ -21,7 +21,7 @@ import torch
 
 from grimgep.envs import env_source
 from grimgep.envs.adapters import EnvFactory, EnvSource
-from grimgep.envs.protocol import evaluator_of
+from grimgep.envs.protocol import annotator_of, evaluator_of
 from grimgep.perf import Precision, resolve_precision
 from grimgep.training import config as config_mod
 
@@ -49,13 +49,21 @@ class EnvFacts:
     """The test sets its evaluator offers; None when it offers no evaluator."""
     probe_ok: bool
     """Whether it draws ground-truth goal states (``--probe`` needs them)."""
+    rooms_known: bool = False
+    """Whether it tells each stored state's room without rendering (``--oracle-lean`` needs it)."""
 
 
 def _facts_of(env: gym.Env, T: int) -> EnvFacts:
     evaluator = evaluator_of(env)
     names = None if evaluator is None else tuple(evaluator.test_set_names)
-    probe_ok = all(hasattr(env.unwrapped, m) for m in ("probe_states", "truth_of_states"))
-    return EnvFacts(T, names, probe_ok)
+    u = env.unwrapped
+    probe_ok = all(hasattr(u, m) for m in ("probe_states", "truth_of_states"))
+    rooms_known = (
+        annotator_of(env) is not None
+        and bool(u.room_names)
+        and (hasattr(u, "rooms_of_vectors") or u.gt_dim == 0)  # StoredGroundTruth's rooms without a render
+    )
+    return EnvFacts(T, names, probe_ok, rooms_known)
 
 
 @functools.lru_cache(maxsize=16)
@@ -149,6 +157,11 @@ def _check(
             )
     if cfg.probe and not facts.probe_ok:
         raise ValueError(f"--probe needs an env that draws ground-truth goal states (grimgep's do), not {cfg.env_id}")
+    if cfg.oracle_lean and not (facts.rooms_known and cfg.ground_truth):
+        raise ValueError(
+            f"--oracle-lean needs the ground truth of each stored state's room without rendering (grimgep's envs, "
+            f"with ground truth on); {cfg.env_id}{' has it off' if facts.rooms_known else ' has none'}"
+        )
     T = facts.episode_steps
     episodes = cfg.buffer_capacity // (T + 1)
     if episodes < cfg.goals_per_epoch:
