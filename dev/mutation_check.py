@@ -1,4 +1,4 @@
-"""Shows that six checks of the test suite can fail: each on a copy of this checkout broken on purpose.
+"""Shows that eleven checks of the test suite can fail: each on a copy of this checkout broken on purpose.
 
     python dev/mutation_check.py
 
@@ -11,7 +11,11 @@ it failed, as it must. The checkout itself is never changed.
 * a bad-input checker that no longer checks the exit status;
 * the resume diff of ``grimgep train --resume`` that skips negated flags (``--no-tensorboard``);
 * the embedders' registry that lets a built-in name be registered over;
-* the fused SAC whose policy loss takes the twin critics' mean: the test against the plain SAC.
+* the fused SAC whose policy loss takes the twin critics' mean: the test against the plain SAC in
+  float32, and the bfloat16 test built so that the min and the mean differ by far more than bf16's error;
+* a count a test knows exactly: the run's envs closed twice; the sampler refreshed twice an epoch;
+* a figure that draws the wrong values (its test reads the figure's lines, not the file's size);
+* the reward VAE at half its learning rate (its test checks Adam's first step, not "any decrease").
 """
 
 from __future__ import annotations
@@ -37,7 +41,12 @@ MUTATIONS = [
         "tests/test_bad_input.py::test_the_checkers_fail_on_good_input_and_on_vague_messages "
         "tests/test_bad_input.py::test_a_negated_flag_on_resume_is_applied_or_refused_never_ignored "
         "tests/test_registries.py::test_every_registry_refuses_built_in_names_and_replaces_yours "
-        "tests/test_sac_plain.py::test_fused_sac_equals_the_plain_one_on_the_same_weights_batches_and_noise",
+        "tests/test_sac_plain.py::test_fused_sac_equals_the_plain_one_on_the_same_weights_batches_and_noise "
+        "tests/test_sac_plain.py::test_bf16_policy_loss_takes_the_critics_min_not_their_mean "
+        "tests/test_loop.py::test_trainer_closes_its_envs_on_every_exit "
+        "tests/test_loop.py::test_loop_on_a_foreign_env_with_a_protocol_only_sampler_inside_grimgep "
+        "tests/test_analysis.py::test_figures_draw_what_the_runs_logged "
+        "tests/test_vae.py::test_a_training_step_is_adams_first_step_on_the_loss_and_is_seeded",
     ),
     (
         "import rule inverted",
@@ -81,6 +90,42 @@ MUTATIONS = [
         "policy_loss = (alpha * logp - q_pi.min(0).values).mean()",
         "policy_loss = (alpha * logp - q_pi.mean(0)).mean()",
         "tests/test_sac_plain.py::test_fused_sac_equals_the_plain_one_on_the_same_weights_batches_and_noise",
+    ),
+    (
+        "the same, seen by the bfloat16 test built so that the min and the mean differ",
+        "src/grimgep/imgep/sac.py",
+        "policy_loss = (alpha * logp - q_pi.min(0).values).mean()",
+        "policy_loss = (alpha * logp - q_pi.mean(0)).mean()",
+        "tests/test_sac_plain.py::test_bf16_policy_loss_takes_the_critics_min_not_their_mean",
+    ),
+    (
+        "a count the test knows: the run's envs closed twice (the test asked for at least as many)",
+        "src/grimgep/training/parts.py",
+        "        self.envs = None\n        self.run.close()\n",
+        "        self.envs = None\n        self.run.close()\n        self.run.close()\n",
+        "tests/test_loop.py::test_trainer_closes_its_envs_on_every_exit",
+    ),
+    (
+        "a count the config fixes: the sampler refreshed twice after each VAE epoch (the test asked for >= 2)",
+        "src/grimgep/training/epoch.py",
+        "        self.buffer.refresh_latents(self.encode)\n        self.refresh_sampler(epoch)\n",
+        "        self.buffer.refresh_latents(self.encode)\n        self.refresh_sampler(epoch)\n"
+        "        self.refresh_sampler(epoch)\n",
+        "tests/test_loop.py::test_loop_on_a_foreign_env_with_a_protocol_only_sampler_inside_grimgep",
+    ),
+    (
+        "a figure that draws the wrong values (the test checked the files' sizes)",
+        "src/grimgep/suite/plots.py",
+        'ax.plot(ep, line, color=colors[m], label=f"{m.label} ({v.shape[0]})", lw=1.5)',
+        'ax.plot(ep, 0.5 * line, color=colors[m], label=f"{m.label} ({v.shape[0]})", lw=1.5)',
+        "tests/test_analysis.py::test_figures_draw_what_the_runs_logged",
+    ),
+    (
+        "the reward VAE trained at half its learning rate (the test accepted any decrease of the loss)",
+        "src/grimgep/imgep/vae.py",
+        "self.opt = torch.optim.Adam(self.model.parameters(), lr=cfg.lr)",
+        "self.opt = torch.optim.Adam(self.model.parameters(), lr=cfg.lr / 2)",
+        "tests/test_vae.py::test_a_training_step_is_adams_first_step_on_the_loss_and_is_seeded",
     ),
 ]
 

@@ -3,9 +3,17 @@ envs, compared column by column with a recorded reference (all columns but wall 
 
 A change that must not alter any result (a refactor) passes when every value is identical:
 
+    python dev/same_numbers.py check [--base REV]            # A/B on this machine: REV's code against the work tree
     python dev/same_numbers.py record /tmp/same-new          # the runs, from this checkout
     python dev/same_numbers.py compare dev/same_numbers_ref /tmp/same-new
-    python dev/same_numbers.py check                         # both, into a temporary folder
+
+``check`` records the runs twice on this machine, from a ``git worktree`` of ``--base`` (default
+``HEAD``: the last commit, against the uncommitted changes; give the commit before a refactor to
+check one that is committed) and from this checkout, and says SAME only when every value is
+identical. Floating-point results differ between CPUs in their last bits (the 2D runs' SAC and
+VAE values, ``docs/development.md``), so only an A/B on one machine can tell a code change from
+the CPU's. It then compares this checkout's runs with the stored reference, a cross-machine check
+that reports the largest relative difference of each column and does not decide the verdict.
 
 ``--src DIR`` records with the package sources in ``DIR`` (e.g. a ``git worktree`` of an older
 commit: ``--src /tmp/old/src``) instead of this checkout's. The reference in
@@ -221,6 +229,55 @@ def compare_clusters(name: str, ref: pathlib.Path, new: pathlib.Path) -> list[st
     return out
 
 
+def relative_differences(ref: pathlib.Path, new: pathlib.Path) -> dict[str, float]:
+    """Per ``metrics.csv`` column of the runs both folders hold: the largest ``|a - b| / max(|a|, |b|)``
+    over every row (0: identical; a value in one folder only, or NaN against a number, counts 1)."""
+    out: dict[str, float] = {}
+    for path in sorted(ref.glob("*/metrics.csv")):
+        other = new / path.parent.name / "metrics.csv"
+        if not other.exists():
+            continue
+        (h_ref, rows_ref), (_, rows_new) = read(path), read(other)
+        for r_ref, r_new in zip(rows_ref, rows_new):
+            for c in result_columns(h_ref):
+                a, b = r_ref.get(c, ""), r_new.get(c, "")
+                if same(a, b):
+                    d = 0.0
+                else:
+                    try:
+                        x, y = float(a), float(b)
+                        d = abs(x - y) / max(abs(x), abs(y)) if not (math.isnan(x) or math.isnan(y)) else 1.0
+                    except ValueError:
+                        d = 1.0
+                out[c] = max(out.get(c, 0.0), d)
+    return out
+
+
+def cross_machine(ref: pathlib.Path, new: pathlib.Path) -> None:
+    """Print how this machine's runs differ from the stored reference, column by column (no verdict)."""
+    diffs = relative_differences(ref, new)
+    differing = {c: d for c, d in sorted(diffs.items(), key=lambda kv: -kv[1]) if d > 0}
+    print(
+        f"against the stored reference {ref} (another machine's, informative only): {len(differing)} of "
+        f"{len(diffs)} columns differ; largest relative difference {max(diffs.values(), default=0.0):.3g}"
+    )
+    for c, d in list(differing.items())[:25]:
+        print(f"  {c}: {d:.3g}")
+
+
+def worktree(rev: str, parent: pathlib.Path) -> pathlib.Path:
+    """A detached ``git worktree`` of ``rev`` under ``parent`` (removed by :func:`drop_worktree`)."""
+    path = parent / "base"
+    subprocess.run(
+        ["git", "-C", str(ROOT), "worktree", "add", "--detach", str(path), rev], check=True, capture_output=True
+    )
+    return path
+
+
+def drop_worktree(path: pathlib.Path) -> None:
+    subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(path)], capture_output=True)
+
+
 def report(problems: list[str]) -> None:
     if problems:
         print(f"DIFFERENT: {len(problems)} values")
@@ -238,8 +295,9 @@ def main() -> None:
     c = sub.add_parser("compare", help="compare two recorded folders")
     c.add_argument("ref", type=pathlib.Path)
     c.add_argument("new", type=pathlib.Path)
-    k = sub.add_parser("check", help="record into a temporary folder and compare with the reference")
-    k.add_argument("--ref", type=pathlib.Path, default=REFERENCE)
+    k = sub.add_parser("check", help="A/B on this machine: --base's code against the work tree; then the reference")
+    k.add_argument("--base", default="HEAD", help="the commit to compare the work tree with (default HEAD)")
+    k.add_argument("--ref", type=pathlib.Path, default=REFERENCE, help="the stored cross-machine reference")
     for p in (r, k):
         p.add_argument("--src", type=pathlib.Path, default=None, help="package sources to record with")
         p.add_argument("--jobs", type=int, default=2, help="runs at once")
@@ -252,12 +310,17 @@ def main() -> None:
         report(compare(a.ref, a.new))
     else:
         with tempfile.TemporaryDirectory() as tmp:
-            record(pathlib.Path(tmp), a.src, a.jobs, a.only, a.legacy_log_rng)
-            report(
-                compare(a.ref, pathlib.Path(tmp))
-                if not a.only
-                else [p for p in compare(a.ref, pathlib.Path(tmp)) if not p.endswith(f"missing in {tmp}")]
-            )
+            tmp = pathlib.Path(tmp)
+            base = worktree(a.base, tmp)
+            try:
+                print(f"base: {a.base} ({base})")
+                record(tmp / "base-runs", base / "src", a.jobs, a.only, a.legacy_log_rng)
+            finally:
+                drop_worktree(base)
+            print(f"work tree: {a.src or ROOT}")
+            record(tmp / "new-runs", a.src, a.jobs, a.only, a.legacy_log_rng)
+            cross_machine(a.ref, tmp / "new-runs")
+            report(compare(tmp / "base-runs", tmp / "new-runs"))
 
 
 if __name__ == "__main__":

@@ -226,9 +226,12 @@ def test_plot_and_table_through_the_cli(sweep_dir, tmp_path) -> None:
     out = tmp_path / "fig"
     r = subprocess.run([*cli, "plot", str(root), "--out", str(out)], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
-    for stem in ("performance", "categories", "rooms"):
-        for fmt in ("png", "pdf"):
-            assert (out / f"{stem}.{fmt}").stat().st_size > 1000
+    import matplotlib.image
+
+    for stem in ("performance", "categories", "rooms"):  # their content: test_figures_draw_what_the_runs_logged
+        img = matplotlib.image.imread(out / f"{stem}.png")  # a PNG that decodes, of a drawn figure
+        assert img.ndim == 3 and min(img.shape[:2]) > 200 and img[..., :3].std() > 0.05
+        assert (out / f"{stem}.pdf").read_bytes()[:5] == b"%PDF-"
     again = subprocess.run([*cli, "plot", str(root), "--out", str(out)], capture_output=True, text=True)
     assert again.returncode != 0 and "--overwrite" in again.stderr  # figures are not replaced silently
     r = subprocess.run(
@@ -308,7 +311,10 @@ def test_bandit_figure_and_probability_by_majority(tmp_path) -> None:
     np.testing.assert_array_equal(plots.majority([[0, 0, 0, 0], [0, 0.4, 0.6, 0]], 4), [4, 2])
     r = subprocess.run([sys.executable, "-m", "grimgep.cli", "bandit", str(run)], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
-    assert (run / "bandit.png").stat().st_size > 1000 and (run / "bandit.pdf").exists()
+    import matplotlib.image
+
+    img = matplotlib.image.imread(run / "bandit.png")  # its content: test_bandit_figure_draws_a_dot_per_cluster_...
+    assert img.ndim == 3 and min(img.shape[:2]) > 200 and (run / "bandit.pdf").read_bytes()[:5] == b"%PDF-"
     again = subprocess.run([sys.executable, "-m", "grimgep.cli", "bandit", str(run)], capture_output=True, text=True)
     assert again.returncode != 0 and "--overwrite" in again.stderr
     bad = subprocess.run([sys.executable, "-m", "grimgep.cli", "bandit", str(tmp_path)], capture_output=True, text=True)
@@ -738,7 +744,22 @@ def test_finer_measures_and_floors_in_the_table(tmp_path):
     from grimgep.suite import plots
 
     written = plots.plot_all(groups, tmp_path / "fig", window=1)
-    assert tmp_path / "fig" / "measures.png" in written and (tmp_path / "fig" / "measures.png").stat().st_size > 1000
+    assert tmp_path / "fig" / "measures.png" in written
+    figs = {}  # the measures figure of the 3D test set by its content: a panel per column, the seeds' means
+    save = plots.save
+    plots.save = lambda fig, out, stem, overwrite: figs.setdefault(stem, fig) and [out / stem]
+    try:
+        colors = plots._colors(groups)
+        plots.measures_figure(groups, "objects", floors, tmp_path / "fig2", 1, 0.05, colors, "mean", False)
+    finally:
+        plots.save = save
+    axes = [ax for ax in figs["measures"].axes if ax.get_title()]
+    assert [ax.get_title() for ax in axes] == [n.removeprefix("eval_") for n in names]
+    for i, ax in enumerate(axes):  # each method's line first (in the groups' order), the floors' lines after
+        for m, line in zip(groups, ax.get_lines()[: len(groups)], strict=True):
+            np.testing.assert_allclose(line.get_ydata(), np.mean([at[(m, s)][i] for s in range(3)]))
+    gallery = axes[0].get_lines()[len(groups) :]  # the floors of the Gallery's goals, dashed
+    assert [line.get_ydata()[0] for line in gallery] == [floors.floor(f, "gallery") for f, _ in plots.FLOOR_LINES]
     # a 2D sweep has no floors and no finer columns but where the agent went
     two_d = tmp_path / "2d"
     write_run(two_d / cb.key / "seed0", cb, 0, np.zeros(10), np.zeros(10), extra={"stored_outside_start": np.ones(10)})
@@ -773,3 +794,54 @@ def test_report_subcommand_prints_writes_and_refuses(sweep_dir, tmp_path, capsys
         cli.main(["report", str(root), "--out", str(tmp_path / "o")])
     with pytest.raises(SystemExit, match="grimgep report: error: --last must be > 0, got 0"):
         cli.main(["report", str(root), "--last", "0"])
+
+
+def test_figures_draw_what_the_runs_logged(sweep_dir, tmp_path, monkeypatch) -> None:
+    """plot_all's figures by their content, not their files: with no smoothing, each performance
+    panel's line per method is the seeds' mean at the evaluation epochs, and the TV panel's is
+    100 x the mean TV share; every panel names its column, every method is in the legend."""
+    from grimgep.suite import plots
+
+    root, truth = sweep_dir
+    figs = {}
+    monkeypatch.setattr(plots, "save", lambda fig, out, stem, overwrite: figs.setdefault(stem, fig) and [out / stem])
+    groups = analysis.group_by_method(analysis.find_runs([root]))
+    plots.plot_all(groups, tmp_path, window=1)
+    assert set(figs) == {"performance", "categories", "rooms"}
+    perf, tv = figs["performance"].axes[0], figs["performance"].axes[2]
+    assert perf.get_title() == "test performance (object)" and tv.get_title() == "sampled goals showing the active TV"
+    evals = np.arange(5, EPOCHS + 1, 5)
+    for m, line in zip(groups, perf.get_lines(), strict=True):
+        want = np.mean([truth[(m, s)][0][evals - 1] for s in range(3)], axis=0)
+        np.testing.assert_array_equal(line.get_xdata(), evals)
+        np.testing.assert_allclose(line.get_ydata(), want)
+    for m, line in zip(groups, tv.get_lines(), strict=True):
+        np.testing.assert_allclose(line.get_ydata(), 100 * np.mean([truth[(m, s)][1] for s in range(3)], axis=0))
+    legend = [t.get_text() for t in figs["performance"].legends[0].get_texts()]
+    assert legend == [f"{m.label} (3)" for m in groups]
+    titles = [ax.get_title() for ax in figs["categories"].axes if ax.get_visible() and ax.get_title()]
+    assert titles == [f"goals: {c}" for c in CATS]
+
+
+def test_bandit_figure_draws_a_dot_per_cluster_and_the_summed_probability(tmp_path, monkeypatch) -> None:
+    """Epoch 1 has 3 clusters, epoch 2 one: 4 dots in each of the ALP and probability panels, at the
+    logged values; the stacked panel sums the probabilities by majority category (hand values)."""
+    from grimgep.suite import plots
+
+    run = tmp_path / "run"
+    run.mkdir()
+    log = runs.JsonLog(run / runs.CLUSTERS)
+    log.write({"epoch": 1, "categories": list(CATS), "alp": [0.0, 0.5, 0.1], "probs": [0.6, 0.3, 0.1],
+               "sizes": [10, 5, 5], "composition": [[0, 0, 0.1, 0.9], [1, 0, 0, 0], [0, 0.2, 0.2, 0.6]]})  # fmt: skip
+    log.write({"epoch": 2, "categories": list(CATS), "alp": [0.2], "probs": [1.0], "sizes": [20],
+               "composition": [[0.2, 0.5, 0.1, 0.2]]})  # fmt: skip
+    figs = {}
+    monkeypatch.setattr(plots, "save", lambda fig, out, stem, overwrite: figs.setdefault(stem, fig) and [out / stem])
+    plots.bandit_figure(run, tmp_path / "fig")
+    alp_ax, prob_ax, stack_ax = figs["bandit"].axes[:3]
+    dots = lambda ax: np.concatenate([c.get_offsets() for c in ax.collections])  # noqa: E731
+    np.testing.assert_allclose(dots(alp_ax), [[1, 0.0], [1, 0.5], [1, 0.1], [2, 0.2]])
+    np.testing.assert_allclose(dots(prob_ax), [[1, 0.6], [1, 0.3], [1, 0.1], [2, 1.0]])
+    # stacked: tv_on 0.6 + 0.1 at epoch 1 and 0 at 2; start 0.3 then 0; object 0 then 1.0 (the layers' tops)
+    tops = [poly.get_paths()[0].vertices[:, 1].max() for poly in stack_ax.collections]
+    assert tops == pytest.approx([0.3, 1.0, 1.0])  # start, object, then tv_on stacked on them

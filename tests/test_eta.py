@@ -60,7 +60,9 @@ def test_an_eta_from_mean_epoch_seconds_would_be_wrong_where_this_one_is_exact()
     rest = sum(sum(r.values()) for r in truth[1:])
     assert eta.seconds_left(1) == pytest.approx(rest)
     mean_epoch = 9 * sum(truth[0].values())
-    assert mean_epoch / rest >= 1.8
+    # by hand: epoch 1 costs 5 + 2 + 1 = 8 s (10 VAE batches at 0.5 s), so the mean-epoch ETA says 9 x 8;
+    # the truth is epoch 2's 8 s and eight epochs of 1 + 2 + 1 s (2 VAE batches): 40 s, 80% less
+    assert mean_epoch == pytest.approx(72.0) and rest == pytest.approx(40.0)
 
 
 def test_clock():

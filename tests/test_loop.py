@@ -126,7 +126,9 @@ def test_loop_on_a_foreign_env_with_a_protocol_only_sampler_inside_grimgep(tmp_p
     (trainer_inner,) = made
     assert trainer_inner.calls["begin"] == [1, 2, 3, 4, 5] and trainer_inner.calls["end"] == [1, 2, 3, 4, 5]
     assert trainer_inner.calls["goals"] == 1  # epoch 1's goals are the inner sampler's; later GRIMGEP's
-    assert trainer_inner.calls["refresh"] >= 2  # after the warm-up's VAE training and each epoch's
+    # once after the warm-up, then after each epoch whose VAE trained (tiny's schedule: all five)
+    refreshes = 1 + sum(cfg.vae_schedule.batches(e) > 0 for e in range(1, cfg.epochs + 1))
+    assert refreshes == 6 and trainer_inner.calls["refresh"] == refreshes
     lines = runs.read_jsonl(tmp_path / "run" / runs.CLUSTERS)
     assert [r["epoch"] for r in lines] == [1, 2, 3, 4, 5]
     assert all(len(r["alp"]) == r["n_clusters"] == 2 and "composition" not in r for r in lines)
@@ -161,9 +163,11 @@ def test_trainer_closes_its_envs_on_every_exit(tmp_path):
     cfg = loop_config(max_episode_steps=12)
     with pytest.raises(RuntimeError, match="sampler broke"):
         train(cfg, tmp_path / "a", env=Closing, sampler=boom, progress=False)
+    assert len(closed) == 1  # the sampler is built before the training envs start: only the tool env was open
+    closed.clear()
     with Trainer(cfg, tmp_path / "b", env=Closing, sampler=lambda ctx: UniformGoals(ctx.space)) as tr:
         n_open = cfg.goals_per_epoch + 1  # training envs and the tool env (no evaluation: no eval envs)
-    assert tr.envs is None and len(closed) >= n_open
+    assert tr.envs is None and len(closed) == n_open
 
 
 @pytest.mark.integration

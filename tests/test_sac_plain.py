@@ -90,6 +90,24 @@ def test_fused_sac_equals_the_plain_one_on_the_same_weights_batches_and_noise(dt
             plain.log_alpha.copy_(fused.log_alpha)
 
 
+def test_bf16_policy_loss_takes_the_critics_min_not_their_mean():
+    """bf16's tolerance (5%) hides a mean taken for the min where the twin critics nearly agree; here
+    the second critic reads 100 above the first (its output bias), so the min and the mean differ by
+    50 and the fused bf16 policy loss must still match the plain one's, which takes the min."""
+    fused = SAC(OBS, ACT, CFG, seed=3, compute_dtype=torch.bfloat16)
+    with torch.no_grad():
+        fused.q.biases[-1][1] += 100.0  # critic 2's output bias: (1, out) of the stacked (2, 1, out)
+    plain = PlainSAC(OBS, ACT, CFG, seed=3)
+    copy_from_fused(plain, fused)
+    b = batch(0)
+    with torch.no_grad():  # the case is built as said: the critics 100 apart on this batch
+        gap = plain.qf2(b.obs, b.actions) - plain.qf1(b.obs, b.actions)
+    assert gap.min() > 99 and gap.max() < 101
+    stats, _, pstats, _ = step_both(fused, plain, b)
+    assert abs(pstats.policy_loss) < 10  # the min's loss: nowhere near the mean's, 50 lower
+    assert stats.policy_loss == pytest.approx(pstats.policy_loss, rel=0.05, abs=0.5)
+
+
 def test_plain_sac_learns_the_same_as_fused_over_steps_and_resumes_exactly():
     """Over 30 full updates (their own Adam steps) the two stay close, and a plain agent's state dict
     resumes it bit for bit."""

@@ -1,10 +1,12 @@
+import copy
 import math
 
 import numpy as np
+import pytest
 import torch
 from torch.distributions import Normal
 
-from grimgep.imgep.vae import ConvVAE, VAEConfig, VAETrainer, clustering_vae_config, reward_vae_config
+from grimgep.imgep.vae import ConvVAE, VAEConfig, VAETrainer, clustering_vae_config, reward_vae_config, to_float
 
 TINY = VAEConfig(
     latent_dim=2,
@@ -90,17 +92,27 @@ def test_log_px_estimators():
     assert np.all(lme >= mean - 1e-9)  # Jensen
 
 
-def test_training_reduces_loss_and_is_seeded():
+def test_a_training_step_is_adams_first_step_on_the_loss_and_is_seeded():
+    """One batch: the reported loss is the model's loss on it (the trainer's generator, seeded as the
+    trainer seeds it), and every parameter moves by Adam's first step, ``-lr g / (|g| + eps)``; two
+    trainers of one seed give the same losses over 20 steps."""
+    cpu = torch.device("cpu")
     imgs = np.random.default_rng(0).integers(0, 255, (64, 12, 12, 3), dtype=np.uint8)
-    runs = []
+    tr = VAETrainer(TINY, (12, 12, 3), cpu, seed=1)
+    ref = copy.deepcopy(tr.model).train()
+    loss, _ = ref.loss(to_float(imgs[:32], cpu), torch.Generator(device=cpu).manual_seed(1))
+    loss.backward()
+    got = tr.train_batches([imgs[:32]])
+    assert got["loss"] == pytest.approx(loss.item(), rel=1e-6)
+    group = tr.opt.param_groups[0]
+    for p0, p1 in zip(ref.parameters(), tr.model.parameters(), strict=True):
+        want = p0.detach() - group["lr"] * p0.grad / (p0.grad.abs() + group["eps"])
+        torch.testing.assert_close(p1.detach(), want, rtol=1e-5, atol=1e-8)
+    losses = []
     for _ in range(2):
-        tr = VAETrainer(TINY, (12, 12, 3), torch.device("cpu"), seed=1)
-        first = tr.train_batches([imgs[:32]])["loss"]
-        for _ in range(20):
-            last = tr.train_batches([imgs[:32], imgs[32:]])["loss"]
-        runs.append((first, last))
-    assert runs[0][1] < runs[0][0]
-    assert runs[0] == runs[1]
+        tr = VAETrainer(TINY, (12, 12, 3), cpu, seed=1)
+        losses.append([tr.train_batches([imgs[:32], imgs[32:]])["loss"] for _ in range(20)])
+    assert losses[0] == losses[1]
 
 
 def test_latent_means_chunks_match_one_pass():

@@ -388,23 +388,38 @@ def upgrade_main(argv: list[str]) -> None:
 
 @dataclasses.dataclass
 class ArchiveCommand:
-    """Copy a sweep's finished runs without their checkpoints (config, metrics, cluster logs, DONE)
-    and its sweep.json into DEST, where they outlive the machine; with --restore, copy an archive
-    back into a sweep folder, whose command then skips those runs. Never overwrites a differing run file."""
+    """Copy a sweep's finished runs without their checkpoints (config, metrics and cluster logs packed
+    with xz, DONE) and its sweep.json into DEST, where they outlive the machine; with --restore, copy an
+    archive back into a sweep folder, whose command then skips those runs; with --compact, pack an archive
+    written with plain logs in place. Never overwrites a differing run file."""
 
     source: Annotated[pathlib.Path, tyro.conf.Positional]
-    """The sweep folder (with --restore: the archive)."""
-    dest: Annotated[pathlib.Path, tyro.conf.Positional]
-    """The archive folder (with --restore: the sweep folder)."""
+    """The sweep folder (with --restore: the archive; with --compact: the archive to convert)."""
+    dest: Annotated[pathlib.Path | None, tyro.conf.Positional] = None
+    """The archive folder (with --restore: the sweep folder; none with --compact)."""
     restore: bool = False
-    """Copy the archive SOURCE back into the sweep folder DEST."""
+    """Copy the archive SOURCE back into the sweep folder DEST, logs plain."""
+    compact: bool = False
+    """Convert the archive SOURCE, written with plain logs, to packed logs in place."""
+    histories_every: int = 10
+    """Keep clusters.jsonl's per-cluster ALP histories every this many epochs, and at the last (1: all)."""
 
 
 def archive_main(argv: list[str]) -> None:
     from grimgep.suite import archive
 
     cmd = tyro.cli(ArchiveCommand, args=argv, prog="grimgep archive")
-    rep = (archive.restore if cmd.restore else archive.archive)(cmd.source, cmd.dest)
+    if cmd.compact:
+        if cmd.dest is not None or cmd.restore:
+            raise ValueError("--compact converts the archive SOURCE in place: give no DEST and no --restore")
+        print(archive.compact(cmd.source, cmd.histories_every).summary())
+        return
+    if cmd.dest is None:
+        raise ValueError("give DEST: the archive folder (with --restore: the sweep folder)")
+    if cmd.restore:
+        rep = archive.restore(cmd.source, cmd.dest)
+    else:
+        rep = archive.archive(cmd.source, cmd.dest, cmd.histories_every)
     print(rep.summary())
 
 

@@ -43,7 +43,7 @@ def points(run_dir: pathlib.Path) -> list[dict]:
     """One dict per (epoch, cluster) with a history of at least 2 entries: epoch, alp, noise,
     shuffled, prob, prob_denoised, size, tv (TV-on share). Raises if the run logged no noise."""
     path = pathlib.Path(run_dir) / runs.CLUSTERS
-    if not path.exists():
+    if not runs.has_log(path):
         raise FileNotFoundError(f"{path} not found: the ALP noise needs a grim-* run folder")
     cfg = json.loads((pathlib.Path(run_dir) / runs.CONFIG).read_text())
     T, u = cfg["grim"]["temperature"], cfg["grim"]["uniform_share"]

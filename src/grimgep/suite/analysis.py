@@ -47,7 +47,7 @@ def load_run(path: pathlib.Path, notes: list[str] | None = None) -> RunData:
     out, and said in ``notes`` when given."""
     path = pathlib.Path(path)
     for f in (runs.CONFIG, runs.METRICS):
-        if not (path / f).exists():
+        if not runs.has_log(path / f):
             raise FileNotFoundError(f"{path} is not a run folder: it has no {f}")
     cfg = config_mod.load(path / runs.CONFIG)
     rows, partial = runs.read_complete_metrics(path / runs.METRICS)
@@ -75,7 +75,7 @@ def find_runs(paths: list[pathlib.Path] | tuple[pathlib.Path, ...], notes: list[
     notes = [] if notes is None else notes
     out = []
     for p in dict.fromkeys(found):
-        if not (p / runs.METRICS).exists():
+        if not runs.has_log(p / runs.METRICS):
             notes.append(f"{p}: skipped, no {runs.METRICS} yet (a run being created)")
             continue
         try:

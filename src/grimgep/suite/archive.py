@@ -10,18 +10,27 @@ large, and a finished run needs them only for ``grimgep eval`` and ``grimgep gal
 
 ``archive`` copies every finished run (a ``DONE`` marker and ``config.json``, ``metrics.csv``)
 under ``SWEEP`` into ``DEST`` at the same relative path, every file but its checkpoints and lock,
-and the files at ``SWEEP``'s top (``sweep.json``, wall-time logs). Unfinished runs are left out
-and named: without their checkpoint they could not resume. ``restore`` copies the archived runs
-back into a sweep folder; re-running the sweep's command then skips them (they are ``done``) and
-trains the rest. Neither overwrites a run file that differs from the one it would write: it stops
-and names the file. Top-level files are replaced by newer copies (``sweep.json`` is rewritten by
-every sweep call), and said so.
+and the files at ``SWEEP``'s top (``sweep.json``, wall-time logs). Its logs go in compressed
+(``metrics.csv.xz``, ``clusters.jsonl.xz``: :data:`PACKED`), and ``clusters.jsonl`` keeps each
+cluster's ALP history (``histories``, a 50-epoch window re-logged every epoch, which no reader
+uses) only every ``--histories-every`` epochs and at the last, so that a 750-epoch GRIM run
+takes about 1.2 MB instead of 13; every other value is kept as written, and every reader
+(``grimgep.training.runs.read_text``) reads either form. ``--compact`` converts an archive
+written before in place, checking that what the readers get is unchanged before it removes the
+plain files. Unfinished runs are left out and named: without their checkpoint they could not
+resume. ``restore`` copies the archived runs back into a sweep folder, their logs plain again;
+re-running the sweep's command then skips them (they are ``done``) and trains the rest. Neither
+overwrites a run file that differs from the one it would write: it stops and names the file.
+Top-level files are replaced by newer copies (``sweep.json`` is rewritten by every sweep call),
+and said so.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import filecmp
+import json
+import lzma
 import pathlib
 import shutil
 
@@ -29,6 +38,36 @@ from grimgep.training import runs
 
 #: Files of a run folder never archived: what only resuming an unfinished run or `eval` needs.
 LEFT_OUT = (runs.CHECKPOINT, runs.PREV_CHECKPOINT, runs.LOCK)
+#: The logs an archive holds compressed (their name + ``runs.COMPRESSED``).
+PACKED = (runs.METRICS, runs.CLUSTERS)
+#: An archive's ``clusters.jsonl`` keeps ``histories`` at the epochs that are multiples of this, and the last.
+HISTORIES_EVERY = 10
+#: xz preset of the packed logs (9: a dictionary the size of a 750-epoch run's clusters.jsonl).
+XZ_PRESET = 9
+
+
+def thin_histories(text: str, every: int) -> str:
+    """``clusters.jsonl`` text with ``histories`` left out of every line whose epoch is neither a
+    multiple of ``every`` nor the last; every other value as written (``every`` 1: all kept)."""
+    if every < 1:
+        raise ValueError(f"--histories-every must be >= 1, got {every}")
+    lines = [line for line in text.splitlines() if line.strip()]
+    records = [json.loads(line) for line in lines]
+    last = max((r["epoch"] for r in records), default=0)
+    out = []
+    for line, r in zip(lines, records):
+        if "histories" in r and r["epoch"] % every and r["epoch"] != last:
+            del r["histories"]
+            line = json.dumps(r)
+        out.append(line + "\n")
+    return "".join(out)
+
+
+def packed(name: str, text: str, histories_every: int) -> bytes:
+    """The bytes of log ``name`` (one of :data:`PACKED`) in an archive."""
+    if name == runs.CLUSTERS:
+        text = thin_histories(text, histories_every)
+    return lzma.compress(text.encode(), preset=XZ_PRESET)
 
 
 @dataclasses.dataclass
@@ -59,37 +98,66 @@ def run_folders(root: pathlib.Path) -> list[pathlib.Path]:
 
 
 def is_finished(run_dir: pathlib.Path) -> bool:
-    return all((run_dir / f).exists() for f in (runs.DONE, runs.CONFIG, runs.METRICS))
+    return (run_dir / runs.DONE).exists() and (run_dir / runs.CONFIG).exists() and runs.has_log(run_dir / runs.METRICS)
 
 
-def _copy_run(src: pathlib.Path, dest: pathlib.Path) -> int | None:
-    """Copy ``src``'s files (but :data:`LEFT_OUT`) into ``dest``; None when all were there, identical.
-
-    Checks every file before writing any, so a refusal leaves ``dest`` as it was."""
+def _planned(
+    src: pathlib.Path, dest: pathlib.Path, pack: int | None
+) -> list[tuple[pathlib.Path, bytes | pathlib.Path]]:
+    """What copying run folder ``src`` into ``dest`` writes: ``(target, content)``, the content a file to
+    copy or the bytes of a log. ``pack``: archive (logs packed, ``histories`` every ``pack`` epochs);
+    None: restore (logs plain, whichever form ``src`` holds)."""
     files = sorted(p for p in src.rglob("*") if p.is_file() and p.name not in LEFT_OUT)
-    todo = []
+    plan: list[tuple[pathlib.Path, bytes | pathlib.Path]] = []
     for f in files:
-        target = dest / f.relative_to(src)
+        rel = f.relative_to(src)
+        log = next((n for n in PACKED if f.name in (n, n + runs.COMPRESSED)), None)
+        if log is None:
+            plan.append((dest / rel, f))
+        elif pack is not None:
+            plan.append(
+                (dest / rel.with_name(log + runs.COMPRESSED), packed(log, runs.read_text(f.with_name(log)), pack))
+            )
+        else:
+            plan.append((dest / rel.with_name(log), runs.read_text(f.with_name(log)).encode()))
+    return plan
+
+
+def _same(target: pathlib.Path, content: bytes | pathlib.Path) -> bool:
+    if isinstance(content, pathlib.Path):
+        return filecmp.cmp(content, target, shallow=False)
+    return target.read_bytes() == content
+
+
+def _copy_run(src: pathlib.Path, dest: pathlib.Path, pack: int | None) -> int | None:
+    """Copy ``src``'s files (but :data:`LEFT_OUT`) into ``dest`` (:func:`_planned`); None when all were
+    there, identical. Checks every file before writing any, so a refusal leaves ``dest`` as it was."""
+    todo = []
+    for target, content in _planned(src, dest, pack):
         if target.exists():
-            if not filecmp.cmp(f, target, shallow=False):
+            if not _same(target, content):
                 raise runs.RunExistsError(
-                    f"{target} exists and differs from {f}; nothing was copied for this run. Move one of "
-                    "them away (they are two different runs, or a run that was continued elsewhere)"
+                    f"{target} exists and differs from what {src} gives; nothing was copied for this run. Move "
+                    "one of them away (they are two different runs, or a run that was continued elsewhere)"
                 )
             continue
-        todo.append((f, target))
+        todo.append((target, content))
     if not todo:
         return None
     n = 0
-    for f, target in todo:
+    for target, content in todo:
         target.parent.mkdir(parents=True, exist_ok=True)
-        shutil.copy2(f, target)
-        n += f.stat().st_size
+        if isinstance(content, pathlib.Path):
+            shutil.copy2(content, target)
+            n += content.stat().st_size
+        else:
+            runs.write_or_remove(target, lambda f, c=content: f.write(c))
+            n += len(content)
     return n
 
 
-def archive(sweep: pathlib.Path, dest: pathlib.Path) -> Report:
-    """Copy the finished runs and the top-level files of ``sweep`` into ``dest`` (module docstring)."""
+def archive(sweep: pathlib.Path, dest: pathlib.Path, histories_every: int = HISTORIES_EVERY) -> Report:
+    """Copy the finished runs and the top-level files of ``sweep`` into ``dest``, logs packed (module docstring)."""
     sweep, dest = pathlib.Path(sweep), pathlib.Path(dest)
     if not sweep.is_dir():
         raise runs.RunNotFoundError(f"{sweep} does not exist or is not a folder: give a sweep (or run) folder")
@@ -102,7 +170,7 @@ def archive(sweep: pathlib.Path, dest: pathlib.Path) -> Report:
         if not is_finished(run_dir):
             rep.unfinished.append(rel)
             continue
-        n = _copy_run(run_dir, dest / run_dir.relative_to(sweep))
+        n = _copy_run(run_dir, dest / run_dir.relative_to(sweep), histories_every)
         (rep.already_there if n is None else rep.copied_runs).append(rel)
         rep.bytes += n or 0
     top = [] if (sweep / runs.CONFIG).exists() else sorted(p for p in sweep.iterdir() if p.is_file())
@@ -134,7 +202,7 @@ def restore(archived: pathlib.Path, sweep: pathlib.Path) -> Report:
                 f"{target} holds an unfinished run; the archive holds a finished one. Move {target} away to "
                 "restore the archived run, or keep it and leave this run out of the restore"
             )
-        n = _copy_run(run_dir, target)
+        n = _copy_run(run_dir, target, None)
         (rep.already_there if n is None else rep.copied_runs).append(str(rel))
         rep.bytes += n or 0
     for f in sorted(p for p in archived.iterdir() if p.is_file()):
@@ -143,4 +211,48 @@ def restore(archived: pathlib.Path, sweep: pathlib.Path) -> Report:
             shutil.copy2(f, sweep / f.name)
             rep.top_files.append(f.name)
             rep.bytes += f.stat().st_size
+    return rep
+
+
+@dataclasses.dataclass
+class CompactReport:
+    converted: list[str]  # run folders whose plain logs were packed
+    already: list[str]  # run folders already packed
+    before: int  # bytes of the plain logs converted
+    after: int  # bytes of their packed form
+
+    def summary(self) -> str:
+        return (
+            f"{len(self.converted)} run(s) packed ({self.before / 2**20:.1f} MB of logs -> "
+            f"{self.after / 2**20:.1f} MB), {len(self.already)} already packed"
+        )
+
+
+def compact(root: pathlib.Path, histories_every: int = HISTORIES_EVERY) -> CompactReport:
+    """Convert the finished runs of the archive ``root`` whose logs are plain into the packed form, in
+    place: each packed log is written and read back, and must equal the plain one (``histories``
+    thinned) before the plain file is removed."""
+    root = pathlib.Path(root)
+    folders = [d for d in run_folders(root) if is_finished(d)]
+    if not folders:
+        raise runs.RunNotFoundError(f"{root} holds no finished run folder: nothing to compact")
+    rep = CompactReport([], [], 0, 0)
+    for run_dir in folders:
+        plain = [run_dir / n for n in PACKED if (run_dir / n).exists()]
+        (rep.converted if plain else rep.already).append(str(run_dir.relative_to(root)))
+        for p in plain:
+            target = p.with_name(p.name + runs.COMPRESSED)
+            if target.exists():
+                raise runs.RunExistsError(f"{target} and {p} both exist; remove the one that is not the run's")
+            text = p.read_text()
+            data = packed(p.name, text, histories_every)
+            runs.write_or_remove(target, lambda f, b=data: f.write(b))
+            with lzma.open(target, "rt", newline="") as f:
+                back = f.read()
+            if back != (thin_histories(text, histories_every) if p.name == runs.CLUSTERS else text):
+                target.unlink()
+                raise RuntimeError(f"{target} does not read back as {p}; {p} was kept")
+            rep.before += p.stat().st_size
+            rep.after += len(data)
+            p.unlink()
     return rep

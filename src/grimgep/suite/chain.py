@@ -224,7 +224,7 @@ def chain_row(r: analysis.RunData, links: dict[int, ClusterLinks], start_room: s
 def run_links(r: analysis.RunData, start_room: str) -> dict[int, ClusterLinks]:
     """Links 2, 3 and 6 of each epoch of ``r``'s ``clusters.jsonl`` (empty: not a GRIM run)."""
     path = r.path / runs.CLUSTERS
-    if not path.exists():
+    if not runs.has_log(path):
         return {}
     out = {}
     for rec in runs.read_cluster_records(path)[0]:

@@ -44,7 +44,7 @@ def cluster_rows(run_dir: pathlib.Path, per_cluster: int = 8, seed: int = 0) -> 
     images = snap.stored_images  # (N, H, W, 3) flat stored states
     labels = grim.labels[: len(images)]
     record = None
-    if (run_dir / runs.CLUSTERS).exists():
+    if runs.has_log(run_dir / runs.CLUSTERS):
         record = next((r for r in runs.read_cluster_records(run_dir / runs.CLUSTERS)[0] if r.epoch == epoch), None)
     rng = np.random.default_rng(seed)
     rows = []

@@ -82,7 +82,7 @@ def panel(
             line, sem = analysis.mean_sem(v)
             lo, hi = line - np.nan_to_num(sem), line + np.nan_to_num(sem)
         ax.plot(ep, line, color=colors[m], label=f"{m.label} ({v.shape[0]})", lw=1.5)
-        ax.fill_between(ep, lo, hi, color=colors[m], alpha=0.2, lw=0)
+        ax.fill_between(ep, lo, hi, color=colors[m], alpha=0.2, lw=0, rasterized=True)  # the PDFs stay small
     trans = mtransforms.blended_transform_factory(ax.transData, ax.transAxes)
     row = 0
     for m, (ep, v) in curves.items():
@@ -371,10 +371,11 @@ def _cluster_dots(ax_alp, ax_prob, r: ClusterRecord, categories: list[str], colo
     probs, alp = np.asarray(r.probs), np.asarray(r.alp)
     area = 4 + 60 * np.sqrt(sizes / max(sizes.sum(), 1))
     c = [colors[categories[k]] for k in major]
-    ax_alp.scatter(np.full(len(alp), r.epoch), alp, s=area, c=c, alpha=0.7, lw=0)
+    # rasterized: a 750-epoch run draws ~40,000 dots, which as PDF vectors weigh 6.5 MB (axes and text stay vectors)
+    ax_alp.scatter(np.full(len(alp), r.epoch), alp, s=area, c=c, alpha=0.7, lw=0, rasterized=True)
     if r.alp_noise is not None:  # the ALP each cluster's history gives from noise alone
-        ax_alp.scatter(np.full(len(alp), r.epoch), r.alp_noise, s=40, c="k", marker="_", lw=0.8)
-    ax_prob.scatter(np.full(len(probs), r.epoch), probs, s=area, c=c, alpha=0.7, lw=0)
+        ax_alp.scatter(np.full(len(alp), r.epoch), r.alp_noise, s=40, c="k", marker="_", lw=0.8, rasterized=True)
+    ax_prob.scatter(np.full(len(probs), r.epoch), probs, s=area, c=c, alpha=0.7, lw=0, rasterized=True)
 
 
 def bandit_figure(
@@ -384,7 +385,7 @@ def bandit_figure(
     ALP and bandit probability (a dot each, area by cluster size, colour by the cluster's majority
     ground-truth category), and the bandit's probability summed by majority category."""
     path = pathlib.Path(run_dir) / runs.CLUSTERS
-    if not path.exists():
+    if not runs.has_log(path):
         raise FileNotFoundError(f"{path} not found: the bandit figure needs a grim-* run folder")
     records, partial = runs.read_cluster_records(path)  # a run still training: its whole lines
     if partial and notes is not None:

@@ -180,7 +180,7 @@ def room_clusters(groups: dict, room: str, outside: bool = False) -> list[str]:
     for m, rs in groups.items():
         for r in rs:
             path = r.path / runs.CLUSTERS
-            if not path.exists():
+            if not runs.has_log(path):
                 continue
             c = room_cluster_counts(runs.read_cluster_records(path)[0], room, outside)
             if not lines:

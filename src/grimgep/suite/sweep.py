@@ -64,7 +64,7 @@ class RunSpec:
 
 def run_state(spec: RunSpec) -> str:
     """``done``, ``partial`` (a folder to resume) or ``new``."""
-    if (spec.path / runs.DONE).exists() and (spec.path / runs.METRICS).exists():
+    if (spec.path / runs.DONE).exists() and runs.has_log(spec.path / runs.METRICS):
         rows = runs.read_metrics(spec.path / runs.METRICS)
         if len(rows) >= spec.cfg.epochs:
             return "done"
@@ -341,9 +341,8 @@ def _count_epochs(specs: list[RunSpec]) -> int:
     total = 0
     for s in specs:
         p = s.path / runs.METRICS
-        if p.exists():
-            with p.open() as f:
-                total += max(0, sum(1 for _ in f) - 1)
+        if runs.has_log(p):
+            total += max(0, len(runs.read_text(p).splitlines()) - 1)
     return total
 
 

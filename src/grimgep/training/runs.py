@@ -15,6 +15,7 @@ import errno
 import fcntl
 import io
 import json
+import lzma
 import math
 import os
 import pathlib
@@ -278,8 +279,35 @@ class JsonLog:
         os.replace(tmp, self.path)
 
 
+#: The suffix of a log file's compressed form in an archive (``grimgep archive``): the same text, xz.
+COMPRESSED = ".xz"
+
+
+def log_path(path: pathlib.Path) -> pathlib.Path:
+    """The file a reader of the log ``path`` reads: ``path`` itself, or its compressed form
+    (``path`` + :data:`COMPRESSED`, an archive's) when only that exists; ``path`` when neither does
+    (the reader's error then names it)."""
+    path = pathlib.Path(path)
+    packed = path.with_name(path.name + COMPRESSED)
+    return packed if not path.exists() and packed.exists() else path
+
+
+def has_log(path: pathlib.Path) -> bool:
+    """Whether the log ``path`` exists, plain or compressed."""
+    return log_path(path).exists()
+
+
+def read_text(path: pathlib.Path) -> str:
+    """The text of the log ``path``, plain or compressed (:func:`log_path`)."""
+    p = log_path(path)
+    if p.name.endswith(COMPRESSED):
+        with lzma.open(p, "rt", newline="") as f:
+            return f.read()
+    return p.read_text()
+
+
 def read_jsonl(path: pathlib.Path) -> list[dict]:
-    return [json.loads(line) for line in path.read_text().splitlines() if line]
+    return [json.loads(line) for line in read_text(path).splitlines() if line]
 
 
 def _fmt(v: Any) -> Any:
@@ -291,8 +319,7 @@ def _fmt(v: Any) -> Any:
 
 
 def read_metrics(path: pathlib.Path) -> list[dict[str, str]]:
-    with path.open(newline="") as f:
-        return list(csv.DictReader(f))
+    return list(csv.DictReader(io.StringIO(read_text(path), newline="")))
 
 
 def is_timing(column: str) -> bool:
@@ -310,7 +337,7 @@ def read_complete_metrics(path: pathlib.Path) -> tuple[list[dict[str, str]], boo
     """The rows of a ``metrics.csv`` that may be being written: ``(rows, partial)``. A last line
     without its newline, or with fewer fields than the header, is a row still being written; it is
     left out and ``partial`` is True."""
-    text = path.read_text()
+    text = read_text(path)
     lines = text.splitlines(keepends=True)
     partial = bool(lines) and not lines[-1].endswith("\n")
     if partial:
@@ -334,7 +361,7 @@ def read_complete_jsonl(path: pathlib.Path) -> tuple[list[dict], bool]:
     """The records of a ``.jsonl`` log that may be being written: ``(records, partial)``; a last
     line without its newline or that is not JSON yet is left out (``partial`` True). A damaged
     line before the last is a :class:`RunFileError`."""
-    lines = path.read_text().splitlines(keepends=True)
+    lines = read_text(path).splitlines(keepends=True)
     records, partial = [], False
     for i, line in enumerate(lines):
         last = i == len(lines) - 1
