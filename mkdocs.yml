@@ -9,6 +9,7 @@ exclude_docs: |
 not_in_nav: |
   **/table.md
   **/statements.md
+  **/chain.md
   **/buffer_rooms.md
   horizon/refit_probe.md
   probe/landscape/pixels.md
@@ -81,7 +82,16 @@ nav:
       - perf-2d: perf-2d/README.md
       - The paper's horizon: horizon/README.md
       - fp32 vs bf16: precision/README.md
-  - Benchmarks: benchmarks.md
+  - Benchmarks:
+      - Overview: benchmarks/README.md
+      - SAC updates and the learning check: benchmarks/sac.md
+      - Environment steps and rendering: benchmarks/environments.md
+      - The pretrained embedder: benchmarks/embedder.md
+      - GRIMGEP's share of an epoch: benchmarks/grimgep-cost.md
+      - Epoch times by config and sampler: benchmarks/epochs.md
+      - An epoch at the paper's horizon: benchmarks/horizon-phases.md
+      - GRIM-CountBased at epoch 750: benchmarks/horizon-resumed.md
+      - "Long runs: memory and a full disk": benchmarks/long-runs.md
   - Differences from the paper: differences.md
   - Architecture: architecture.md
   - Development: development.md

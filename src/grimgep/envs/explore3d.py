@@ -26,7 +26,7 @@ from grimgep.extras import require
 
 # Mesa's CPU rasterizer (llvmpipe) hands each draw to threads of its own, one per core; for these
 # small frames the hand-off costs more than it saves. Drawn in the calling thread, the pixels are
-# the same and come faster whenever a core is free (measured in docs/benchmarks.md).
+# the same and come faster whenever a core is free (measured in docs/benchmarks/environments.md).
 # Read when MiniWorld creates its GL context, below; a value set by the user is kept.
 os.environ.setdefault("LP_NUM_THREADS", "0")
 

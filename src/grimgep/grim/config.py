@@ -113,7 +113,7 @@ class GrimConfig:
     history_epochs: int = 0
     """Keep the (goal, last state) pairs of the last this many epochs only, and forget older ones; 0 keeps every
     pair (the paper's rule). Every stored pair is re-encoded each epoch, so with 0 a GRIMGEP epoch's time and
-    memory grow with the run (``docs/benchmarks.md``, "Memory over long runs"); a cap of at least `window`
+    memory grow with the run (``docs/benchmarks/long-runs.md``); a cap of at least `window`
     bounds both. A cluster whose goals were attempted in fewer than `window` of those epochs then has a
     shorter history than under the paper's rule."""
     alp_estimator: AlpEstimator = AlpEstimator.paper
