@@ -1,4 +1,4 @@
-"""Shows that eleven checks of the test suite can fail: each on a copy of this checkout broken on purpose.
+"""Shows that twelve checks of the test suite can fail: each on a copy of this checkout broken on purpose.
 
     python dev/mutation_check.py
 
@@ -13,9 +13,10 @@ it failed, as it must. The checkout itself is never changed.
 * the embedders' registry that lets a built-in name be registered over;
 * the fused SAC whose policy loss takes the twin critics' mean: the test against the plain SAC in
   float32, and the bfloat16 test built so that the min and the mean differ by far more than bf16's error;
-* a count a test knows exactly: the run's envs closed twice; the sampler refreshed twice an epoch;
+* a count a test knows exactly: one training env too many; the sampler refreshed twice an epoch;
 * a figure that draws the wrong values (its test reads the figure's lines, not the file's size);
-* the reward VAE at half its learning rate (its test checks Adam's first step, not "any decrease").
+* the reward VAE at half its learning rate (its test checks Adam's first step, not "any decrease");
+* a type-only import that closes an import circle inside the training package.
 """
 
 from __future__ import annotations
@@ -46,7 +47,8 @@ MUTATIONS = [
         "tests/test_loop.py::test_trainer_closes_its_envs_on_every_exit "
         "tests/test_loop.py::test_loop_on_a_foreign_env_with_a_protocol_only_sampler_inside_grimgep "
         "tests/test_analysis.py::test_figures_draw_what_the_runs_logged "
-        "tests/test_vae.py::test_a_training_step_is_adams_first_step_on_the_loss_and_is_seeded",
+        "tests/test_vae.py::test_a_training_step_is_adams_first_step_on_the_loss_and_is_seeded "
+        "tests/test_architecture.py::test_no_import_circle_inside_a_package",
     ),
     (
         "import rule inverted",
@@ -99,10 +101,10 @@ MUTATIONS = [
         "tests/test_sac_plain.py::test_bf16_policy_loss_takes_the_critics_min_not_their_mean",
     ),
     (
-        "a count the test knows: the run's envs closed twice (the test asked for at least as many)",
+        "a count the test knows: one training env too many (the test asked for at least as many closed)",
         "src/grimgep/training/parts.py",
-        "        self.envs = None\n        self.run.close()\n",
-        "        self.envs = None\n        self.run.close()\n        self.run.close()\n",
+        "parts.envs = make_vector_env(run.source.make, cfg.goals_per_epoch, one_per_process(parts.tool_env))",
+        "parts.envs = make_vector_env(run.source.make, cfg.goals_per_epoch + 1, one_per_process(parts.tool_env))",
         "tests/test_loop.py::test_trainer_closes_its_envs_on_every_exit",
     ),
     (
@@ -119,6 +121,14 @@ MUTATIONS = [
         'ax.plot(ep, line, color=colors[m], label=f"{m.label} ({v.shape[0]})", lw=1.5)',
         'ax.plot(ep, 0.5 * line, color=colors[m], label=f"{m.label} ({v.shape[0]})", lw=1.5)',
         "tests/test_analysis.py::test_figures_draw_what_the_runs_logged",
+    ),
+    (
+        "a type-only import that closes an import circle (resolve -> parts -> resolve)",
+        "src/grimgep/training/resolve.py",
+        "from grimgep.training.factories import SamplerFactory\n",
+        "from typing import TYPE_CHECKING\n\nif TYPE_CHECKING:\n"
+        "    from grimgep.training.parts import SamplerFactory\n",
+        "tests/test_architecture.py::test_no_import_circle_inside_a_package",
     ),
     (
         "the reward VAE trained at half its learning rate (the test accepted any decrease of the loss)",

@@ -69,6 +69,70 @@ def test_imports_go_one_way():
     assert not bad, "imports against the layering:\n" + "\n".join(bad)
 
 
+def module_imports(path: pathlib.Path, known: set[str]) -> set[str]:
+    """The grimgep modules of ``known`` a file imports, at any depth (type-only imports under
+    ``TYPE_CHECKING`` included): ``from grimgep.training import config`` names the module
+    ``grimgep.training.config``; a package's name stands for its ``__init__``."""
+    out = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("grimgep"):
+            subs = {f"{node.module}.{a.name}" for a in node.names} & known
+            out |= subs or ({node.module} & known)
+        elif isinstance(node, ast.Import):
+            out |= {a.name for a in node.names} & known
+    return out
+
+
+#: Top-level modules of grimgep that are modules, not packages: they form no package of their own.
+BASE_MODULES = {f"grimgep.{m}" for m in (*BASE, "cli")}
+
+
+def import_circles(tree: dict[str, set[str]]) -> list[list[str]]:
+    """Every import circle between the modules of one package (``grimgep.training.*``...): a list of
+    modules each importing the next, the last the first; each circle once, from its smallest module."""
+    package = lambda m: ".".join(m.split(".")[:2]) if m.count(".") >= 1 else None  # noqa: E731
+    graph = {  # grimgep.training and its modules form one package; the top-level grimgep none
+        m: {i for i in imps if i != m and package(i) == package(m) and package(m) not in BASE_MODULES}
+        for m, imps in tree.items()
+        if package(m) is not None
+    }
+    circles = []
+
+    def walk(start: str, node: str, path: list[str]) -> None:
+        for nxt in sorted(graph.get(node, ())):
+            if nxt == start:
+                circles.append(path)
+            elif nxt > start and nxt not in path:
+                walk(start, nxt, path + [nxt])
+
+    for m in sorted(graph):
+        walk(m, m, [m])
+    return circles
+
+
+def test_no_import_circle_inside_a_package():
+    known = {name for name, _ in modules()}
+    circles = import_circles({name: module_imports(path, known) for name, path in modules()})
+    assert not circles, "import circles (type-only imports count):\n" + "\n".join(" -> ".join(c) for c in circles)
+
+
+def test_the_circle_finder_finds_circles_and_only_them(tmp_path):
+    """On a small tree: a -> b -> c -> a (one of them type-only) is found once; a -> d is not a
+    circle; x -> y across two packages is not inside one."""
+    files = {
+        "grimgep.training.a": "from grimgep.training import b\nfrom grimgep.training.d import f\n",
+        "grimgep.training.b": "if TYPE_CHECKING:\n    from grimgep.training.c import T\n",
+        "grimgep.training.c": "def g():\n    import grimgep.training.a\n",
+        "grimgep.training.d": "",
+        "grimgep.suite.x": "from grimgep.training import a\n",
+    }
+    for name, text in files.items():
+        (tmp_path / f"{name}.py").write_text(text)
+    tree = {name: module_imports(tmp_path / f"{name}.py", set(files)) for name in files}
+    assert tree["grimgep.training.a"] == {"grimgep.training.b", "grimgep.training.d"}
+    assert import_circles(tree) == [["grimgep.training.a", "grimgep.training.b", "grimgep.training.c"]]
+
+
 def test_the_rule_catches_an_upward_import(tmp_path):
     """The checker itself, on a small tree written here: the upward and the sideways imports are
     reported, the downward and same-layer ones are not (inverting a comparison fails this)."""

@@ -155,5 +155,6 @@ def test_the_config_only_travels_down(tmp_path):
         ("loop", "parts"),  # build_parts(run)
         ("loop", "epoch"),  # EpochPhases.__init__(run, parts)
         ("parts", "policy"),  # build_agent(run), build_evaluation(run)
+        ("parts", "factories"),  # SamplerContext(cfg, ...), the sampler's context
         ("lifecycle", "eta"),  # EpochEta(cfg), made in Trainer.run (whose own frames take no config)
     }

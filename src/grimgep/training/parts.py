@@ -26,27 +26,11 @@ from grimgep.imgep.samplers import GoalSampler, GoalSpace, check_sampler, make_s
 from grimgep.imgep.vae import VAETrainer
 from grimgep.training import config as config_mod
 from grimgep.training.collect import Evaluation, Rollouts
+from grimgep.training.factories import SamplerContext, SamplerFactory
 from grimgep.training.ground_truth import StoredGroundTruth
 from grimgep.training.policy import GoalPolicy, build_agent, build_evaluation, run_evaluator
 from grimgep.training.probe import GroundTruthProbe
 from grimgep.training.resolve import ResolvedRun
-
-
-@dataclasses.dataclass(frozen=True)
-class SamplerContext:
-    """What a goal-sampler factory may build its sampler from (``Trainer(..., sampler=factory)``)."""
-
-    cfg: config_mod.TrainConfig
-    """The run's config (``cfg.sampler``, ``cfg.grim``...)."""
-    space: GoalSpace
-    """The buffer's slots, its live goal-candidate and valid masks, the exploration start."""
-    image_shape: tuple[int, int, int]
-    device: torch.device
-    seed: int
-
-
-#: ``(context) -> goal sampler``: how Python users hand the loop a sampler of their own.
-SamplerFactory = Callable[[SamplerContext], GoalSampler]
 
 
 def build_sampler(ctx: SamplerContext, name: config_mod.SamplerName | None = None) -> GoalSampler:

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-from typing import TYPE_CHECKING
 
 import gymnasium as gym
 import torch
@@ -24,9 +23,7 @@ from grimgep.envs.adapters import EnvFactory, EnvSource
 from grimgep.envs.protocol import annotator_of, evaluator_of
 from grimgep.perf import Precision, resolve_precision
 from grimgep.training import config as config_mod
-
-if TYPE_CHECKING:
-    from grimgep.training.parts import SamplerFactory
+from grimgep.training.factories import SamplerFactory
 
 
 def pick_device(name: str) -> torch.device:
