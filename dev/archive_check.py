@@ -7,7 +7,7 @@ packed copy (`grimgep archive --compact`; a packed archive is first unpacked int
 are made in a temporary folder; then every reader that builds a committed table runs on both:
 `grimgep report`, `grimgep table` (each test set), `grimgep chain`, and every run's typed records
 (`metrics.csv` rows, `clusters.jsonl` records but their `histories`, which a packed archive keeps
-every 10th epoch). The texts and records must be equal, value by value; the paths in the texts are
+every 25th epoch). The texts and records must be equal, value by value; the paths in the texts are
 the only difference allowed. Prints what it compared and the archives' sizes; exits 1 on a difference.
 """
 

@@ -147,7 +147,13 @@ def test_compact_packs_a_plain_archive_in_place_and_the_readers_agree(tmp_path):
     packed_recs = runs.read_cluster_records(old / "a/seed0" / runs.CLUSTERS)[0]
     assert [r.histories for r in packed_recs] == [None, [[0.1, 0.2]], [[0.1, 0.2]]]  # epoch 1 thinned
     assert [r.alp for r in packed_recs] == [r.alp for r in plain_recs]
-    assert archive.compact(old).already == ["a/seed0"]  # nothing left to pack
+    assert archive.compact(old, histories_every=2).already == ["a/seed0"]  # nothing left to pack
+    assert archive.compact(old).converted == ["a/seed0"]  # another rule: packed again, from the packed form
+    assert [r.histories for r in runs.read_cluster_records(old / "a/seed0" / runs.CLUSTERS)[0]] == [
+        None,
+        None,
+        [[0.1, 0.2]],
+    ]
     (old / "a/seed0" / runs.METRICS).write_text("epoch,x\n")  # both forms: refused, nothing removed
     with pytest.raises(runs.RunExistsError, match="both exist"):
         archive.compact(old)

@@ -401,7 +401,7 @@ class ArchiveCommand:
     """Copy the archive SOURCE back into the sweep folder DEST, logs plain."""
     compact: bool = False
     """Convert the archive SOURCE, written with plain logs, to packed logs in place."""
-    histories_every: int = 10
+    histories_every: int = 25
     """Keep clusters.jsonl's per-cluster ALP histories every this many epochs, and at the last (1: all)."""
 
 

@@ -13,8 +13,8 @@ under ``SWEEP`` into ``DEST`` at the same relative path, every file but its chec
 and the files at ``SWEEP``'s top (``sweep.json``, wall-time logs). Its logs go in compressed
 (``metrics.csv.xz``, ``clusters.jsonl.xz``: :data:`PACKED`), and ``clusters.jsonl`` keeps each
 cluster's ALP history (``histories``, a 50-epoch window re-logged every epoch, which no reader
-uses) only every ``--histories-every`` epochs and at the last, so that a 750-epoch GRIM run
-takes about 1.2 MB instead of 13; every other value is kept as written, and every reader
+uses) only every ``--histories-every`` epochs (25) and at the last, so that a 750-epoch GRIM run
+takes about 1.1 MB instead of 13; every other value is kept as written, and every reader
 (``grimgep.training.runs.read_text``) reads either form. ``--compact`` converts an archive
 written before in place, checking that what the readers get is unchanged before it removes the
 plain files. Unfinished runs are left out and named: without their checkpoint they could not
@@ -40,8 +40,9 @@ from grimgep.training import runs
 LEFT_OUT = (runs.CHECKPOINT, runs.PREV_CHECKPOINT, runs.LOCK)
 #: The logs an archive holds compressed (their name + ``runs.COMPRESSED``).
 PACKED = (runs.METRICS, runs.CLUSTERS)
-#: An archive's ``clusters.jsonl`` keeps ``histories`` at the epochs that are multiples of this, and the last.
-HISTORIES_EVERY = 10
+#: An archive's ``clusters.jsonl`` keeps ``histories`` at the epochs that are multiples of this, and the last
+#: (every 25th epoch: half a history window, so consecutive kept histories overlap by half).
+HISTORIES_EVERY = 25
 #: xz preset of the packed logs (9: a dictionary the size of a 750-epoch run's clusters.jsonl).
 XZ_PRESET = 9
 
@@ -229,30 +230,39 @@ class CompactReport:
 
 
 def compact(root: pathlib.Path, histories_every: int = HISTORIES_EVERY) -> CompactReport:
-    """Convert the finished runs of the archive ``root`` whose logs are plain into the packed form, in
-    place: each packed log is written and read back, and must equal the plain one (``histories``
-    thinned) before the plain file is removed."""
+    """Bring the finished runs of the archive ``root`` to the current packed form, in place: a plain
+    log is packed, and a packed one written by an earlier rule is packed again. Each new file is read
+    back and must equal what the packing gives from the old one before the old one is replaced."""
     root = pathlib.Path(root)
     folders = [d for d in run_folders(root) if is_finished(d)]
     if not folders:
         raise runs.RunNotFoundError(f"{root} holds no finished run folder: nothing to compact")
     rep = CompactReport([], [], 0, 0)
     for run_dir in folders:
-        plain = [run_dir / n for n in PACKED if (run_dir / n).exists()]
-        (rep.converted if plain else rep.already).append(str(run_dir.relative_to(root)))
-        for p in plain:
-            target = p.with_name(p.name + runs.COMPRESSED)
-            if target.exists():
-                raise runs.RunExistsError(f"{target} and {p} both exist; remove the one that is not the run's")
-            text = p.read_text()
-            data = packed(p.name, text, histories_every)
-            runs.write_or_remove(target, lambda f, b=data: f.write(b))
-            with lzma.open(target, "rt", newline="") as f:
+        changed = False
+        for name in PACKED:
+            plain, target = run_dir / name, run_dir / (name + runs.COMPRESSED)
+            if plain.exists() and target.exists():
+                raise runs.RunExistsError(f"{target} and {plain} both exist; remove the one that is not the run's")
+            source = plain if plain.exists() else target if target.exists() else None
+            if source is None:
+                continue
+            text = runs.read_text(plain)
+            data = packed(name, text, histories_every)
+            if source == target and target.read_bytes() == data:
+                continue  # packed by the current rule already
+            tmp = target.with_name(target.name + ".new")
+            runs.write_or_remove(tmp, lambda f, b=data: f.write(b))
+            with lzma.open(tmp, "rt", newline="") as f:
                 back = f.read()
-            if back != (thin_histories(text, histories_every) if p.name == runs.CLUSTERS else text):
-                target.unlink()
-                raise RuntimeError(f"{target} does not read back as {p}; {p} was kept")
-            rep.before += p.stat().st_size
+            if back != (thin_histories(text, histories_every) if name == runs.CLUSTERS else text):
+                tmp.unlink()
+                raise RuntimeError(f"{tmp} does not read back as {source}; {source} was kept")
+            rep.before += source.stat().st_size
             rep.after += len(data)
-            p.unlink()
+            tmp.replace(target)
+            if source == plain:
+                plain.unlink()
+            changed = True
+        (rep.converted if changed else rep.already).append(str(run_dir.relative_to(root)))
     return rep
