@@ -64,13 +64,14 @@ def main() -> None:
             tr = Trainer(dataclasses.replace(cfg, precision=pr), pathlib.Path(d))
             tr.progress = False
             t0 = time.perf_counter()
-            tr.warmup()
+            tr.phases.warmup()
             print(
-                f"{pr} ({tr.precision}): warm-up rollouts ({cfg.warmup_steps} steps, {tr.buffer.n_states} states): "
+                f"{pr} ({tr.cfg.precision}): warm-up rollouts ({cfg.warmup_steps} steps, "
+                f"{tr.parts.buffer.n_states} states): "
                 f"{time.perf_counter() - t0:.1f} s",
                 flush=True,
             )
-            tr.epoch = args.at_epoch
+            tr.phases.epoch = args.at_epoch
             trainers[pr] = tr
         for _ in range(args.epochs):
             for pr, tr in trainers.items():
@@ -81,7 +82,8 @@ def main() -> None:
                 work = total - row["time_log"]  # ground-truth logging is not part of the algorithm's epoch
                 times[pr].append({"epoch": total, **{k: row[k] for k in phases}})
                 print(
-                    f"preset {args.preset}, sampler {args.sampler}, {tr.device}, {tr.precision}, epoch {row['epoch']}: "
+                    f"preset {args.preset}, sampler {args.sampler}, {tr.resolved.device}, {tr.cfg.precision}, "
+                    f"epoch {row['epoch']}: "
                     f"{total:.1f} s (rollout {row['time_rollout']:.1f}, VAE {row['time_vae']:.1f}, refresh "
                     f"{row['time_refresh']:.1f}, SAC "
                     f"{row['time_sac']:.1f}, goal sampler {row['time_sampler']:.1f}, ground-truth logging "

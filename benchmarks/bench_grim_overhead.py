@@ -29,10 +29,10 @@ from grimgep.training.loop import Trainer
 
 
 def fill(tr: Trainer, n_states: int) -> None:
-    n = tr.collector.n
-    while tr.buffer.n_states < n_states:
-        ep = tr.collector.run(None, tr.seeds(n), tr.rng)
-        tr.store(ep, goal_images=ep.last_obs)
+    n = tr.parts.collector.n
+    while tr.parts.buffer.n_states < n_states:
+        ep = tr.parts.collector.run(None, tr.phases.seeds(n), tr.phases.rng)
+        tr.phases.store(ep, goal_images=ep.last_obs)
 
 
 def main() -> None:
@@ -50,22 +50,22 @@ def main() -> None:
             tr = Trainer(cfg, pathlib.Path(d))
             tr.progress = False
             fill(tr, size)
-            tr.buffer.refresh_latents(tr.encode)
+            tr.parts.buffer.refresh_latents(tr.phases.encode)
             rng = np.random.default_rng(0)
             epochs_so_far = max(1, (size - cfg.warmup_steps) // (cfg.goals_per_epoch * 51))
-            imgs = tr.buffer.flat_obs()
-            grim: Grimgep = tr.sampler
+            imgs = tr.parts.buffer.flat_obs()
+            grim: Grimgep = tr.parts.sampler
             for ep in range(epochs_so_far):  # the (goal, last state) history of a run at this size
                 g = rng.integers(len(imgs), size=cfg.goals_per_epoch)
                 grim.history.add(
                     imgs[g], imgs[rng.integers(len(imgs), size=cfg.goals_per_epoch)], ep, grim.embedder.goal_cache(g)
                 )
-            grim.update(imgs, tr.encode, rng)  # warm-up call
+            grim.update(imgs, tr.phases.encode, rng)  # warm-up call
             t0 = time.perf_counter()
-            grim.update(imgs, tr.encode, rng)
+            grim.update(imgs, tr.phases.encode, rng)
             t_update = time.perf_counter() - t0
-            tr.epoch = cfg.start_exploration + 1
-            grim.begin_epoch(tr.epoch)
+            tr.phases.epoch = cfg.start_exploration + 1
+            grim.begin_epoch(tr.phases.epoch)
             t0 = time.perf_counter()
             grim.sample_goals(cfg.goals_per_epoch, rng)
             for _ in range(200):
@@ -75,8 +75,8 @@ def main() -> None:
             t_sample = time.perf_counter() - t0
             rest = float("nan")
             if not args.skip_rest:
-                tr.sampler = grim.inner  # the plain epoch of the underlying explorer
-                tr.epoch = 10  # steady VAE schedule: 200 batches
+                tr.parts.sampler = grim.inner  # the plain epoch of the underlying explorer
+                tr.phases.epoch = 10  # steady VAE schedule: 200 batches
                 t0 = time.perf_counter()
                 tr.run_epoch()
                 rest = time.perf_counter() - t0

@@ -111,8 +111,8 @@ def train_worker(preset, code, seed, args, out, barrier, done, me) -> None:
     with tempfile.TemporaryDirectory() as d:
         tr = Trainer(cfg, pathlib.Path(d))
         tr.progress = False
-        tr.warmup()
-        tr.epoch = args.at_epoch
+        tr.phases.warmup()
+        tr.phases.epoch = args.at_epoch
         tr.run_epoch()  # GRIMGEP's first fit
         barrier.wait()
         rows = []
@@ -120,7 +120,7 @@ def train_worker(preset, code, seed, args, out, barrier, done, me) -> None:
             log = tr.run_epoch()
             rows.append({**{k: log.row[k] for k in PHASES}, **log.clusters["timings"], "k": log.clusters["n_clusters"]})
         recording[0] = False
-        n_states = tr.buffer.n_states
+        n_states = tr.parts.buffer.n_states
         done[me].set()
         while not all(e.is_set() for e in done):  # keep the other run's core as busy as it was
             tr.run_epoch()

@@ -39,7 +39,7 @@ def main() -> None:
     times: dict[str, list[float]] = {"alone": [], "on HER batches": [], "in the loop": [], "HER draws": []}
     with tempfile.TemporaryDirectory() as tmp, Trainer(cfg, pathlib.Path(tmp)) as tr:
         tr.load_state_dict(runs.load_checkpoint(args.run))
-        obs_dim, act_dim = tr.sac.obs_dim, tr.sac.act_dim
+        obs_dim, act_dim = tr.parts.sac.obs_dim, tr.parts.sac.act_dim
         fresh = SAC(obs_dim, act_dim, cfg.sac, torch.device("cpu"), seed=0)
         g = torch.Generator().manual_seed(0)
 
@@ -58,13 +58,14 @@ def main() -> None:
             fresh.update_many(iter(batches))
             times["alone"].append(time.perf_counter() - t0)
             t0 = time.perf_counter()
-            her = [sac_batch(tr.buffer.sample_her(bs, tr.rng, cfg.her, tr.sampler.sample)) for _ in range(n)]
+            draw = tr.parts.sampler.sample
+            her = [sac_batch(tr.parts.buffer.sample_her(bs, tr.phases.rng, cfg.her, draw)) for _ in range(n)]
             times["HER draws"].append(time.perf_counter() - t0)
             t0 = time.perf_counter()
-            tr.sac.update_many(iter(her))
+            tr.parts.sac.update_many(iter(her))
             times["on HER batches"].append(time.perf_counter() - t0)
             t0 = time.perf_counter()
-            tr.train_sac(n)
+            tr.phases.train_sac(n)
             times["in the loop"].append(time.perf_counter() - t0)
     alone = statistics.median(times["alone"])
     print(f"{args.run}: batch {bs}, hidden {list(cfg.sac.hidden_sizes)}, {cfg.precision}, one thread, {n} updates")

@@ -46,8 +46,8 @@ def main() -> None:
             )
             tr = Trainer(cfg, pathlib.Path(d) / name)
             tr.progress = False
-            tr.warmup()
-            tr.epoch = at
+            tr.phases.warmup()
+            tr.phases.epoch = at
             tr.run_epoch()  # first epoch: GRIMGEP's first fit, caches
             trainers[name] = tr
         times = {n: [] for n in trainers}

@@ -60,7 +60,7 @@ if embedder == "pretrained":
     cfg.grim.clustering.pca_dim = 5
 tr = Trainer(cfg, pathlib.Path(tempfile.mkdtemp()))
 tr.progress = False
-tr.warmup()
+tr.phases.warmup()
 t0, last = time.perf_counter(), 0
 phases = {}
 for e in range(1, epochs + 1):

@@ -117,12 +117,12 @@ def measure(run_dir: pathlib.Path, step: float = 0.15) -> dict:
     trainer = Trainer(cfg, run_dir)
     try:
         trainer.load_state_dict(checkpoint)
-        env = trainer.tool_env
+        env = trainer.parts.tool_env
         render = lambda states: np.stack([env.render_state(s) for s in states])  # noqa: E731
         goals = env.test_states("object")
         walk, x, first_object = walk_states(step)
         x_goal, x_walk = render(goals), render(walk)  # (G, H, W, 3), (P, H, W, 3) uint8
-        z_goal, z_walk = trainer.encode(x_goal), trainer.encode(x_walk)  # (G, L), (P, L)
+        z_goal, z_walk = trainer.phases.encode(x_goal), trainer.phases.encode(x_walk)  # (G, L), (P, L)
         P, G = len(walk), len(goals)
         # (P, G): every walk point against every goal, as the reward sees them
         r = latent_reward(np.repeat(z_walk, G, 0), np.tile(z_goal, (P, 1))).reshape(P, G)
@@ -130,36 +130,36 @@ def measure(run_dir: pathlib.Path, step: float = 0.15) -> dict:
             obs = torch.cat(
                 [torch.from_numpy(np.repeat(z_walk, G, 0)), torch.from_numpy(np.tile(z_goal, (P, 1)))], 1
             )  # (P*G, 2L)
-            act = trainer.sac.act(obs, deterministic=True)  # (P*G, A)
-            q = trainer.sac.q(obs, act).min(0).values.float().numpy().reshape(P, G)
+            act = trainer.parts.sac.act(obs, deterministic=True)  # (P*G, A)
+            q = trainer.parts.sac.q(obs, act).min(0).values.float().numpy().reshape(P, G)
         act_x = act[:, 0].float().numpy().reshape(P, G)
         pix_walk = -pixel_distance(x_walk, x_goal)  # (P, G)
         best, best_pix = {}, {}
         for name, room in (("start", pg.START), ("object", pg.OBJECT)):
             images = render(grid_states(room))  # (N, H, W, 3)
-            z = trainer.encode(images)  # (N, L)
+            z = trainer.phases.encode(images)  # (N, L)
             rr = latent_reward(np.repeat(z, G, 0), np.tile(z_goal, (len(z), 1))).reshape(len(z), G)
             best[name] = float(rr.max(0).mean())  # the best position per goal, mean over goals
             best_pix[name] = float((-pixel_distance(images, x_goal)).max(0).mean())
         finals = []
-        rollouts = trainer.evaluation.rollouts
+        rollouts = trainer.parts.evaluation.rollouts
         n = rollouts.n
         for i in range(0, G, n):  # as Trainer.evaluate_set, keeping the final states
             chunk = goals[i : i + n]
             images = render(chunk + [chunk[-1]] * (n - len(chunk)))
-            ep = rollouts.run(trainer.goal_policy(images, True), np.arange(n) + 10_000)
+            ep = rollouts.run(trainer.phases.goal_policy(images, True), np.arange(n) + 10_000)
             finals += ep.final_states[: len(chunk)]
         f_obj = np.stack([f.objects for f in finals])  # (G, 2, 2)
         g_obj = np.stack([g.objects for g in goals])  # (G, 2, 2)
         in_room = np.array([f.room == pg.OBJECT for f in finals])  # (G,)
         moved = np.any(np.abs(f_obj - pg.INITIAL_OBJECTS).max(-1) > pg.SUCCESS_TOLERANCE, axis=1)  # (G,)
         placed = (np.abs(f_obj - g_obj).max(-1) <= pg.SUCCESS_TOLERANCE) & in_room[:, None]  # (G, 2)
-        cats = trainer.truth.all_categories()  # (N,)
-        per_episode = cats.reshape(trainer.buffer.n_episodes, -1)  # (E, T+1)
+        cats = trainer.parts.truth.all_categories()  # (N,)
+        per_episode = cats.reshape(trainer.parts.buffer.n_episodes, -1)  # (E, T+1)
         entered = np.any(per_episode == pg.CATEGORIES.index("object"), axis=1)  # (E,)
         return {
             "run": str(run_dir),
-            "epoch": trainer.epoch,
+            "epoch": trainer.phases.epoch,
             "x": x.tolist(),
             "first_object_point": first_object,
             "reward_mean": r.mean(1).tolist(),
@@ -178,7 +178,7 @@ def measure(run_dir: pathlib.Path, step: float = 0.15) -> dict:
             "test_success": float(np.mean(env.evaluate(goals, finals))),
             "buffer_room_share": {c: float(np.mean(cats == i)) for i, c in enumerate(pg.CATEGORIES)},
             "buffer_episodes_entering_object_room": float(entered.mean()),
-            "buffer_episodes": int(trainer.buffer.n_episodes),
+            "buffer_episodes": int(trainer.parts.buffer.n_episodes),
         }
     finally:
         trainer.close()

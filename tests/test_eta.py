@@ -7,6 +7,7 @@ import dataclasses
 import pytest
 
 from grimgep.training.config import VAEScheduleConfig, tiny
+from grimgep.training.epoch import PhaseTimes
 from grimgep.training.eta import EpochEta, clock
 
 
@@ -16,15 +17,13 @@ def eta_config(epochs=5):
     return dataclasses.replace(tiny(), epochs=epochs, eval_every=2, sac_updates_per_epoch=4, vae_schedule=sched)
 
 
-def row(vae, sac, ev, rest):
-    return {
-        "time_vae": vae,
-        "time_sac": sac,
-        "time_eval": ev,
-        "time_rollout": rest,
-        "time_sampler": 0.0,
-        "time_log": 0.0,
-    }
+def row(vae, sac, ev, rest) -> PhaseTimes:
+    """An epoch's typed phase times (what the loop gives the ETA)."""
+    return PhaseTimes(rollout=rest, vae=vae, refresh=0.0, sac=sac, sampler=0.0, log=0.0, eval=ev)
+
+
+def total(t: PhaseTimes) -> float:
+    return sum(t.columns().values())
 
 
 def test_units_of_each_epoch_come_from_the_config():
@@ -57,9 +56,9 @@ def test_an_eta_from_mean_epoch_seconds_would_be_wrong_where_this_one_is_exact()
     eta = EpochEta(cfg)
     truth = [row(0.5 * eta.units(e)["vae"], 2.0, 0.0, 1.0) for e in range(1, 11)]
     eta.observe(1, truth[0])
-    rest = sum(sum(r.values()) for r in truth[1:])
+    rest = sum(total(r) for r in truth[1:])
     assert eta.seconds_left(1) == pytest.approx(rest)
-    mean_epoch = 9 * sum(truth[0].values())
+    mean_epoch = 9 * total(truth[0])
     # by hand: epoch 1 costs 5 + 2 + 1 = 8 s (10 VAE batches at 0.5 s), so the mean-epoch ETA says 9 x 8;
     # the truth is epoch 2's 8 s and eight epochs of 1 + 2 + 1 s (2 VAE batches): 40 s, 80% less
     assert mean_epoch == pytest.approx(72.0) and rest == pytest.approx(40.0)

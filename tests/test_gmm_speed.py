@@ -250,7 +250,7 @@ def test_resume_with_warm_start_reproduces(tmp_path, monkeypatch):
     original = Trainer.run_epoch
 
     def crashing(self):
-        if self.epoch == 2:
+        if self.phases.epoch == 2:
             raise KeyboardInterrupt
         return original(self)
 

@@ -13,6 +13,7 @@ from grimgep.imgep.samplers import GoalSpace, OnlineRIG
 from grimgep.imgep.vae import clustering_vae_config
 from grimgep.training import config as config_mod
 from grimgep.training import runs
+from grimgep.training.epoch import EpochPhases
 from grimgep.training.lifecycle import train
 from grimgep.training.loop import Trainer
 
@@ -70,9 +71,9 @@ def test_grim_sampling_is_used_for_all_three_uses(tmp_path, monkeypatch):
         return wrapped
 
     monkeypatch.setattr(Grimgep, "sample_masked", spy)
-    monkeypatch.setattr(Trainer, "collect", in_phase("explore", Trainer.collect))
-    monkeypatch.setattr(Trainer, "train_reward_vae", in_phase("vae", Trainer.train_reward_vae))
-    monkeypatch.setattr(Trainer, "train_sac", in_phase("her", Trainer.train_sac))
+    monkeypatch.setattr(EpochPhases, "collect", in_phase("explore", EpochPhases.collect))
+    monkeypatch.setattr(EpochPhases, "train_reward_vae", in_phase("vae", EpochPhases.train_reward_vae))
+    monkeypatch.setattr(EpochPhases, "train_sac", in_phase("her", EpochPhases.train_sac))
     train(cfg, tmp_path / "run", progress=False)
     # epoch 0: not fitted yet, nothing masked; epoch 1 (start_exploration = 1): every use masked
     assert not any(e == 0 for e, _ in masked)
@@ -90,7 +91,7 @@ def test_resume_with_grim_reproduces(tmp_path, monkeypatch):
     original = Trainer.run_epoch
 
     def crashing(self):
-        if self.epoch == 2:
+        if self.phases.epoch == 2:
             raise KeyboardInterrupt
         return original(self)
 
@@ -239,20 +240,21 @@ def test_reset_frames_are_never_goals_nor_vae_data(tmp_path, name):
     cfg.epochs = 2
     tr = Trainer(cfg, tmp_path)
     tr.progress = False
-    tr.warmup()
+    tr.phases.warmup()
     for _ in range(cfg.epochs):
         tr.run_epoch()
     rng = np.random.default_rng(0)
-    drawn = tr.sampler.sample(5000, rng)
-    assert np.all(drawn % (tr.T + 1) != 0)
-    assert len(np.unique(drawn % (tr.T + 1))) > 40  # every other step does occur
-    p_imgep = (tr.sampler.inner if isinstance(tr.sampler, Grimgep) else tr.sampler).goal_probs()
-    assert p_imgep[:: tr.T + 1].sum() == 0 and p_imgep.sum() == pytest.approx(1.0)
-    if isinstance(tr.sampler, Grimgep):
-        assert tr.sampler.active
-        n = tr.buffer.n_states
-        labels, _ = tr.sampler.cluster_labels(np.arange(n))
-        assert np.all(labels[:: tr.T + 1] == -1) and np.all(np.delete(labels, np.arange(0, n, tr.T + 1)) >= 0)
+    drawn = tr.parts.sampler.sample(5000, rng)
+    assert np.all(drawn % (tr.phases.T + 1) != 0)
+    assert len(np.unique(drawn % (tr.phases.T + 1))) > 40  # every other step does occur
+    p_imgep = (tr.parts.sampler.inner if isinstance(tr.parts.sampler, Grimgep) else tr.parts.sampler).goal_probs()
+    assert p_imgep[:: tr.phases.T + 1].sum() == 0 and p_imgep.sum() == pytest.approx(1.0)
+    if isinstance(tr.parts.sampler, Grimgep):
+        assert tr.parts.sampler.active
+        n = tr.parts.buffer.n_states
+        labels, _ = tr.parts.sampler.cluster_labels(np.arange(n))
+        S = tr.phases.T + 1
+        assert np.all(labels[::S] == -1) and np.all(np.delete(labels, np.arange(0, n, S)) >= 0)
 
 
 @pytest.mark.integration

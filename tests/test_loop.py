@@ -167,7 +167,7 @@ def test_trainer_closes_its_envs_on_every_exit(tmp_path):
     closed.clear()
     with Trainer(cfg, tmp_path / "b", env=Closing, sampler=lambda ctx: UniformGoals(ctx.space)) as tr:
         n_open = cfg.goals_per_epoch + 1  # training envs and the tool env (no evaluation: no eval envs)
-    assert tr.envs is None and len(closed) == n_open
+    assert tr.parts.envs is None and len(closed) == n_open
 
 
 @pytest.mark.integration

@@ -73,7 +73,7 @@ def test_a_new_and_a_resumed_run_each_decide_everything_once(tmp_path, decisions
 
 def test_a_trainer_given_a_config_resolves_it_once(tmp_path, decisions):
     with Trainer(one_epoch(), tmp_path) as tr:
-        tr.warmup()
+        tr.phases.warmup()
         tr.run_epoch()
     assert dict(decisions) == ONCE
 

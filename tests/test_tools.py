@@ -14,8 +14,8 @@ from PIL import Image
 
 from grimgep.suite import evaluation, gallery
 from grimgep.training import config, runs
+from grimgep.training.epoch import EpochPhases
 from grimgep.training.lifecycle import train
-from grimgep.training.loop import Trainer
 
 pytestmark = pytest.mark.integration  # trainings, subprocesses, MiniWorld or sweeps
 
@@ -31,7 +31,7 @@ def grim_run(tmp_path_factory) -> pathlib.Path:
     cfg = config.tiny()
     cfg = dataclasses.replace(cfg, epochs=3, sampler=dataclasses.replace(cfg.sampler, name="grim-countbased"))
     path = tmp_path_factory.mktemp("runs") / "grim"
-    original = Trainer.evaluate_set
+    original = EpochPhases.evaluate_set
 
     def recording(self, name, goals):
         out = original(self, name, goals)
@@ -40,7 +40,7 @@ def grim_run(tmp_path_factory) -> pathlib.Path:
         return out
 
     with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(Trainer, "evaluate_set", recording)
+        mp.setattr(EpochPhases, "evaluate_set", recording)
         train(cfg, path, progress=False)
     return path
 

@@ -89,7 +89,7 @@ def test_resume_after_crash_reproduces_uninterrupted_run(tmp_path, monkeypatch):
     original = Trainer.run_epoch
 
     def crashing(self):
-        if self.epoch == 3:  # epoch 3's row is written, its checkpoint is not
+        if self.phases.epoch == 3:  # epoch 3's row is written, its checkpoint is not
             raise KeyboardInterrupt("simulated crash")
         return original(self)
 

@@ -17,6 +17,7 @@ The GMM (:func:`fit_gmm`) and the PCA run with BLAS limited to torch's thread co
 
 from __future__ import annotations
 
+import enum
 import functools
 import io
 import pathlib
@@ -384,7 +385,8 @@ def estimator_arrays(est) -> dict | None:
     if est is None:
         return None
     fitted = {k: v for k, v in vars(est).items() if k.endswith("_") and not k.startswith("_")}
-    return {"params": est.get_params(), "fitted": fitted}
+    params = {k: str(v) if isinstance(v, enum.Enum) else v for k, v in est.get_params().items()}  # plain values
+    return {"params": params, "fitted": fitted}
 
 
 def estimator_from_arrays(cls: type, d: dict | None):
@@ -524,7 +526,7 @@ def fit_gmm(
 def _fit_one(x: np.ndarray, k: int, cfg: ClusteringConfig, seed: int, init: dict | None) -> _GaussianMixture:
     gmm = _GaussianMixture(
         k,
-        covariance_type=cfg.gmm_covariance,
+        covariance_type=str(cfg.gmm_covariance),  # sklearn's own string
         max_iter=cfg.gmm_max_iter,
         reg_covar=1e-4,
         random_state=seed,

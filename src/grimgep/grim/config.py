@@ -32,6 +32,24 @@ class AlpEstimator(enum.StrEnum):
     learnt then has ALP 0 instead of a positive one from the noise of its half-means."""
 
 
+class GmmCovariance(enum.StrEnum):
+    """The GMM's covariance (``--grim.clustering.gmm-covariance``: sklearn's ``covariance_type``)."""
+
+    full = "full"
+    tied = "tied"
+    diag = "diag"
+    spherical = "spherical"
+
+
+class BackboneRuntime(enum.StrEnum):
+    """Where the pretrained backbone runs (``--grim.clustering.backbone-runtime``)."""
+
+    auto = "auto"
+    """ONNX Runtime on a CPU device, PyTorch on CUDA."""
+    torch = "torch"
+    onnx = "onnx"
+
+
 #: Embedders of the clustering component, by name (built by ``grimgep.grim.clustering.EMBEDDERS``;
 #: :func:`grimgep.grim.clustering.register_embedder` adds a name here).
 EMBEDDER_NAMES: list[str] = ["vae", "pretrained"]
@@ -49,7 +67,7 @@ class ClusteringConfig:
     """Candidate component counts for AIC selection."""
     fit_max_states: int = 5000
     """GMM (and PCA) fit on at most this many random stored states; prediction covers all."""
-    gmm_covariance: str = "full"
+    gmm_covariance: GmmCovariance = GmmCovariance.full
     """sklearn GaussianMixture covariance_type."""
     gmm_max_iter: int = 100
     """EM iterations per GMM fit."""
@@ -67,7 +85,7 @@ class ClusteringConfig:
     backbone: str = "efficientnet-lite0"
     """Embedder `pretrained`: `efficientnet-lite0`, or a path to a TorchScript (.pt) or ONNX (.onnx) file
     mapping float images (B, 3, H, W) scaled as (x - 127) / 128 to features (B, F) or maps (B, F, h, w)."""
-    backbone_runtime: str = "auto"
+    backbone_runtime: BackboneRuntime = BackboneRuntime.auto
     """Embedder `pretrained` with `efficientnet-lite0`: `auto` (ONNX Runtime on a CPU device, PyTorch on CUDA),
     `torch`, or `onnx` (the backbone exported to ONNX once per process, in memory, and run by ONNX Runtime)."""
     backbone_input: int = 96
@@ -89,15 +107,20 @@ class ClusteringConfig:
             raise ValueError("aic_candidates must be > 0, fit_max_states > 1 and pca_dim > 0")
         if self.vae_batches_per_epoch < 0:
             raise ValueError("vae_batches_per_epoch must be >= 0")
-        if self.backbone_runtime not in BACKBONE_RUNTIMES:
-            raise ValueError(f"unknown backbone_runtime {self.backbone_runtime!r}; choose one of {BACKBONE_RUNTIMES}")
+        for name, kind in (("gmm_covariance", GmmCovariance), ("backbone_runtime", BackboneRuntime)):
+            try:
+                setattr(self, name, kind(getattr(self, name)))  # typed from here on
+            except ValueError:
+                raise ValueError(
+                    f"unknown {name} {getattr(self, name)!r}; choose one of {[k.value for k in kind]}"
+                ) from None
         if self.backbone_input < 0 or 0 < self.backbone_input < 32:
             raise ValueError(f"backbone_input must be 0 (frames as they are) or >= 32, got {self.backbone_input}")
         self.vae.validate()
 
 
-#: Where the pretrained backbone runs (`auto`: ONNX Runtime on CPU, PyTorch on CUDA).
-BACKBONE_RUNTIMES = ("auto", "torch", "onnx")
+#: Where the pretrained backbone runs: the :class:`BackboneRuntime` values.
+BACKBONE_RUNTIMES = tuple(BackboneRuntime)
 
 
 @dataclasses.dataclass

@@ -6,6 +6,7 @@ Plain dataclasses with no heavy imports: reading or validating a config never lo
 from __future__ import annotations
 
 import dataclasses
+import enum
 import math
 
 RECON_REDUCTIONS = ("mean", "sum")
@@ -79,8 +80,17 @@ def clustering_vae_config() -> VAEConfig:
     )
 
 
-#: SAC implementations (``--sac.impl``).
-SAC_IMPLS = ("fused", "plain")
+class SACImpl(enum.StrEnum):
+    """Which SAC trains (``--sac.impl``)."""
+
+    fused = "fused"
+    """The fast SAC (``grimgep.imgep.sac``), float32 or bf16."""
+    plain = "plain"
+    """The same losses as CleanRL writes them (``grimgep.imgep.sac_plain``), float32 only."""
+
+
+#: SAC implementations (``--sac.impl``), the :class:`SACImpl` values.
+SAC_IMPLS = tuple(SACImpl)
 
 
 @dataclasses.dataclass
@@ -101,7 +111,7 @@ class SACConfig:
     """Target policy entropy of the automatic temperature tuning; None means ``-act_dim``."""
     init_log_alpha: float = 0.0
     """Initial value of ``log(alpha)``, the log entropy coefficient."""
-    impl: str = "fused"
+    impl: SACImpl = SACImpl.fused
     """`fused`: the fast SAC (``grimgep.imgep.sac``, float32 or bf16); `plain`: the same losses written as
     CleanRL writes them (``grimgep.imgep.sac_plain``: nn.Linear, autograd; float32 only), the reference
     the fused one is tested against. Both start from the same weights for a seed."""
@@ -123,8 +133,10 @@ class SACConfig:
             raise ValueError(f"SACConfig.batch_size={self.batch_size}: the batch size must be a positive integer")
         if self.target_entropy is not None and not math.isfinite(self.target_entropy):
             raise ValueError(f"SACConfig.target_entropy={self.target_entropy}: give a finite float or None (-act_dim)")
-        if self.impl not in SAC_IMPLS:
-            raise ValueError(f"SACConfig.impl={self.impl!r}: choose one of {SAC_IMPLS}")
+        try:
+            self.impl = SACImpl(self.impl)  # typed from here on
+        except ValueError:
+            raise ValueError(f"SACConfig.impl={self.impl!r}: choose one of {[i.value for i in SACImpl]}") from None
         if not math.isfinite(self.init_log_alpha):
             raise ValueError(f"SACConfig.init_log_alpha={self.init_log_alpha}: give a finite float, e.g. 0.0")
 

@@ -46,6 +46,7 @@ default) runs the float32 code above, unchanged.
 from __future__ import annotations
 
 import dataclasses
+import enum
 import math
 from collections.abc import Iterable
 from typing import Any
@@ -624,7 +625,8 @@ class SAC:
             "generator": self.gen.get_state(),
             "obs_dim": self.obs_dim,
             "act_dim": self.act_dim,
-            "cfg": dataclasses.asdict(self.cfg),
+            # plain values only (enums as their strings): a checkpoint loads with weights_only=True
+            "cfg": {k: v.value if isinstance(v, enum.Enum) else v for k, v in dataclasses.asdict(self.cfg).items()},
         }
 
     def load_state_dict(self, d: dict) -> None:

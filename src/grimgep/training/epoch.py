@@ -19,7 +19,7 @@ from tqdm import tqdm
 
 from grimgep.imgep.buffer import HERBatch
 from grimgep.imgep.sac import SACBatch, SACStats
-from grimgep.imgep.samplers import EpochOutcome, EpochReport, GoalSampler, RefreshContext
+from grimgep.imgep.samplers import EpochOutcome, EpochReport, RefreshContext
 from grimgep.perf import Laps, torch_dtype
 from grimgep.training.collect import Episodes, TestSetResult
 from grimgep.training.parts import RunParts
@@ -82,8 +82,9 @@ class EpochResult:
 
 
 class EpochPhases:
-    """Runs the phases of an epoch over a run's parts and holds what they advance (the run's
-    generator, the epochs done); builds nothing: the parts come built (:func:`grimgep.training.parts.build_parts`).
+    """Runs the phases of an epoch over a run's parts, and holds the state they advance (the run's
+    generator, the epochs done). It builds nothing and owns no part: the parts are ``parts``'
+    (:func:`grimgep.training.parts.build_parts`), read through it.
 
     Epochs are numbered 1 .. ``epochs``; :attr:`epoch` counts the epochs completed, so epoch ``k``
     runs while ``epoch == k - 1`` and is told to the sampler as ``k``. The warm-up is the start of
@@ -91,21 +92,9 @@ class EpochPhases:
     """
 
     def __init__(self, resolved: ResolvedRun, parts: RunParts, progress: bool = False):
-        self.resolved, self.cfg, self.progress = resolved, resolved.cfg, progress
-        self.device, self.precision = resolved.device, self.cfg.precision
-        self.source, self.T, self.test_sets = resolved.source, resolved.facts.episode_steps, self.cfg.test_sets
-        self.tool_env, self.evaluator = parts.tool_env, parts.evaluator
-        self.vae, self.sac, self.policy, self.buffer, self.truth = (
-            parts.vae,
-            parts.sac,
-            parts.policy,
-            parts.buffer,
-            parts.truth,
-        )
-        self.sampler: GoalSampler = parts.sampler
-        self.sampler_gen, self.probe = parts.sampler_gen, parts.probe
-        self.envs, self.collector, self.evaluation = parts.envs, parts.collector, parts.evaluation
-        self.eval_envs = None if parts.evaluation is None else parts.evaluation.rollouts.envs
+        self.resolved, self.parts, self.progress = resolved, parts, progress
+        self.cfg = resolved.cfg
+        self.T = resolved.facts.episode_steps  # steps per episode
         self.rng = np.random.default_rng(self.cfg.seed)
         self.epoch = 0  # epochs completed
         self.begun = 0  # the last epoch told to the sampler by begin_epoch (once per epoch)
@@ -118,18 +107,18 @@ class EpochPhases:
     @property
     def env_steps(self) -> int:
         """Training env steps (evaluation has its own count)."""
-        return self.collector.env_steps
+        return self.parts.collector.env_steps
 
     @property
     def test_goals(self) -> dict[str, list]:
-        return {} if self.evaluation is None else self.evaluation.test_goals
+        return {} if self.parts.evaluation is None else self.parts.evaluation.test_goals
 
     # -- acting --------------------------------------------------------------------------------
     def encode(self, images: np.ndarray) -> np.ndarray:
-        return self.policy.encode(images)
+        return self.parts.policy.encode(images)
 
     def goal_policy(self, goal_images: np.ndarray, deterministic: bool):
-        return self.policy.towards(goal_images, deterministic)
+        return self.parts.policy.towards(goal_images, deterministic)
 
     def seeds(self, n: int) -> np.ndarray:
         return self.rng.integers(2**31 - 1, size=n)
@@ -140,13 +129,13 @@ class EpochPhases:
         lat = ep.latents
         if lat is None:
             lat = self.encode(ep.obs.reshape(-1, *ep.obs.shape[2:])).reshape(*ep.obs.shape[:2], -1)
-        flat = self.buffer.add_episodes(
+        flat = self.parts.buffer.add_episodes(
             ep.obs, ep.actions, goal_images, lat, self.encode(goal_images), ep.lengths, ep.terminated
         )
-        if self.truth is not None:
-            self.truth.store(flat, ep.truth)
+        if self.parts.truth is not None:
+            self.parts.truth.store(flat, ep.truth)
         t0 = time.perf_counter()
-        self.sampler.add_states(flat, ep.obs.reshape(-1, *ep.obs.shape[2:]))
+        self.parts.sampler.add_states(flat, ep.obs.reshape(-1, *ep.obs.shape[2:]))
         return flat, time.perf_counter() - t0
 
     # -- learning ------------------------------------------------------------------------------
@@ -154,36 +143,38 @@ class EpochPhases:
         """``n_batches`` Adam steps of the reward VAE on goal-distribution batches (``bar``: a
         visible progress bar of that name)."""
         bs = self.cfg.vae.batch_size
-        flat_obs = self.buffer.flat_obs()
-        batches = (flat_obs[np.sort(self.sampler.sample(bs, self.rng))] for _ in range(n_batches))
+        flat_obs = self.parts.buffer.flat_obs()
+        batches = (flat_obs[np.sort(self.parts.sampler.sample(bs, self.rng))] for _ in range(n_batches))
         if bar is not None:
             batches = tqdm(batches, total=n_batches, desc=bar, unit="batch", disable=not self.progress)
-        return self.vae.train_batches(batches)
+        return self.parts.vae.train_batches(batches)
 
     def refresh(self, epoch: int) -> None:
         """After the reward VAE changed: the buffer's cached latents, then the sampler's priorities."""
-        self.buffer.refresh_latents(self.encode)
+        self.parts.buffer.refresh_latents(self.encode)
         self.refresh_sampler(epoch)
 
     def refresh_sampler(self, epoch: int) -> None:
-        self.sampler.refresh(
+        self.parts.sampler.refresh(
             RefreshContext(
                 epoch,
-                self.buffer.flat_obs(),
-                self.vae.model,
-                self.device,
-                self.sampler_gen,
-                torch_dtype(self.precision),
+                self.parts.buffer.flat_obs(),
+                self.parts.vae.model,
+                self.resolved.device,
+                self.parts.sampler_gen,
+                torch_dtype(self.cfg.precision),
             )
         )
 
     def train_sac(self, n_updates: int) -> SACStats | None:
         def batches():
             for _ in range(n_updates):
-                b = self.buffer.sample_her(self.cfg.sac.batch_size, self.rng, self.cfg.her, self.sampler.sample)
+                b = self.parts.buffer.sample_her(
+                    self.cfg.sac.batch_size, self.rng, self.cfg.her, self.parts.sampler.sample
+                )
                 yield sac_batch(b)
 
-        return self.sac.update_many(batches()) if n_updates else None
+        return self.parts.sac.update_many(batches()) if n_updates else None
 
     # -- evaluation ----------------------------------------------------------------------------
     def evaluate(self) -> dict[str, TestSetResult]:
@@ -192,52 +183,54 @@ class EpochPhases:
 
     def evaluate_set(self, name: str, goals: list) -> TestSetResult:
         """One test set: per-goal scores, goal images and final frames, and where the episodes ended."""
-        if self.evaluation is None:
+        evaluation = self.parts.evaluation
+        if evaluation is None:
             raise ValueError(
-                f"{self.source.name} offers no test goals (grimgep.envs.protocol.Evaluator): nothing to evaluate"
+                f"{self.resolved.source.name} offers no test goals (grimgep.envs.protocol.Evaluator): "
+                "nothing to evaluate"
             )
-        return self.evaluation.evaluate_set(name, goals, lambda images: self.goal_policy(images, deterministic=True))
+        return evaluation.evaluate_set(name, goals, lambda images: self.goal_policy(images, deterministic=True))
 
     # -- the phases ----------------------------------------------------------------------------
     def warmup(self) -> None:
         """The start of epoch 1: random episodes (each aiming at its own last state), then the reward
         VAE's pre-training."""
-        n = self.collector.n
+        n = self.parts.collector.n
         episodes = -(-self.cfg.warmup_steps // self.T)
         batches = range(0, episodes, n)
         self.say(f"warm-up: {len(batches) * n} random episodes ({len(batches)} x {n} envs)")
         self.begin_epoch(1)  # the warm-up's states are epoch 1's first
         for _ in tqdm(batches, desc="warm-up", unit="batch", disable=not self.progress):
-            ep = self.collector.run(None, self.seeds(n), self.rng)
+            ep = self.parts.collector.run(None, self.seeds(n), self.rng)
             self.store(ep, goal_images=ep.last_obs)
         self.say(f"reward VAE pre-training: {self.cfg.vae_schedule.warmup} batches")
         self.train_vae(self.cfg.vae_schedule.warmup, bar="VAE pre-training")
         if self.cfg.vae_schedule.warmup:
-            self.buffer.refresh_latents(self.encode)
+            self.parts.buffer.refresh_latents(self.encode)
         self.refresh_sampler(1)
 
     def begin_epoch(self, epoch: int) -> None:
         """Tell the sampler that epoch ``epoch`` starts, once: the warm-up already began epoch 1."""
         if epoch != self.begun:
-            self.sampler.begin_epoch(epoch)
+            self.parts.sampler.begin_epoch(epoch)
             self.begun = epoch
 
     def collect(self) -> Collected:
         """Phase 1-2: the epoch's exploration goals from the sampler, one episode each, stored."""
-        n = self.collector.n
+        n = self.parts.collector.n
         cats = labels = rooms = None
-        if self.probe is not None:  # the learnability probe: ground-truth goals, rendered (not buffer states)
+        if self.parts.probe is not None:  # the learnability probe: ground-truth goals, rendered (not buffer states)
             goal_idx = np.full(n, -1, np.int64)
-            probed = self.probe.goals(n, self.rng)
+            probed = self.parts.probe.goals(n, self.rng)
             goal_images, cats, labels = probed.images, probed.categories, probed.labels
-            rooms = probed.rooms if self.truth is not None and self.truth.room_names else None
+            rooms = probed.rooms if self.parts.truth is not None and self.parts.truth.room_names else None
         else:
-            goal_idx = self.sampler.sample_goals(n, self.rng)
-            goal_images = self.buffer.flat_obs()[goal_idx].copy()  # before the buffer may overwrite them
-            if self.truth is not None:
-                cats, labels = self.truth.categories_of(goal_idx), self.truth.labels_of(goal_idx)
-                rooms = self.truth.rooms_of(goal_idx) if self.truth.room_names else None
-        ep = self.collector.run(self.goal_policy(goal_images, deterministic=False), self.seeds(n))
+            goal_idx = self.parts.sampler.sample_goals(n, self.rng)
+            goal_images = self.parts.buffer.flat_obs()[goal_idx].copy()  # before the buffer may overwrite them
+            if self.parts.truth is not None:
+                cats, labels = self.parts.truth.categories_of(goal_idx), self.parts.truth.labels_of(goal_idx)
+                rooms = self.parts.truth.rooms_of(goal_idx) if self.parts.truth.room_names else None
+        ep = self.parts.collector.run(self.goal_policy(goal_images, deterministic=False), self.seeds(n))
         flat, seconds = self.store(ep, goal_images)
         return Collected(goal_idx, goal_images, cats, labels, ep, seconds, rooms, flat)
 
@@ -255,10 +248,9 @@ class EpochPhases:
     def end_sampler_epoch(self, got: Collected, epoch: int) -> EpochReport:
         """Phase 6: the sampler learns from the epoch's (goal, last state) pairs (GRIMGEP: refit
         the clustering, recompute ALPs and the bandit for the next epoch)."""
-        outcome = EpochOutcome(
-            epoch, got.goal_idx, got.goal_images, got.episodes.last_obs, self.buffer.flat_obs(), self.encode, self.rng
-        )
-        report = self.sampler.end_epoch(outcome)
+        flat = self.parts.buffer.flat_obs()
+        outcome = EpochOutcome(epoch, got.goal_idx, got.goal_images, got.episodes.last_obs, flat, self.encode, self.rng)
+        report = self.parts.sampler.end_epoch(outcome)
         if self.cfg.oracle_lean:
             self.lean_outside(report)
         return report
@@ -268,15 +260,15 @@ class EpochPhases:
         goal candidates outside the start room by ground truth gets that share of the next draws. Logged
         as ``grim_lean_cluster`` (-1: none outside yet), ``grim_lean_outside`` (that cluster's share of
         its states outside) and the record's ``lean``."""
-        cand = np.flatnonzero(self.buffer.goal_candidates[: self.buffer.n_states])  # (Nc,)
-        labels, K = self.sampler.cluster_labels(cand)
-        outside = (self.truth.rooms_now(cand) != 0) & (labels >= 0)
+        cand = np.flatnonzero(self.parts.buffer.goal_candidates[: self.parts.buffer.n_states])  # (Nc,)
+        labels, K = self.parts.sampler.cluster_labels(cand)
+        outside = (self.parts.truth.rooms_now(cand) != 0) & (labels >= 0)
         counts = np.bincount(labels[outside], minlength=K)  # (K,) out-of-room candidates per cluster
         k, share_out = -1, float("nan")
         if counts.any():
             k = int(np.argmax(counts))
             share_out = float(counts[k] / max(int(np.sum(labels == k)), 1))
-            self.sampler.lean(k, self.cfg.oracle_lean)
+            self.parts.sampler.lean(k, self.cfg.oracle_lean)
             if report.record is not None:
                 report.record["lean"] = [k, self.cfg.oracle_lean]
         report.metrics.update({"grim_lean_cluster": k, "grim_lean_outside": share_out})

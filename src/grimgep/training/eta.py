@@ -12,13 +12,14 @@ from __future__ import annotations
 import dataclasses
 
 from grimgep.training.config import TrainConfig
+from grimgep.training.epoch import PhaseTimes
 
-#: Phase -> the ``metrics.csv`` time columns it sums (the rest of an epoch is per epoch).
-PHASE_COLUMNS = {
-    "vae": ("time_vae", "time_refresh"),
-    "sac": ("time_sac",),
-    "eval": ("time_eval",),
-    "epoch": ("time_rollout", "time_sampler", "time_log"),
+#: Unit of work -> the :class:`PhaseTimes` fields it is charged with (the rest of an epoch is per epoch).
+PHASE_FIELDS = {
+    "vae": ("vae", "refresh"),
+    "sac": ("sac",),
+    "eval": ("eval",),
+    "epoch": ("rollout", "sampler", "log"),
 }
 
 
@@ -33,11 +34,11 @@ class PhaseCost:
 
 class EpochEta:
     """Seconds left of a run of ``cfg.epochs`` epochs, priced phase by phase (:meth:`observe` each
-    epoch's row, then :meth:`seconds_left`)."""
+    epoch's :class:`~grimgep.training.epoch.PhaseTimes`, then :meth:`seconds_left`)."""
 
     def __init__(self, cfg: TrainConfig):
         self.cfg = cfg
-        self.cost = {phase: PhaseCost() for phase in PHASE_COLUMNS}
+        self.cost = {phase: PhaseCost() for phase in PHASE_FIELDS}
 
     def units(self, epoch: int) -> dict[str, int]:
         """Units of work of epoch ``epoch`` (1-based), known from the config alone."""
@@ -49,11 +50,11 @@ class EpochEta:
             "epoch": 1,
         }
 
-    def observe(self, epoch: int, row: dict[str, float]) -> None:
-        """Epoch ``epoch``'s ``metrics.csv`` row: its time columns, charged to its units."""
+    def observe(self, epoch: int, times: PhaseTimes) -> None:
+        """Epoch ``epoch``'s seconds of each phase, charged to its units."""
         for phase, n in self.units(epoch).items():
             cost = self.cost[phase]
-            cost.seconds += sum(float(row.get(c, 0.0)) for c in PHASE_COLUMNS[phase])
+            cost.seconds += sum(getattr(times, f) for f in PHASE_FIELDS[phase])
             cost.units += n
 
     def seconds_left(self, epochs_done: int) -> float | None:

@@ -58,6 +58,24 @@ def resume_config(
     return dataclasses.replace(stored, **{k: b for k, (_, b) in applied.items()}), applied
 
 
+@dataclasses.dataclass(frozen=True)
+class TrainRequest:
+    """One call of :func:`train`, as its start and resume paths take it."""
+
+    cfg: config_mod.TrainConfig
+    run_dir: pathlib.Path
+    progress: bool
+    lock_wait: float
+    overwrite: bool
+    env: EnvFactory | None
+    sampler: SamplerFactory | None
+
+    def say(self, text: str) -> None:
+        """A line for the user (``progress``)."""
+        if self.progress:
+            tqdm.write(text)
+
+
 def train(
     cfg: config_mod.TrainConfig,
     run_dir: pathlib.Path,
@@ -82,19 +100,18 @@ def train(
     it trains (:class:`grimgep.training.runs.RunLock`; ``lock_wait``: seconds to wait for it).
     """
     run_dir = pathlib.Path(run_dir)
-    say = tqdm.write if progress else (lambda _: None)
     if resume and overwrite:
         raise ValueError("choose either --resume or --overwrite, not both")
     if run_dir.exists() and not run_dir.is_dir():
         raise runs.RunExistsError(f"--run-dir {run_dir} is a file, not a folder; choose another --run-dir")
-    if resume:
-        return _resume(cfg, run_dir, say, progress, lock_wait, env, sampler)
-    return _start(cfg, run_dir, say, progress, lock_wait, overwrite, env, sampler)
+    req = TrainRequest(cfg, run_dir, progress, lock_wait, overwrite, env, sampler)
+    return _resume(req) if resume else _start(req)
 
 
-def _resume(cfg, run_dir: pathlib.Path, say, progress: bool, lock_wait: float, env, sampler) -> RunResult:
+def _resume(req: TrainRequest) -> RunResult:
     """:func:`train` with ``resume``: the stored config with the resumable options applied, resolved,
     the checkpoint and the metrics checked against each other, then the epochs left."""
+    run_dir, say = req.run_dir, req.say
     if runs.is_empty_run_dir(run_dir):
         raise runs.RunNotFoundError(
             f"--resume: {run_dir} {'is empty' if run_dir.exists() else 'does not exist'}; "
@@ -105,13 +122,13 @@ def _resume(cfg, run_dir: pathlib.Path, say, progress: bool, lock_wait: float, e
             f"{run_dir} exists but holds no {runs.CONFIG}: it is not a grimgep run; pick another --run-dir"
         )
     stored = config_mod.load(run_dir / runs.CONFIG, validate=False)  # resolve() validates it, once
-    cfg, applied = resume_config(stored, cfg, run_dir)
+    cfg, applied = resume_config(stored, req.cfg, run_dir)
     try:
-        run = resolve(cfg, env, sampler)
+        run = resolve(cfg, req.env, req.sampler)
     except ValueError as e:
         raise ValueError(f"resuming {run_dir}: {e}") from None
     try:
-        with runs.RunLock(run_dir, wait=lock_wait):
+        with runs.RunLock(run_dir, wait=req.lock_wait):
             checkpoint = _checked_checkpoint(run, run_dir)
             epoch = 0 if checkpoint is None else int(checkpoint["epoch"])
             if applied:
@@ -128,7 +145,7 @@ def _resume(cfg, run_dir: pathlib.Path, say, progress: bool, lock_wait: float, e
                 if checkpoint
                 else f"run folder {run_dir}: no checkpoint yet, starting from the beginning"
             )
-            return Trainer(run, run_dir, progress).run(checkpoint)
+            return Trainer(run, run_dir, req.progress).run(checkpoint)
     finally:
         run.close()  # its env (the Trainer's own close got there first when it was built)
 
@@ -152,17 +169,18 @@ def _checked_checkpoint(run: ResolvedRun, run_dir: pathlib.Path) -> dict | None:
     return checkpoint
 
 
-def _start(cfg, run_dir: pathlib.Path, say, progress: bool, lock_wait: float, overwrite: bool, env, sampler):
+def _start(req: TrainRequest) -> RunResult:
     """:func:`train` of a new run: resolved (so `auto` precision and the test sets are decided and
     stored in its config.json), the folder made (or replaced), then the run; a failure before the
     first checkpoint leaves no folder behind."""
-    run = resolve(cfg, env, sampler)
+    run_dir, say = req.run_dir, req.say
+    run = resolve(req.cfg, req.env, req.sampler)
     try:
-        if run.cfg.precision != cfg.precision:
+        if run.cfg.precision != req.cfg.precision:
             why = f"{run.precision_why}; stored in the run's {runs.CONFIG}"
-            say(f"precision {cfg.precision} -> {run.cfg.precision} ({why})")
+            say(f"precision {req.cfg.precision} -> {run.cfg.precision} ({why})")
         if not runs.is_empty_run_dir(run_dir):
-            if not overwrite:
+            if not req.overwrite:
                 raise runs.RunExistsError(
                     f"run folder {run_dir} already exists; pass --resume to continue it, --overwrite "
                     "to replace it, or choose another --run-dir"
@@ -170,11 +188,11 @@ def _start(cfg, run_dir: pathlib.Path, say, progress: bool, lock_wait: float, ov
             with runs.RunLock(run_dir):  # never delete a folder another process writes to
                 shutil.rmtree(run_dir)
         run_dir.mkdir(parents=True, exist_ok=True)
-        with runs.RunLock(run_dir, wait=lock_wait):
+        with runs.RunLock(run_dir, wait=req.lock_wait):
             config_mod.save(run.cfg, run_dir / runs.CONFIG)
             say(f"run folder {run_dir}: new run of {run.cfg.epochs} epochs, {run.cfg.sampler.name} on {run.cfg.env_id}")
             try:
-                return Trainer(run, run_dir, progress).run()
+                return Trainer(run, run_dir, req.progress).run()
             except BaseException:
                 if not (run_dir / runs.CHECKPOINT).exists():  # nothing to resume: leave no folder that blocks a retry
                     shutil.rmtree(run_dir, ignore_errors=True)

@@ -14,6 +14,7 @@ import pathlib
 import numpy as np
 
 from grimgep.training import runs
+from grimgep.training.epoch import PhaseTimes
 from grimgep.training.tensorboard import TensorBoardLog
 
 
@@ -28,6 +29,10 @@ class EpochLog:
     """(n, H, W, 3) uint8: the epoch's exploration goals (for the TensorBoard log)."""
     eval_frames: dict[str, tuple[np.ndarray, np.ndarray]] = dataclasses.field(default_factory=dict)
     """Test set -> (goal images, final frames) of its first goals, at evaluation epochs."""
+    times: PhaseTimes | None = None
+    """The seconds of each phase, the log's own included (the ETA's input; the row's ``time_*``)."""
+    tests: dict[str, float] = dataclasses.field(default_factory=dict)
+    """Test set -> mean success, at evaluation epochs (the progress bar's; the row's ``test_*``)."""
 
 
 class RunLogger:

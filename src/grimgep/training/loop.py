@@ -14,7 +14,6 @@ import dataclasses
 import pathlib
 import time
 
-import numpy as np
 import torch
 from tqdm import tqdm
 
@@ -39,14 +38,17 @@ class RunResult:
     wall_time: float
 
 
-class Trainer(EpochPhases):
+class Trainer:
     """Trains one run to ``cfg.epochs``: from its start or a checkpoint, each epoch's phases, log and checkpoint.
 
-    The phases, the parts and the state they advance are :class:`EpochPhases`' (``tr.sampler``,
-    ``tr.warmup()``...); :meth:`run_epoch` is one epoch with its log, :meth:`run` the loop.
-    ``env``: a factory of the user's env (default: ``cfg.env_id``); ``sampler``: a factory of the
-    user's goal sampler (default: the one ``cfg.sampler.name`` names). Use it as a context
-    manager, or call :meth:`close`, to close its envs when not calling :meth:`run`.
+    Composed of one object for each job: :attr:`parts` (every part of the run, built once by
+    :func:`~grimgep.training.parts.build_parts`: ``tr.parts.sampler``, ``tr.parts.buffer``...),
+    :attr:`phases` (an epoch's phases over those parts, and the state they advance:
+    ``tr.phases.warmup()``, ``tr.phases.epoch``), :attr:`recorder` (an epoch's result as its log).
+    :meth:`run_epoch` is one epoch with its log, :meth:`run` the loop. ``env``: a factory of the
+    user's env (default: ``cfg.env_id``); ``sampler``: a factory of the user's goal sampler
+    (default: the one ``cfg.sampler.name`` names). Use it as a context manager, or call
+    :meth:`close`, to close its envs when not calling :meth:`run`.
     """
 
     def __init__(
@@ -61,29 +63,32 @@ class Trainer(EpochPhases):
         if isinstance(cfg, ResolvedRun) and (env is not None or sampler is not None):
             raise ValueError("a ResolvedRun holds its env and sampler factories: give them to resolve(), not Trainer")
         resolved = cfg if isinstance(cfg, ResolvedRun) else resolve(cfg, env, sampler)
-        self.resolved, self.run_dir, self.progress = resolved, pathlib.Path(run_dir), progress
+        self.resolved, self.cfg, self.run_dir, self.progress = resolved, resolved.cfg, pathlib.Path(run_dir), progress
         self.parts: RunParts | None = None
-        if resolved.cfg.torch_threads:
-            torch.set_num_threads(resolved.cfg.torch_threads)
+        if self.cfg.torch_threads:
+            torch.set_num_threads(self.cfg.torch_threads)
         self.parts = build_parts(resolved, self.say)  # closes what it started when a part fails
-        super().__init__(resolved, self.parts, progress)
+        self.phases = EpochPhases(resolved, self.parts, progress)
+        probe = self.parts.probe
         self.recorder = EpochRecorder(
             self.cfg.seed,
-            self.sampler,
-            self.buffer,
-            self.truth,
-            self.T + 1,
-            self.test_sets,
-            self.evaluation is not None,
-            None if self.probe is None else (self.probe.env.categories, self.probe.env.label_names),
+            self.parts,
+            resolved.facts.episode_steps + 1,
+            self.cfg.test_sets,
+            self.parts.evaluation is not None,
+            None if probe is None else (probe.env.categories, probe.env.label_names),
             self.cfg.tensorboard,
         )
         self.wall_offset = 0.0  # wall time of earlier sessions of this run
 
+    def say(self, text: str) -> None:
+        """A line for the user watching (``progress``), printed at once."""
+        if self.progress:
+            tqdm.write(text)
+
     def close(self) -> None:
         """Close every env (idempotent)."""
         (self.resolved if self.parts is None else self.parts).close()
-        self.envs = self.eval_envs = None
 
     def __enter__(self) -> Trainer:
         return self
@@ -92,23 +97,24 @@ class Trainer(EpochPhases):
         self.close()
 
     def run_epoch(self) -> EpochLog:
-        """Epoch ``self.epoch + 1``: its phases, then its log (``metrics.csv`` row and ``clusters.jsonl`` line)."""
-        return self.recorder.record(self.run_phases())
+        """Epoch ``phases.epoch + 1``: its phases, then its log (``metrics.csv`` row and ``clusters.jsonl`` line)."""
+        return self.recorder.record(self.phases.run_phases())
 
     # -- checkpoints ---------------------------------------------------------------------------
     def snapshot(self, wall: float) -> Snapshot:
+        p, ph = self.parts, self.phases
         return Snapshot(
-            epoch=self.epoch,
-            env_steps=self.env_steps,
+            epoch=ph.epoch,
+            env_steps=ph.env_steps,
             wall_time=wall,
-            rng=self.rng.bit_generator.state,
-            vae=self.vae.state_dict(),
-            sac=self.sac.state_dict(),
-            buffer=self.buffer.state_dict(),
-            sampler=self.sampler.state_dict(),
-            sampler_gen=self.sampler_gen.get_state(),
-            truth=None if self.truth is None else self.truth.state_dict(),
-            eval_steps=0 if self.evaluation is None else self.evaluation.eval_steps,
+            rng=ph.rng.bit_generator.state,
+            vae=p.vae.state_dict(),
+            sac=p.sac.state_dict(),
+            buffer=p.buffer.state_dict(),
+            sampler=p.sampler.state_dict(),
+            sampler_gen=p.sampler_gen.get_state(),
+            truth=None if p.truth is None else p.truth.state_dict(),
+            eval_steps=0 if p.evaluation is None else p.evaluation.eval_steps,
         )
 
     def state_dict(self, wall: float) -> dict:
@@ -125,18 +131,19 @@ class Trainer(EpochPhases):
             ) from None
 
     def _load(self, s: Snapshot) -> None:
-        self.epoch, self.wall_offset = int(s.epoch), float(s.wall_time)
-        self.collector.env_steps = int(s.env_steps)
-        if self.evaluation is not None:
-            self.evaluation.rollouts.env_steps = int(s.eval_steps)
-        self.rng.bit_generator.state = s.rng
-        self.vae.load_state_dict(s.vae)
-        self.sac.load_state_dict(s.sac)
-        self.buffer.load_state_dict(s.buffer)
-        self.sampler.load_state_dict(s.sampler)
-        self.sampler_gen.set_state(s.sampler_gen)
-        if self.truth is not None and s.truth is not None:
-            self.truth.load_state_dict(s.truth)
+        p, ph = self.parts, self.phases
+        ph.epoch, self.wall_offset = int(s.epoch), float(s.wall_time)
+        p.collector.env_steps = int(s.env_steps)
+        if p.evaluation is not None:
+            p.evaluation.rollouts.env_steps = int(s.eval_steps)
+        ph.rng.bit_generator.state = s.rng
+        p.vae.load_state_dict(s.vae)
+        p.sac.load_state_dict(s.sac)
+        p.buffer.load_state_dict(s.buffer)
+        p.sampler.load_state_dict(s.sampler)
+        p.sampler_gen.set_state(s.sampler_gen)
+        if p.truth is not None and s.truth is not None:
+            p.truth.load_state_dict(s.truth)
 
     def run(self, checkpoint: dict | Snapshot | None = None) -> RunResult:
         """Train to ``cfg.epochs``, from ``checkpoint`` (a loaded ``checkpoint.pt``) or from the
@@ -151,31 +158,33 @@ class Trainer(EpochPhases):
         if checkpoint is not None:
             self.load_state_dict(checkpoint)
         else:
-            self.warmup()
-        categories = list(self.truth.categories) if self.truth is not None else []
-        with RunLogger(self.run_dir, self.epoch, categories, self.cfg.tensorboard) as logger:
+            self.phases.warmup()
+        truth = self.parts.truth
+        categories = list(truth.categories) if truth is not None else []
+        with RunLogger(self.run_dir, self.phases.epoch, categories, self.cfg.tensorboard) as logger:
             return self._epochs(logger, start)
 
     def _epochs(self, logger: RunLogger, start: float) -> RunResult:
+        """The loop: each epoch's phases (Algorithm 2's body), its log, the progress bar, a checkpoint."""
+        ph = self.phases
         last_test: dict[str, float] = {}
         # the ETA is priced phase by phase (grimgep.training.eta), not tqdm's mean seconds per epoch
         bar = tqdm(
             total=self.cfg.epochs,
-            initial=self.epoch,
+            initial=ph.epoch,
             desc="epochs",
             unit="ep",
             disable=not self.progress,
             bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} [{elapsed}{postfix}]",
         )
         eta = EpochEta(self.cfg)
-        while self.epoch < self.cfg.epochs:
-            log = self.run_epoch()
-            eta.observe(self.epoch, log.row)
+        while ph.epoch < self.cfg.epochs:
+            log = self.run_epoch()  # sample goals, roll out, train the VAE and SAC, the sampler's update; its log
             wall = self.wall_offset + time.perf_counter() - start
-            row = logger.write(self.epoch, log, wall)
-            if not np.isnan(row.get("test_success", np.nan)):
-                last_test = {name: row[f"test_{name}"] for name in self.test_sets}
-            left = eta.seconds_left(self.epoch)
+            logger.write(ph.epoch, log, wall)
+            eta.observe(ph.epoch, log.times)  # the typed phase times (the log's own included), not the CSV row
+            last_test = log.tests or last_test
+            left = eta.seconds_left(ph.epoch)
             bar.set_postfix_str(
                 ", ".join(
                     [
@@ -185,12 +194,12 @@ class Trainer(EpochPhases):
                 ),
                 refresh=False,
             )
-            if self.epoch % self.cfg.checkpoint_every == 0 or self.epoch == self.cfg.epochs:
+            if ph.epoch % self.cfg.checkpoint_every == 0 or ph.epoch == self.cfg.epochs:
                 runs.save_checkpoint(self.run_dir, self.state_dict(wall))
             bar.update(1)
         bar.close()
-        (self.run_dir / runs.DONE).write_text(f"{self.epoch}\n")
-        return RunResult(self.run_dir, self.epoch, last_test, self.wall_offset + time.perf_counter() - start)
+        (self.run_dir / runs.DONE).write_text(f"{ph.epoch}\n")
+        return RunResult(self.run_dir, ph.epoch, last_test, self.wall_offset + time.perf_counter() - start)
 
 
 __all__ = [

@@ -12,11 +12,12 @@ import time
 
 import numpy as np
 
-from grimgep.imgep.samplers import EpochReport, GoalSampler
+from grimgep.imgep.samplers import EpochReport
 from grimgep.training.collect import outcome_columns
 from grimgep.training.epoch import EpochResult, PhaseTimes
-from grimgep.training.ground_truth import StoredGroundTruth, composition
+from grimgep.training.ground_truth import composition
 from grimgep.training.logger import EpochLog
+from grimgep.training.parts import RunParts
 from grimgep.training.tensorboard import EVAL_FRAMES
 
 #: Stored states whose ground truth feeds the per-cluster composition and quality log.
@@ -71,6 +72,7 @@ def composition_sample(buffer, seed: int, size: int = COMPOSITION_SAMPLE) -> np.
 class EpochRecorder:
     """Turns an epoch's result into its log: the metrics row, the clusters line, the TensorBoard frames.
 
+    It reads the run's sampler, buffer and ground truth through ``parts`` (their one owner);
     ``goal_names``: the category and label names of goals when a probe, not the stored ground
     truth, gives them (``(categories, label_names)``); ``tensorboard``: keep the evaluation's first
     frames for it.
@@ -79,37 +81,35 @@ class EpochRecorder:
     def __init__(
         self,
         seed: int,
-        sampler: GoalSampler,
-        buffer,
-        truth: StoredGroundTruth | None,
+        parts: RunParts,
         states_per_episode: int,
         test_sets: list[str],
         evaluates: bool,
         goal_names: tuple[tuple[str, ...], tuple[str, ...]] | None = None,
         tensorboard: bool = False,
     ):
-        self.seed, self.sampler, self.buffer, self.truth = seed, sampler, buffer, truth
+        self.seed, self.parts = seed, parts
         self.states_per_episode, self.test_sets, self.evaluates = states_per_episode, test_sets, evaluates
-        if goal_names is None and truth is not None:
-            goal_names = (truth.categories, truth.label_names)
+        if goal_names is None and parts.truth is not None:
+            goal_names = (parts.truth.categories, parts.truth.label_names)
         self.goal_names, self.tensorboard = goal_names, tensorboard
 
     def cluster_truth(self, report: EpochReport) -> dict[str, float]:
         """Ground truth of the sampler's clusters on the :func:`composition_sample` of the stored goal
         candidates: added to the report's record; returns the quality columns."""
-        if self.truth is None or report.record is None:
+        if self.parts.truth is None or report.record is None:
             return {}
-        sample = composition_sample(self.buffer, self.seed)
-        labelled = self.sampler.cluster_labels(sample)
+        sample = composition_sample(self.parts.buffer, self.seed)
+        labelled = self.parts.sampler.cluster_labels(sample)
         if labelled is None:
             return {}
         clusters, K = labelled
-        gt = self.truth.cluster_record(sample, clusters, K)
-        candidates = np.flatnonzero(self.buffer.goal_candidates[: self.buffer.n_states])  # (Nc,)
-        rooms = self.truth.rooms_now(candidates)  # (Nc,) None: rooms cost a render, the sample's only
+        gt = self.parts.truth.cluster_record(sample, clusters, K)
+        candidates = np.flatnonzero(self.parts.buffer.goal_candidates[: self.parts.buffer.n_states])  # (Nc,)
+        rooms = self.parts.truth.rooms_now(candidates)  # (Nc,) None: rooms cost a render, the sample's only
         if rooms is not None:
-            every, _ = self.sampler.cluster_labels(candidates)
-            counts = composition(every, rooms, K, len(self.truth.room_names))  # (K, R)
+            every, _ = self.parts.sampler.cluster_labels(candidates)
+            counts = composition(every, rooms, K, len(self.parts.truth.room_names))  # (K, R)
             gt["room_counts"] = counts.astype(np.int64).tolist()
         report.record.update(gt)
         return {
@@ -126,7 +126,8 @@ class EpochRecorder:
         frames = {}
         if self.tensorboard:
             frames = {name: (t.goal_images[:EVAL_FRAMES], t.final_images[:EVAL_FRAMES]) for name, t in r.tests.items()}
-        return EpochLog(row, r.report.record, r.collected.goal_images, frames)
+        tests = {name: float(t.success.mean()) for name, t in r.tests.items()}
+        return EpochLog(row, r.report.record, r.collected.goal_images, frames, times, tests)
 
     def row(self, r: EpochResult, quality: dict[str, float], times: PhaseTimes) -> dict[str, float]:
         """The epoch's ``metrics.csv`` row, column by column (``wall_time`` is the logger's)."""
@@ -159,12 +160,12 @@ class EpochRecorder:
             for i, c in enumerate(label_names):
                 out[f"goal_share_{c}"] = float(np.mean(got.goal_labels[:, i]))  # every label the goal shows
         if got.goal_rooms is not None:
-            for i, room in enumerate(self.truth.room_names):
+            for i, room in enumerate(self.parts.truth.room_names):
                 out[f"goal_room_{room}"] = float(np.mean(got.goal_rooms == i))  # where the goal's agent stands
-        if self.truth is not None:  # where the agent went: stored states and episodes outside the start room
-            out.update(self.truth.where_stored(self.states_per_episode, got.flat_idx))
+        if self.parts.truth is not None:  # where the agent went: stored states and episodes outside the start room
+            out.update(self.parts.truth.where_stored(self.states_per_episode, got.flat_idx))
             if got.goal_rooms is not None:  # and whether an episode left it, by where its goal lies
-                out.update(self.truth.left_by_goal(self.states_per_episode, got.flat_idx, got.goal_rooms))
+                out.update(self.parts.truth.left_by_goal(self.states_per_episode, got.flat_idx, got.goal_rooms))
         return out
 
 
