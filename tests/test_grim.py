@@ -341,21 +341,15 @@ def test_alp_estimator_option_and_noise_logging(estimator):
         lasts = imgs[rng.integers(0, 40, 8)]
         g.history.add(imgs[goals], lasts, epoch, None)
         stats = g.update(imgs, encode, rng)
-    K = stats["n_clusters"]
-    assert len(stats["histories"]) == K and [len(h) for h in stats["histories"]] == stats["history_lengths"]
-    values = np.zeros((K, max(stats["history_lengths"])))
-    for c, h in enumerate(stats["histories"]):
+    K = stats.n_clusters
+    assert len(stats.histories) == K and [len(h) for h in stats.histories] == stats.history_lengths
+    values = np.zeros((K, max(stats.history_lengths)))
+    for c, h in enumerate(stats.histories):
         values[c, : len(h)] = h
-    np.testing.assert_allclose(stats["alp_paper"], A.alp_from_histories(values, stats["history_lengths"]), atol=1e-4)
-    np.testing.assert_allclose(
-        stats["alp_noise"], A.alp_noise_from_histories(values, stats["history_lengths"]), atol=1e-4
-    )
-    want = (
-        stats["alp_paper"]
-        if estimator == "paper"
-        else np.maximum(np.subtract(stats["alp_paper"], stats["alp_noise"]), 0)
-    )
-    np.testing.assert_allclose(stats["alp"], want, atol=1e-12)
+    np.testing.assert_allclose(stats.alp_paper, A.alp_from_histories(values, stats.history_lengths), atol=1e-4)
+    np.testing.assert_allclose(stats.alp_noise, A.alp_noise_from_histories(values, stats.history_lengths), atol=1e-4)
+    want = stats.alp_paper if estimator == "paper" else np.maximum(np.subtract(stats.alp_paper, stats.alp_noise), 0)
+    np.testing.assert_allclose(stats.alp, want, atol=1e-12)
 
 
 def test_alp_estimator_validation():
@@ -423,7 +417,7 @@ def test_grimgep_needs_the_inner_distribution_and_forwards_end_epoch():
         idx = g.sample_goals(4, rng)
         report = g.end_epoch(EpochOutcome(epoch, idx, imgs[idx], imgs[idx], imgs, encode, rng))
         assert report.metrics["inner_seen"] == epoch and "grim_n_clusters" in report.metrics
-        assert report.record["inner"] == {"mine": 1} and report.seconds >= 0.5
+        assert report.record.inner == {"mine": 1} and report.seconds >= 0.5
     assert inner.outcomes == [1, 2, 3]
 
 
@@ -504,8 +498,8 @@ def test_history_epochs_keeps_the_last_epochs_and_changes_nothing_a_cluster_uses
         np.testing.assert_array_equal(
             capped.history.lasts[: capped.history.n], full.history.lasts[: full.history.n][keep]
         )
-        assert stats[0]["alp"] == stats[1]["alp"] and stats[0]["probs"] == stats[1]["probs"]
-        assert stats[0]["exploration_clusters"] == stats[1]["exploration_clusters"]
+        assert stats[0].alp == stats[1].alp and stats[0].probs == stats[1].probs
+        assert stats[0].exploration_clusters == stats[1].exploration_clusters
     assert full.history.n == 36 and capped.history.n == 15  # 12 epochs of 3 goals; the last 5 epochs
 
 

@@ -18,6 +18,7 @@ and the reward VAE's training batches.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable
 
@@ -38,7 +39,7 @@ from grimgep.grim.clustering import (
     fit_gmm,
 )
 from grimgep.grim.config import AlpEstimator, ClusterSampling, GrimConfig
-from grimgep.grim.records import ClusterState
+from grimgep.grim.records import ClusterRecord, ClusterState
 from grimgep.imgep.samplers import EpochReport, GoalSampler, categorical_sample, check_sampler
 from grimgep.imgep.vae import LATENT_CHUNK
 from grimgep.perf import Laps
@@ -267,7 +268,8 @@ class Grimgep:
 
     def end_epoch(self, outcome) -> EpochReport:
         """Record the epoch's (goal, last state) pairs, then :meth:`update`. Reports the
-        ``grim_*`` columns and the epoch's ``clusters.jsonl`` line."""
+        ``grim_*`` columns and the epoch's ``clusters.jsonl`` line, a typed
+        :class:`~grimgep.grim.records.ClusterRecord`."""
         if self._goals is None or not np.array_equal(self._goals[0], outcome.goal_idx):
             raise ValueError("end_epoch: outcome.goal_idx must be the goals sample_goals drew this epoch")
         _, clusters, cache = self._goals
@@ -278,19 +280,19 @@ class Grimgep:
             if self.history.forget_before(outcome.epoch - self.cfg.history_epochs + 1):
                 self.goal_latents.clear()  # the pairs moved: every chunk holds other images now
                 self.last_latents.clear()
-        stats = self.update(outcome.images, outcome.reward_encode, outcome.rng)
-        stats["exploration_clusters"] = [] if clusters is None else clusters.tolist()
+        record = self.update(outcome.images, outcome.reward_encode, outcome.rng, outcome.epoch)
+        record = dataclasses.replace(record, exploration_clusters=[] if clusters is None else clusters.tolist())
         metrics = {
-            "grim_n_clusters": stats["n_clusters"],
-            "grim_alp_max": max(stats["alp"]),
+            "grim_n_clusters": record.n_clusters,
+            "grim_alp_max": max(record.alp),
             "grim_active": int(clusters is not None),
         }
         seconds = time.perf_counter() - t0
         inner = self.inner.end_epoch(outcome)  # the wrapped sampler learns from the same outcome
         if inner.record is not None:
-            stats["inner"] = inner.record
+            record = dataclasses.replace(record, inner=inner.record)
         # add_states (embedding the epoch's new states) is timed by the loop around the rollout, not here
-        return EpochReport({**inner.metrics, **metrics}, stats, seconds + inner.seconds)
+        return EpochReport({**inner.metrics, **metrics}, record, seconds + inner.seconds)
 
     def goal_probs(self) -> np.ndarray:
         """The distribution (n_stored,) :meth:`sample` draws from: once active, the bandit's
@@ -365,11 +367,13 @@ class Grimgep:
         images: np.ndarray,  # (N, H, W, 3) stored states
         reward_encode: Callable[[np.ndarray], np.ndarray],
         rng: np.random.Generator,
-    ) -> dict:
-        """Refit the clustering, relabel states, recompute ALPs and the bandit. Returns log stats,
-        with the seconds each phase took (``timings``; ``add_states``: embedding the states
-        stored since the last update, the warm-up's too at the first). Ground truth plays no part:
-        the training loop logs each cluster's composition from :attr:`labels`."""
+        epoch: int = 0,
+    ) -> ClusterRecord:
+        """Refit the clustering, relabel states, recompute ALPs and the bandit. Returns the epoch's
+        :class:`~grimgep.grim.records.ClusterRecord` (``epoch``: the epoch it ends), with the seconds
+        each phase took (``timings``; ``add_states``: embedding the states stored since the last
+        update, the warm-up's too at the first). Ground truth plays no part: the training loop adds
+        each cluster's composition, from :attr:`labels`, to the record."""
         clock = Laps({"add_states": self.time_add_states})
         self.leaning = None  # the lean named a cluster of the clustering this refit replaces
         emb_stats, aics = self._refit(images, rng, clock)
@@ -384,23 +388,24 @@ class Grimgep:
         clock.lap("alp")
         self.history_lengths = np.asarray(lengths, np.int64)
         self.time_add_states = 0.0
-        stats = {
-            "n_clusters": K,
-            "alp": self.alp.tolist(),
-            "probs": self.probs.tolist(),
-            "sizes": self.sizes.tolist(),
-            "history_lengths": lengths.tolist(),
-            "alp_paper": alp_paper.tolist(),
-            "alp_noise": noise.tolist(),
-            "alp_shuffled": shuffled.tolist(),
-            "histories": [[round(float(v), 5) for v in values[c, : lengths[c]]] for c in range(K)],
-            "sampled_all": draws_per_cluster(self.sampled, K).tolist(),
-            "aic": {str(k): v for k, v in aics.items()},
-            **{f"embedder_{k}": v for k, v in emb_stats.items()},
-            "timings": {k: round(v, 4) for k, v in clock.timings.items()},
-        }
+        record = ClusterRecord(
+            epoch=epoch,
+            n_clusters=K,
+            alp=self.alp.tolist(),
+            probs=self.probs.tolist(),
+            sizes=self.sizes.tolist(),
+            history_lengths=lengths.tolist(),
+            alp_paper=alp_paper.tolist(),
+            alp_noise=noise.tolist(),
+            alp_shuffled=shuffled.tolist(),
+            histories=[[round(float(v), 5) for v in values[c, : lengths[c]]] for c in range(K)],
+            sampled_all=draws_per_cluster(self.sampled, K).tolist(),
+            aic={str(k): v for k, v in aics.items()},
+            embedder=dict(emb_stats),
+            timings={k: round(v, 4) for k, v in clock.timings.items()},
+        )
         self.sampled = np.zeros(0, np.int64)
-        return stats
+        return record
 
     def _refit(self, images: np.ndarray, rng: np.random.Generator, clock: Laps) -> tuple[dict, dict]:
         """The clustering component: train the embedder, embed every stored state, fit the GMM on a

@@ -108,8 +108,9 @@ class EpochReport:
 
     metrics: dict[str, float] = dataclasses.field(default_factory=dict)
     """Scalars, one column each in ``metrics.csv`` (e.g. ``grim_n_clusters``)."""
-    record: dict[str, Any] | None = None
-    """One line of ``clusters.jsonl`` (None: nothing to write)."""
+    record: Any = None
+    """One line of ``clusters.jsonl``: GRIMGEP's typed ``grimgep.grim.records.ClusterRecord``, or a dict
+    of a sampler's own (None: nothing to write)."""
     seconds: float = 0.0
     """Seconds of :meth:`GoalSampler.end_epoch`'s own work (e.g. refitting); the loop times
     :meth:`GoalSampler.add_states` itself and adds it to the ``time_sampler`` column."""

@@ -17,6 +17,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from grimgep.grim.records import ClusterRecord
 from grimgep.imgep.buffer import HERBatch
 from grimgep.imgep.sac import SACBatch, SACStats
 from grimgep.imgep.samplers import EpochOutcome, EpochReport, RefreshContext
@@ -269,8 +270,8 @@ class EpochPhases:
             k = int(np.argmax(counts))
             share_out = float(counts[k] / max(int(np.sum(labels == k)), 1))
             self.parts.sampler.lean(k, self.cfg.oracle_lean)
-            if report.record is not None:
-                report.record["lean"] = [k, self.cfg.oracle_lean]
+            if isinstance(report.record, ClusterRecord):
+                report.record = dataclasses.replace(report.record, lean=[k, self.cfg.oracle_lean])
         report.metrics.update({"grim_lean_cluster": k, "grim_lean_outside": share_out})
 
     def evaluation_due(self, epoch: int) -> bool:

@@ -13,6 +13,7 @@ import pathlib
 
 import numpy as np
 
+from grimgep.grim.records import ClusterRecord
 from grimgep.training import runs
 from grimgep.training.epoch import PhaseTimes
 from grimgep.training.tensorboard import TensorBoardLog
@@ -24,7 +25,8 @@ class EpochLog:
     ``clusters.jsonl`` line (without the epoch and category names :class:`RunLogger` adds)."""
 
     row: dict
-    clusters: dict | None
+    clusters: ClusterRecord | dict | None
+    """GRIMGEP's :class:`~grimgep.grim.records.ClusterRecord`, or a sampler's own dict (None: no line)."""
     goal_images: np.ndarray | None = None
     """(n, H, W, 3) uint8: the epoch's exploration goals (for the TensorBoard log)."""
     eval_frames: dict[str, tuple[np.ndarray, np.ndarray]] = dataclasses.field(default_factory=dict)
@@ -56,10 +58,13 @@ class RunLogger:
         rest = {k: v for k, v in log.row.items() if k not in ("epoch", "env_steps")}
         row = {"epoch": log.row["epoch"], "env_steps": log.row["env_steps"], "wall_time": wall, **rest}
         self.metrics.write(row)
-        if log.clusters is not None:
-            self.clusters.write({"epoch": row["epoch"], "categories": self.categories, **log.clusters})
+        record = log.clusters
+        if isinstance(record, ClusterRecord):  # GRIMGEP's: typed, its epoch and categories set
+            self.clusters.write(record.to_json())
+        elif record is not None:  # a dict of a sampler's own
+            self.clusters.write({"epoch": row["epoch"], "categories": self.categories, **record})
         if self.tb is not None:
-            probs = (log.clusters or {}).get("probs")
+            probs = record.probs if isinstance(record, ClusterRecord) else (record or {}).get("probs")
             self.tb.epoch(epoch, row, log.goal_images, log.eval_frames, probs)
         return row
 

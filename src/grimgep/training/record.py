@@ -12,6 +12,7 @@ import time
 
 import numpy as np
 
+from grimgep.grim.records import ClusterRecord
 from grimgep.imgep.samplers import EpochReport
 from grimgep.training.collect import outcome_columns
 from grimgep.training.epoch import EpochResult, PhaseTimes
@@ -111,7 +112,10 @@ class EpochRecorder:
             every, _ = self.parts.sampler.cluster_labels(candidates)
             counts = composition(every, rooms, K, len(self.parts.truth.room_names))  # (K, R)
             gt["room_counts"] = counts.astype(np.int64).tolist()
-        report.record.update(gt)
+        if isinstance(report.record, ClusterRecord):  # GRIMGEP's record, extended by type
+            report.record = report.record.with_ground_truth(list(self.parts.truth.categories), gt)
+        else:  # a dict of a sampler's own
+            report.record.update(gt)
         return {
             f"grim_{k}": gt["quality"][k] if "quality" in gt else float("nan")
             for k in ("tv_isolation", "room_purity", "tv_clusters")
@@ -127,7 +131,10 @@ class EpochRecorder:
         if self.tensorboard:
             frames = {name: (t.goal_images[:EVAL_FRAMES], t.final_images[:EVAL_FRAMES]) for name, t in r.tests.items()}
         tests = {name: float(t.success.mean()) for name, t in r.tests.items()}
-        return EpochLog(row, r.report.record, r.collected.goal_images, frames, times, tests)
+        record = r.report.record
+        if isinstance(record, ClusterRecord) and record.categories is None:  # no ground truth: none named
+            record = dataclasses.replace(record, categories=[])
+        return EpochLog(row, record, r.collected.goal_images, frames, times, tests)
 
     def row(self, r: EpochResult, quality: dict[str, float], times: PhaseTimes) -> dict[str, float]:
         """The epoch's ``metrics.csv`` row, column by column (``wall_time`` is the logger's)."""
