@@ -1,4 +1,4 @@
-"""Shows that twelve checks of the test suite can fail: each on a copy of this checkout broken on purpose.
+"""Shows that thirteen checks of the test suite can fail: each on a copy of this checkout broken on purpose.
 
     python dev/mutation_check.py
 
@@ -16,7 +16,8 @@ it failed, as it must. The checkout itself is never changed.
 * a count a test knows exactly: one training env too many; the sampler refreshed twice an epoch;
 * a figure that draws the wrong values (its test reads the figure's lines, not the file's size);
 * the reward VAE at half its learning rate (its test checks Adam's first step, not "any decrease");
-* a type-only import that closes an import circle inside the training package.
+* a type-only import that closes an import circle inside the training package;
+* a sampler's metric written over a loop column (the columns' namespace check skipped).
 """
 
 from __future__ import annotations
@@ -48,7 +49,8 @@ MUTATIONS = [
         "tests/test_loop.py::test_loop_on_a_foreign_env_with_a_protocol_only_sampler_inside_grimgep "
         "tests/test_analysis.py::test_figures_draw_what_the_runs_logged "
         "tests/test_vae.py::test_a_training_step_is_adams_first_step_on_the_loss_and_is_seeded "
-        "tests/test_architecture.py::test_no_import_circle_inside_a_package",
+        "tests/test_architecture.py::test_no_import_circle_inside_a_package "
+        "tests/test_columns.py::test_a_run_whose_sampler_would_overwrite_a_loop_column_stops_and_says_so",
     ),
     (
         "import rule inverted",
@@ -129,6 +131,13 @@ MUTATIONS = [
         "from typing import TYPE_CHECKING\n\nif TYPE_CHECKING:\n"
         "    from grimgep.training.parts import SamplerFactory\n",
         "tests/test_architecture.py::test_no_import_circle_inside_a_package",
+    ),
+    (
+        "a sampler's metric written over a loop column (the namespace check skipped)",
+        "src/grimgep/training/record.py",
+        "        C.check_sampler_metrics(r.report.metrics, type(self.parts.sampler).__name__)\n",
+        "",
+        "tests/test_columns.py::test_a_run_whose_sampler_would_overwrite_a_loop_column_stops_and_says_so",
     ),
     (
         "the reward VAE trained at half its learning rate (the test accepted any decrease of the loss)",

@@ -3,6 +3,8 @@
 * ``<!-- grimgep-help: CMD -->`` in a page becomes the output of ``grimgep CMD --help``
   (``<!-- grimgep-help: -->`` the top-level usage), so the CLI reference is generated from the
   commands' own help and cannot drift from them;
+* ``<!-- grimgep-columns -->`` becomes the table of ``metrics.csv`` columns
+  (:func:`grimgep.training.columns.markdown_table`), from their one definition;
 * Sphinx roles left in rendered docstrings are tidied (:func:`on_page_content`)."""
 
 from __future__ import annotations
@@ -13,6 +15,8 @@ import os
 import re
 
 MARKER = re.compile(r"<!-- grimgep-help:\s*([a-z-]*)\s*-->")
+#: ``<!-- grimgep-columns -->``: the table of ``metrics.csv`` columns, from their one definition.
+COLUMNS = "<!-- grimgep-columns -->"
 WIDTH = "100"
 
 
@@ -39,6 +43,10 @@ def on_page_markdown(markdown: str, page, config, files) -> str:
     def block(m: re.Match) -> str:
         return "```text\n" + command_help(m.group(1)) + "\n```"
 
+    if COLUMNS in markdown:
+        from grimgep.training import columns
+
+        markdown = markdown.replace(COLUMNS, columns.markdown_table())
     return MARKER.sub(block, markdown)
 
 

@@ -17,6 +17,7 @@ from scipy import stats
 
 from grimgep.grim.config import ClusterSampling
 from grimgep.suite import experiments
+from grimgep.training import columns as C
 from grimgep.training import config as config_mod
 from grimgep.training import runs
 
@@ -34,7 +35,7 @@ class RunData:
     @property
     def test_sets(self) -> tuple[str, ...]:
         """The test sets the run evaluated, the headline first: its ``test_<set>`` columns, in order."""
-        return tuple(c[5:] for c in self.columns if c.startswith("test_") and c != "test_success")
+        return tuple(C.TEST.parts(c)["set"] for c in C.TEST.of(self.columns) if c != C.TEST_SUCCESS.name())
 
     def column(self, name: str) -> np.ndarray:
         if name not in self.columns:
@@ -271,8 +272,8 @@ class TableRow:
 
 #: Share of goals showing the active TV: every goal in which the TV is on and visible
 #: (``goal_share_*``, multi-label); logs of older runs only have the exclusive category.
-TV_COLUMN = "goal_share_tv_on"
-TV_COLUMN_EXCLUSIVE = "goal_frac_tv_on"
+TV_COLUMN = C.GOAL_SHARE.name(label="tv_on")
+TV_COLUMN_EXCLUSIVE = C.GOAL_FRAC.name(category="tv_on")
 
 
 def tv_column(columns) -> str:
@@ -282,7 +283,7 @@ def tv_column(columns) -> str:
 
 def perf_column(test_set: str | None) -> str:
     """Metrics column of a test set's performance (None: the run's first test set)."""
-    return "test_success" if test_set is None else f"test_{test_set}"
+    return C.TEST_SUCCESS.name() if test_set is None else C.TEST.name(set=test_set)
 
 
 def check_test_set(groups: dict[experiments.Method, list[RunData]], test_set: str | None) -> None:
@@ -346,9 +347,7 @@ def table_rows(
 
 
 #: Where the agent went (logged every epoch; :meth:`grimgep.training.ground_truth.StoredGroundTruth.where_stored`).
-WHERE_COLUMNS = ("stored_outside_start", "stored_episodes_left_start")
-#: Finer measures of a test set's evaluation, after ``eval_<set>_`` (:func:`grimgep.training.collect.outcome_columns`).
-OUTCOME_SUFFIXES = ("in_goal_room", "distance", "heading_deg")
+WHERE_COLUMNS = (C.STORED_OUTSIDE.name(), C.STORED_EPISODES_LEFT.name())
 
 
 def measure_digits(column: str) -> int:
@@ -374,9 +373,9 @@ def measure_columns(groups: dict[experiments.Method, list[RunData]], test_set: s
         for r in rs:
             shared = set(r.columns) if shared is None else shared & set(r.columns)
     shared = shared or set()
-    prefix = f"eval_{test_set}_"
-    rooms = sorted(c for c in shared if c.startswith(prefix + "room_"))
-    outcomes = [prefix + s for s in OUTCOME_SUFFIXES if prefix + s in shared]
+    rooms = sorted(c for c in shared if C.EVAL_ROOM.matches(c) and C.EVAL_ROOM.parts(c)["set"] == test_set)
+    named = (C.EVAL_IN_GOAL_ROOM, C.EVAL_DISTANCE, C.EVAL_HEADING)
+    outcomes = [c.name(set=test_set) for c in named if c.name(set=test_set) in shared]
     return rooms + outcomes + [c for c in WHERE_COLUMNS if c in shared]
 
 

@@ -41,11 +41,12 @@ import numpy as np
 from grimgep.grim.records import ClusterRecord
 from grimgep.suite import analysis
 from grimgep.suite.report import UNKNOWN, cluster_sides, start_room_of
+from grimgep.training import columns as C
 from grimgep.training import runs
 from grimgep.training.ground_truth import TV_CLUSTER_THRESHOLD
 
 #: The metrics columns of the reaching link (runs that log them; else estimated).
-LEFT_OUT, LEFT_IN = "left_start_goal_outside", "left_start_goal_inside"
+LEFT_OUT, LEFT_IN = C.LEFT_GOAL_OUTSIDE.name(), C.LEFT_GOAL_INSIDE.name()
 
 
 @dataclasses.dataclass(frozen=True)
@@ -186,12 +187,12 @@ def chain_row(r: analysis.RunData, links: dict[int, ClusterLinks], start_room: s
     """The links of run ``r`` over epochs ``first .. last`` (``links``: its records' links by epoch)."""
     keep = (r.epochs >= first) & (r.epochs <= last)
     col = lambda c: r.columns[c][keep] if c in r.columns else np.full(int(keep.sum()), np.nan)
-    goal_in = col(f"goal_room_{start_room}")
+    goal_in = col(C.GOAL_ROOM.name(room=start_room))
     out = 1.0 - goal_in
     if LEFT_OUT in r.columns:
         reach_out, reach_in, estimated = pooled(col(LEFT_OUT), out), pooled(col(LEFT_IN), goal_in), False
     else:
-        (reach_out, reach_in), estimated = reaching_from_aggregates(col("episodes_left_start"), out), True
+        (reach_out, reach_in), estimated = reaching_from_aggregates(col(C.EPISODES_LEFT.name()), out), True
     ls = [links[e] for e in r.epochs[keep] if e in links]
     arr = lambda f: np.array([getattr(x, f) for x in ls], float)
     alp = {}
@@ -206,7 +207,7 @@ def chain_row(r: analysis.RunData, links: dict[int, ClusterLinks], start_room: s
     return ChainRow(
         first=first,
         last=last,
-        supply=window_mean(col("stored_outside_start")),
+        supply=window_mean(col(C.STORED_OUTSIDE.name())),
         held=window_mean(arr("held")),
         top=window_mean(arr("top")),
         majority=window_mean(arr("majority")),

@@ -28,12 +28,13 @@ import numpy as np
 
 from grimgep.grim.records import ClusterRecord
 from grimgep.suite import analysis, experiments
+from grimgep.training import columns as C
 from grimgep.training import runs
 from grimgep.training.ground_truth import TV_CLUSTER_THRESHOLD
 
 FORMATS = ("png", "pdf")
 #: ``metrics.csv`` columns of the goals' rooms (``goal_room_<room>``), drawn as ``rooms.{png,pdf}``.
-ROOM_PREFIX = "goal_room_"
+ROOM_PREFIX = C.GOAL_ROOM.prefix
 #: What a curve's line and band show: ``mean`` ± s.e. over seeds, or ``iqm`` with a 95% bootstrap band.
 STATS = ("mean", "iqm")
 #: Bootstrap repetitions of the IQM bands (generator seeded 0: a figure is the same each time).
@@ -114,7 +115,7 @@ def categories_of(groups: dict[experiments.Method, list[analysis.RunData]]) -> t
     """(column prefix, names) of the per-category goal shares: ``goal_share_`` (a goal counts for
     every object it shows) when logged, else the exclusive ``goal_frac_`` of older runs."""
     first = next(iter(groups.values()))[0]
-    prefix = "goal_share_" if any(c.startswith("goal_share_") for c in first.columns) else "goal_frac_"
+    prefix = C.GOAL_SHARE.prefix if C.GOAL_SHARE.of(first.columns) else C.GOAL_FRAC.prefix
     return prefix, [c[len(prefix) :] for c in first.columns if c.startswith(prefix)]
 
 
@@ -198,15 +199,15 @@ def performance_figure(a: _FigureArgs, title: str, floors) -> list[pathlib.Path]
     """``performance``: each test set's score (the floors on the headline's) and the TV share."""
     first = next(iter(a.groups.values()))[0]
     headline = first.test_sets[0] if first.test_sets else ""
-    cols = [("test_success", f"test performance ({headline})", 1.0, "success")]
-    cols += [(f"test_{t}", f"test performance ({t})", 1.0, "success") for t in first.test_sets[1:]]
+    cols = [(C.TEST_SUCCESS.name(), f"test performance ({headline})", 1.0, "success")]
+    cols += [(C.TEST.name(set=t), f"test performance ({t})", 1.0, "success") for t in first.test_sets[1:]]
     tv_col = analysis.tv_column(first.columns)
     if tv_col in first.columns:
         cols.append((tv_col, "sampled goals showing the active TV", 100.0, "% of goals"))
     fig, axes = _pyplot().subplots(1, len(cols), figsize=(4.2 * len(cols), 3.4), squeeze=False)
     for ax, (c, t, s, yl) in zip(axes[0], cols, strict=True):
         panel(ax, a.groups, c, t, a.window, a.p, a.colors, s, yl, a.stat)
-        if c == "test_success" and floors is not None:
+        if c == C.TEST_SUCCESS.name() and floors is not None:
             floor_lines(ax, floors)
     caption = title or f"{a.band} over seeds, {a.window}-epoch smoothing; dots: Welch p < {a.p} vs reference"
     return _finish(fig, axes[0, 0], caption, a.out, "performance", a.overwrite)
@@ -291,20 +292,22 @@ def measures_figure(groups, test_set, floors, out, window, p, colors, stat, over
     score by goal room with the floors of that room's goals, where the episodes ended, where the
     agent went; nothing when the runs logged none."""
     columns = analysis.measure_columns(groups, test_set)
-    columns += [c for c in ("episodes_left_start",) if all(c in r.columns for rs in groups.values() for r in rs)]
+    columns += [c for c in (C.EPISODES_LEFT.name(),) if all(c in r.columns for rs in groups.values() for r in rs)]
     if not columns:
         return []
     plt = _pyplot()
     ncol = min(4, len(columns))
     nrow = -(-len(columns) // ncol)
     fig, axes = plt.subplots(nrow, ncol, figsize=(3.6 * ncol, 3.0 * nrow), squeeze=False)
-    room_prefix = f"eval_{test_set}_room_"
+    room_prefix = C.EVAL_ROOM.name(set=test_set, room="")
     for k, c in enumerate(columns):
         ax = axes[k // ncol, k % ncol]
         panel(ax, groups, c, c.removeprefix("eval_"), window, p, colors, 1.0, "", stat)
         if floors is not None and c.startswith(room_prefix):
             floor_lines(ax, floors, c.removeprefix(room_prefix))
-        if floors is not None and c == f"eval_{test_set}_in_goal_room":  # the share a policy never leaving reaches
+        if floors is not None and c == C.EVAL_IN_GOAL_ROOM.name(
+            set=test_set
+        ):  # the share a policy never leaving reaches
             ax.axhline(floors.in_start_room_share, color="0.4", ls=(0, (2, 2)), lw=0.8, zorder=1)
             ax.annotate(
                 "never leaving the start room",

@@ -44,6 +44,7 @@ import numpy as np
 
 from grimgep.grim.records import ClusterRecord
 from grimgep.suite import analysis
+from grimgep.training import columns as C
 from grimgep.training import runs
 
 #: The room a run's episodes start in, by the env id's name (``grimgep/Explore3D-v1`` -> Explore3D).
@@ -65,8 +66,8 @@ def window_mean(values: np.ndarray, epochs: np.ndarray, last: int | None) -> flo
 def room_share(r: analysis.RunData, room: str, option: str = "--start-room") -> np.ndarray:
     """(E,) share of each epoch's goals whose state lies in ``room``; NaN for a probe run that logged
     no goal rooms (a run from before the probe logged them: `horizon-probe`'s, at `704cae7`)."""
-    col = f"goal_room_{room}"
-    rooms = sorted(c[len("goal_room_") :] for c in r.columns if c.startswith("goal_room_"))
+    col = C.GOAL_ROOM.name(room=room)
+    rooms = sorted(C.GOAL_ROOM.parts(c)["room"] for c in C.GOAL_ROOM.of(r.columns))
     if r.method.probe and not rooms:
         return np.full(len(r.epochs), np.nan)
     if col not in r.columns:
@@ -253,7 +254,7 @@ def run_measures(
         row[f"{k}_last"] = window_mean(series[upto], r.epochs[upto], last)
     for k, c in (("iso", "grim_tv_isolation"), ("purity", "grim_room_purity")):
         row[k] = float(np.nanmean(r.columns[c])) if c in r.columns else math.nan
-    for k in ("stored_outside_start", "stored_episodes_left_start"):
+    for k in (C.STORED_OUTSIDE.name(), C.STORED_EPISODES_LEFT.name()):
         row[k] = float(r.columns[k][at]) if k in r.columns else math.nan
     return row
 

@@ -21,6 +21,7 @@ import numpy as np
 
 from grimgep.envs.adapters import resize_image
 from grimgep.envs.protocol import Evaluator, GoalOutcomes, OutcomeDescriber
+from grimgep.training import columns as C
 from grimgep.training.ground_truth import StepRecord, StoredGroundTruth
 
 #: ``policy(obs (n, H, W, 3) uint8) -> (latents (n, L), actions (n, A))``; None: uniform random actions.
@@ -182,8 +183,8 @@ def outcome_columns(res: TestSetResult) -> dict[str, float]:
     for i, room in enumerate(o.room_names):
         in_room = o.goal_room == i
         if in_room.any():
-            out[f"eval_{res.name}_room_{room}"] = float(res.success[in_room].mean())
-    out[f"eval_{res.name}_in_goal_room"] = float(np.mean(o.final_room == o.goal_room))
-    out[f"eval_{res.name}_distance"] = float(o.distance.mean())
-    out[f"eval_{res.name}_heading_deg"] = float(o.heading_error.mean())
+            out[C.EVAL_ROOM.name(set=res.name, room=room)] = float(res.success[in_room].mean())
+    out[C.EVAL_IN_GOAL_ROOM.name(set=res.name)] = float(np.mean(o.final_room == o.goal_room))
+    out[C.EVAL_DISTANCE.name(set=res.name)] = float(o.distance.mean())
+    out[C.EVAL_HEADING.name(set=res.name)] = float(o.heading_error.mean())
     return out

@@ -22,6 +22,7 @@ from grimgep.imgep.buffer import HERBatch
 from grimgep.imgep.sac import SACBatch, SACStats
 from grimgep.imgep.samplers import EpochOutcome, EpochReport, RefreshContext
 from grimgep.perf import Laps, torch_dtype
+from grimgep.training import columns as C
 from grimgep.training.collect import Episodes, TestSetResult
 from grimgep.training.parts import RunParts
 from grimgep.training.resolve import ResolvedRun
@@ -65,7 +66,7 @@ class PhaseTimes:
     eval: float = 0.0  # the test sets
 
     def columns(self) -> dict[str, float]:
-        return {f"time_{f.name}": getattr(self, f.name) for f in dataclasses.fields(self)}
+        return {C.TIME.name(phase=f.name): getattr(self, f.name) for f in dataclasses.fields(self)}
 
 
 @dataclasses.dataclass

@@ -17,6 +17,8 @@ import dataclasses
 
 import numpy as np
 
+from grimgep.training import columns as C
+
 #: A cluster is a *TV cluster* when at least this share of its states shows the active TV.
 TV_CLUSTER_THRESHOLD = 0.8
 
@@ -141,11 +143,11 @@ class StoredGroundTruth:
         n_ep = self.n_states // states_per_episode
         new = self._room_now[new_idx].reshape(-1, states_per_episode) != 0  # (n, T+1)
         return {
-            "stored_outside_start": float(outside.mean()) if self.n_states else float("nan"),
-            "stored_episodes_left_start": float(outside[: n_ep * states_per_episode].reshape(n_ep, -1).any(1).mean())
+            C.STORED_OUTSIDE.name(): float(outside.mean()) if self.n_states else float("nan"),
+            C.STORED_EPISODES_LEFT.name(): float(outside[: n_ep * states_per_episode].reshape(n_ep, -1).any(1).mean())
             if n_ep
             else float("nan"),
-            "episodes_left_start": float(new.any(1).mean()) if len(new) else float("nan"),
+            C.EPISODES_LEFT.name(): float(new.any(1).mean()) if len(new) else float("nan"),
         }
 
     def left_by_goal(self, states_per_episode: int, new_idx: np.ndarray, goal_rooms: np.ndarray) -> dict[str, float]:
@@ -160,7 +162,7 @@ class StoredGroundTruth:
         if goal_out.shape != left.shape:
             raise ValueError(f"{len(goal_out)} goal rooms for {len(left)} episodes")
         share = lambda m: float(left[m].mean()) if m.any() else float("nan")
-        return {"left_start_goal_outside": share(goal_out), "left_start_goal_inside": share(~goal_out)}
+        return {C.LEFT_GOAL_OUTSIDE.name(): share(goal_out), C.LEFT_GOAL_INSIDE.name(): share(~goal_out)}
 
     def rooms_now(self, flat_idx: np.ndarray) -> np.ndarray | None:
         """Room index (n,) of stored states, known at collection without rendering; None for an env

@@ -14,6 +14,7 @@ import numpy as np
 
 from grimgep.grim.records import ClusterRecord
 from grimgep.imgep.samplers import EpochReport
+from grimgep.training import columns as C
 from grimgep.training.collect import outcome_columns
 from grimgep.training.epoch import EpochResult, PhaseTimes
 from grimgep.training.ground_truth import composition
@@ -26,14 +27,8 @@ COMPOSITION_SAMPLE = 2000
 #: Salt of the logger's sample keys (:func:`sample_keys`): the logs never draw from the run's
 #: generator, so what is logged cannot change what is trained.
 LOG_STREAM = 0x106
-#: SAC's statistics as ``metrics.csv`` columns.
-SAC_COLUMNS = {
-    "q_loss": "q_loss",
-    "policy_loss": "policy_loss",
-    "alpha": "entropy_coef",
-    "entropy": "entropy",
-    "q_mean": "q_mean",
-}
+#: The clusters' quality figures (``StoredGroundTruth.cluster_record``'s ``quality``) as columns.
+QUALITY_COLUMNS = {"tv_isolation": C.TV_ISOLATION, "room_purity": C.ROOM_PURITY, "tv_clusters": C.TV_CLUSTERS}
 
 
 def splitmix64(x: np.ndarray) -> np.ndarray:
@@ -116,10 +111,8 @@ class EpochRecorder:
             report.record = report.record.with_ground_truth(list(self.parts.truth.categories), gt)
         else:  # a dict of a sampler's own
             report.record.update(gt)
-        return {
-            f"grim_{k}": gt["quality"][k] if "quality" in gt else float("nan")
-            for k in ("tv_isolation", "room_purity", "tv_clusters")
-        }
+        quality = gt.get("quality", {})
+        return {c.name(): quality.get(k, float("nan")) for k, c in QUALITY_COLUMNS.items()}
 
     def record(self, r: EpochResult) -> EpochLog:
         """The epoch's log: the ground truth of its clusters first (timed as ``time_log``), then its row."""
@@ -137,19 +130,21 @@ class EpochRecorder:
         return EpochLog(row, record, r.collected.goal_images, frames, times, tests)
 
     def row(self, r: EpochResult, quality: dict[str, float], times: PhaseTimes) -> dict[str, float]:
-        """The epoch's ``metrics.csv`` row, column by column (``wall_time`` is the logger's)."""
-        row: dict[str, float] = {"epoch": r.epoch, "env_steps": r.env_steps}
+        """The epoch's ``metrics.csv`` row, column by column (:mod:`grimgep.training.columns`;
+        ``wall_time`` is the logger's). A sampler's metric named as a loop column is refused."""
+        row: dict[str, float] = {C.EPOCH.name(): r.epoch, C.ENV_STEPS.name(): r.env_steps}
         test = {name: float(t.success.mean()) for name, t in r.tests.items()}
         if self.evaluates:
             for k, name in enumerate(self.test_sets):
                 v = test.get(name, float("nan"))
                 if k == 0:
-                    row["test_success"] = v
-                row[f"test_{name}"] = v
+                    row[C.TEST_SUCCESS.name()] = v
+                row[C.TEST.name(set=name)] = v
         row.update(self.goal_columns(r))
-        row.update({f"vae_{k}": v for k, v in r.vae_stats.items()})
-        for attr, column in SAC_COLUMNS.items():
-            row[column] = getattr(r.sac_stats, attr) if r.sac_stats else float("nan")
+        row.update({C.VAE.name(stat=k): v for k, v in r.vae_stats.items()})
+        for attr, column in C.SAC_COLUMNS.items():
+            row[column.name()] = getattr(r.sac_stats, attr) if r.sac_stats else float("nan")
+        C.check_sampler_metrics(r.report.metrics, type(self.parts.sampler).__name__)
         row.update(r.report.metrics)
         row.update(quality)
         for t in r.tests.values():
@@ -163,12 +158,12 @@ class EpochRecorder:
         if got.goal_categories is not None:
             categories, label_names = self.goal_names
             for i, c in enumerate(categories):
-                out[f"goal_frac_{c}"] = float(np.mean(got.goal_categories == i))  # exclusive: one per goal
+                out[C.GOAL_FRAC.name(category=c)] = float(np.mean(got.goal_categories == i))  # exclusive: one per goal
             for i, c in enumerate(label_names):
-                out[f"goal_share_{c}"] = float(np.mean(got.goal_labels[:, i]))  # every label the goal shows
+                out[C.GOAL_SHARE.name(label=c)] = float(np.mean(got.goal_labels[:, i]))  # every label the goal shows
         if got.goal_rooms is not None:
             for i, room in enumerate(self.parts.truth.room_names):
-                out[f"goal_room_{room}"] = float(np.mean(got.goal_rooms == i))  # where the goal's agent stands
+                out[C.GOAL_ROOM.name(room=room)] = float(np.mean(got.goal_rooms == i))  # where the goal's agent stands
         if self.parts.truth is not None:  # where the agent went: stored states and episodes outside the start room
             out.update(self.parts.truth.where_stored(self.states_per_episode, got.flat_idx))
             if got.goal_rooms is not None:  # and whether an episode left it, by where its goal lies

@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from grimgep.grim.records import ClusterRecord
+from grimgep.training import columns
 
 CONFIG = "config.json"
 METRICS = "metrics.csv"
@@ -324,8 +325,8 @@ def read_metrics(path: pathlib.Path) -> list[dict[str, str]]:
 
 def is_timing(column: str) -> bool:
     """Whether a ``metrics.csv`` column measures time (``wall_time``, ``time_*``), not a result:
-    what two runs that compute the same may differ in."""
-    return column == "wall_time" or column.startswith("time_")
+    what two runs that compute the same may differ in (:func:`grimgep.training.columns.is_timing`)."""
+    return columns.is_timing(column)
 
 
 def results_only(rows: list[dict[str, str]]) -> list[dict[str, str]]:
