@@ -32,6 +32,18 @@ class AlpEstimator(enum.StrEnum):
     learnt then has ALP 0 instead of a positive one from the noise of its half-means."""
 
 
+class HistoryReading(enum.StrEnum):
+    """Which epochs a cluster's performance history holds (``--grim.history-reading``): the paper keeps
+    "only the last l epochs" of each history."""
+
+    calendar = "calendar"
+    """The last ``window`` epochs of the run: an entry for each of them in which a goal of the cluster
+    was attempted (the paper's loop appends each epoch's mean, then keeps the last l epochs)."""
+    attempts = "attempts"
+    """The last ``window`` epochs in which a goal of the cluster was attempted, however far back (for a
+    cluster drawn once in ten epochs, 500 epochs): the reading every archived experiment ran with."""
+
+
 class GmmCovariance(enum.StrEnum):
     """The GMM's covariance (``--grim.clustering.gmm-covariance``: sklearn's ``covariance_type``)."""
 
@@ -133,6 +145,10 @@ class GrimConfig:
     """Share of the bandit's probability spread uniformly over clusters."""
     window: int = 50
     """l: epochs kept in each cluster's performance history."""
+    history_reading: HistoryReading = HistoryReading.calendar
+    """`calendar`: a history holds the run's last `window` epochs (those with attempts); `attempts`: the last
+    `window` epochs with attempts, however old (``docs/horizon``: at epoch 200 of a 3D run every cluster's
+    50 such epochs reach back 96 to 200 epochs, and the two readings' bandits are 0.73 apart in total variation)."""
     history_epochs: int = 0
     """Keep the (goal, last state) pairs of the last this many epochs only, and forget older ones; 0 keeps every
     pair (the paper's rule). Every stored pair is re-encoded each epoch, so with 0 a GRIMGEP epoch's time and
@@ -156,6 +172,12 @@ class GrimConfig:
         except ValueError:
             raise ValueError(
                 f"alp_estimator must be one of {[e.value for e in AlpEstimator]}, got {self.alp_estimator!r}"
+            ) from None
+        try:
+            self.history_reading = HistoryReading(self.history_reading)  # typed from here on
+        except ValueError:
+            raise ValueError(
+                f"history_reading must be one of {[h.value for h in HistoryReading]}, got {self.history_reading!r}"
             ) from None
         check_bandit(self.temperature, self.uniform_share)
         if self.window < 2:

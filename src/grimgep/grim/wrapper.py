@@ -38,7 +38,7 @@ from grimgep.grim.clustering import (
     estimator_from_arrays,
     fit_gmm,
 )
-from grimgep.grim.config import AlpEstimator, ClusterSampling, GrimConfig
+from grimgep.grim.config import AlpEstimator, ClusterSampling, GrimConfig, HistoryReading
 from grimgep.grim.records import ClusterRecord, ClusterState
 from grimgep.imgep.samplers import EpochReport, GoalSampler, categorical_sample, check_sampler
 from grimgep.imgep.vae import LATENT_CHUNK
@@ -378,7 +378,7 @@ class Grimgep:
         self.leaning = None  # the lean named a cluster of the clustering this refit replaces
         emb_stats, aics = self._refit(images, rng, clock)
         K = self.gmm.n_components
-        values, lengths, alp_paper, noise, shuffled = self._histories(reward_encode, K)
+        values, lengths, alp_paper, noise, shuffled = self._histories(reward_encode, K, epoch)
         self.alp = (
             alp_math.denoised_alp(alp_paper, noise) if self.cfg.alp_estimator is AlpEstimator.denoised else alp_paper
         )
@@ -429,9 +429,11 @@ class Grimgep:
         self._version += 1
         return emb_stats, aics
 
-    def _histories(self, reward_encode: Callable[[np.ndarray], np.ndarray], K: int):
-        """The ALP estimation component on every attempted pair, under the current clustering and reward
-        VAE: ``(values (K, window), lengths (K,), alp_paper (K,), noise (K,), shuffled (K,))``."""
+    def _histories(self, reward_encode: Callable[[np.ndarray], np.ndarray], K: int, epoch: int = 0):
+        """The ALP estimation component on the attempted pairs, under the current clustering and reward
+        VAE: ``(values (K, window), lengths (K,), alp_paper (K,), noise (K,), shuffled (K,))``. The
+        calendar reading (``cfg.history_reading``) uses the pairs of the last ``window`` epochs up to
+        ``epoch`` (0: the newest pair's), the attempts reading every pair."""
         h = self.history
         if not h.n:
             return np.zeros((K, 0)), np.zeros(K, np.int64), np.zeros(K), np.zeros(K), np.zeros(K)
@@ -440,7 +442,12 @@ class Grimgep:
         z_goal = self.goal_latents(reward_encode, h.goals, h.n)  # = reward_encode(h.goals[: h.n])
         z_last = self.last_latents(reward_encode, h.lasts, h.n)
         perf = -np.linalg.norm(z_last - z_goal, axis=1)
-        values, lengths = alp_math.cluster_histories(perf, goal_clusters, h.epochs[: h.n], K, self.cfg.window)
+        epochs = h.epochs[: h.n]
+        if self.cfg.history_reading is HistoryReading.calendar:
+            now = epoch or int(epochs.max())
+            recent = epochs > now - self.cfg.window  # (P,) the pairs of the last `window` epochs
+            perf, goal_clusters, epochs = perf[recent], goal_clusters[recent], epochs[recent]
+        values, lengths = alp_math.cluster_histories(perf, goal_clusters, epochs, K, self.cfg.window)
         alp_paper = alp_math.alp_from_histories(values, lengths)  # (K,)
         noise = alp_math.alp_noise_from_histories(values, lengths)  # (K,) ALP from noise alone
         # the shuffled-epochs estimate, for the logs: its own generator, so the run's draws stay the same

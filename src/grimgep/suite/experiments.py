@@ -13,7 +13,7 @@ import dataclasses
 import functools
 from collections.abc import Callable
 
-from grimgep.grim.config import AlpEstimator, ClusteringConfig, ClusterSampling, GrimConfig
+from grimgep.grim.config import AlpEstimator, ClusteringConfig, ClusterSampling, GrimConfig, HistoryReading
 from grimgep.imgep.config import SAMPLER_LABELS
 from grimgep.perf import Precision
 from grimgep.training import config as config_mod
@@ -203,6 +203,13 @@ def playground_paper() -> TrainConfig:
     return config_mod.paper()
 
 
+def archived_reading(cfg: TrainConfig) -> TrainConfig:
+    """``cfg`` with GRIMGEP's history in the `attempts` reading (``GrimConfig.history_reading``): the
+    reading the archived runs of the experiments built on it ran with, so that re-running one of them
+    reproduces its archive. New GRIMGEP runs default to the `calendar` reading, the paper's."""
+    return dataclasses.replace(cfg, grim=dataclasses.replace(cfg.grim, history_reading=HistoryReading.attempts))
+
+
 def playground_quick_2d() -> TrainConfig:
     """`quick` on PlaygroundRGB, shortened for a 2-core CPU sweep (one torch thread per run).
 
@@ -210,7 +217,7 @@ def playground_quick_2d() -> TrainConfig:
     10 epochs, and Skew-Fit's log p(x) from 4 latent samples instead of 10: Skew-Fit's
     priority refresh over the whole buffer otherwise dominates the epoch on one core.
     """
-    cfg = config_mod.quick()
+    cfg = archived_reading(config_mod.quick())
     return dataclasses.replace(
         cfg,
         epochs=40,
@@ -231,7 +238,7 @@ def playground_repro_2d() -> TrainConfig:
     Skew-Fit's log p(x) from 4 latent samples, and the VAE trained (and everything refreshed)
     every 3rd epoch from epoch 10 (``benchmarks/bench_sampler_epochs.py`` sized it).
     """
-    cfg = config_mod.quick()
+    cfg = archived_reading(config_mod.quick())
     return dataclasses.replace(
         cfg,
         epochs=32,

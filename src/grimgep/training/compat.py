@@ -28,6 +28,7 @@ LEGACY_DEFAULTS: dict[str, dict[str, Any]] = {
     "VAEConfig": {"recon_reduction": "sum", "min_variance": 0.0, "clamp_output": False},
     "SamplerConfig": {"skew_decoder_logvar": 0.0},
     "ClusteringConfig": {"backbone_runtime": "torch", "backbone_input": 0},
+    "GrimConfig": {"history_reading": "attempts"},
 }
 
 
