@@ -12,6 +12,8 @@ not_in_nav: |
   **/chain.md
   **/buffer_rooms.md
   horizon/refit_probe.md
+  horizon/history_window.md
+  horizon/cluster_study.md
   probe/landscape/pixels.md
 theme:
   name: material
