@@ -83,6 +83,8 @@ nav:
       - perf-3d: perf-3d/README.md
       - perf-2d: perf-2d/README.md
       - The paper's horizon: horizon/README.md
+      - "horizon: the pilot": horizon/pilot.md
+      - "horizon: clusters and rooms": horizon/clusters.md
       - fp32 vs bf16: precision/README.md
   - Benchmarks:
       - Overview: benchmarks/README.md
