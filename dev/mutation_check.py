@@ -62,8 +62,8 @@ MUTATIONS = [
     (
         "GRIMGEP never fits",
         "src/grimgep/grim/wrapper.py",
-        "        stats = self.update(outcome.images, outcome.reward_encode, outcome.rng)\n",
-        "        stats = {'n_clusters': 0, 'alp': [0.0]}\n",
+        "        record = self.update(outcome.images, outcome.reward_encode, outcome.rng, outcome.epoch)\n",
+        "        record = ClusterRecord(epoch=outcome.epoch, n_clusters=0, alp=[0.0], probs=[1.0], sizes=[0])\n",
         "tests/test_architecture.py::test_plug_in_example_runs",
     ),
     (
@@ -112,8 +112,8 @@ MUTATIONS = [
     (
         "a count the config fixes: the sampler refreshed twice after each VAE epoch (the test asked for >= 2)",
         "src/grimgep/training/epoch.py",
-        "        self.buffer.refresh_latents(self.encode)\n        self.refresh_sampler(epoch)\n",
-        "        self.buffer.refresh_latents(self.encode)\n        self.refresh_sampler(epoch)\n"
+        "        self.parts.buffer.refresh_latents(self.encode)\n        self.refresh_sampler(epoch)\n",
+        "        self.parts.buffer.refresh_latents(self.encode)\n        self.refresh_sampler(epoch)\n"
         "        self.refresh_sampler(epoch)\n",
         "tests/test_loop.py::test_loop_on_a_foreign_env_with_a_protocol_only_sampler_inside_grimgep",
     ),

@@ -168,8 +168,8 @@ def test_every_experiment_builds_valid_configs(name: str) -> None:
     assert len(keys) == len(grid)  # no two runs share a folder
     for m, seed, cfg in grid:
         assert experiments.method_of(cfg) == m and cfg.seed == seed
-        if m.oracle_lean:  # a diagnostic: compared with its GRIM method's runs of another experiment, given beside
-            assert m.reference == dataclasses.replace(m, oracle_lean=0.0)
+        if m.oracle_lean or m.novelty_fit_k:  # compared with its GRIM method's runs of another experiment
+            assert m.reference == dataclasses.replace(m, oracle_lean=0.0, novelty_fit_k=0)
         elif m.cluster_sampling == "uni" or not name.startswith("ablation"):
             assert m.reference is None or m.reference in exp.methods  # every comparison has its reference
     assert experiments.get("paper-3d").seeds == 15 and experiments.get("paper-2d").seeds == 10

@@ -106,7 +106,7 @@ def test_a_training_step_is_adams_first_step_on_the_loss_and_is_seeded():
     assert got["loss"] == pytest.approx(loss.item(), rel=1e-6)
     group = tr.opt.param_groups[0]
     for p0, p1 in zip(ref.parameters(), tr.model.parameters(), strict=True):
-        want = p0.detach() - group["lr"] * p0.grad / (p0.grad.abs() + group["eps"])
+        want = p0.detach() - TINY.lr * p0.grad / (p0.grad.abs() + group["eps"])  # the config's rate
         torch.testing.assert_close(p1.detach(), want, rtol=1e-5, atol=1e-8)
     losses = []
     for _ in range(2):

@@ -44,6 +44,17 @@ class HistoryReading(enum.StrEnum):
     cluster drawn once in ten epochs, 500 epochs): the reading every archived experiment ran with."""
 
 
+class FitSample(enum.StrEnum):
+    """Which stored states the clustering is fitted on (``--grim.clustering.fit-sample``)."""
+
+    uniform = "uniform"
+    """``fit_max_states`` goal candidates drawn uniformly (the paper's reading: all states, subsampled)."""
+    novelty = "novelty"
+    """Beyond the paper: ``fit_max_states`` candidates drawn without replacement by the underlying sampler's
+    ``p_imgep`` (CountBased's or Skew-Fit's novelty), for the PCA and the GMM, so that rare states weigh in
+    the fit; every candidate is still labelled."""
+
+
 class GmmCovariance(enum.StrEnum):
     """The GMM's covariance (``--grim.clustering.gmm-covariance``: sklearn's ``covariance_type``)."""
 
@@ -79,6 +90,9 @@ class ClusteringConfig:
     """Candidate component counts for AIC selection."""
     fit_max_states: int = 5000
     """GMM (and PCA) fit on at most this many random stored states; prediction covers all."""
+    fit_sample: FitSample = FitSample.uniform
+    """How those states are drawn: `uniform` (the paper's), or `novelty` (by the underlying sampler's
+    distribution: beyond the paper, ``docs/horizon/clusters.md``)."""
     gmm_covariance: GmmCovariance = GmmCovariance.full
     """sklearn GaussianMixture covariance_type."""
     gmm_max_iter: int = 100
@@ -119,7 +133,11 @@ class ClusteringConfig:
             raise ValueError("aic_candidates must be > 0, fit_max_states > 1 and pca_dim > 0")
         if self.vae_batches_per_epoch < 0:
             raise ValueError("vae_batches_per_epoch must be >= 0")
-        for name, kind in (("gmm_covariance", GmmCovariance), ("backbone_runtime", BackboneRuntime)):
+        for name, kind in (
+            ("gmm_covariance", GmmCovariance),
+            ("backbone_runtime", BackboneRuntime),
+            ("fit_sample", FitSample),
+        ):
             try:
                 setattr(self, name, kind(getattr(self, name)))  # typed from here on
             except ValueError:

@@ -38,7 +38,7 @@ from grimgep.grim.clustering import (
     estimator_from_arrays,
     fit_gmm,
 )
-from grimgep.grim.config import AlpEstimator, ClusterSampling, GrimConfig, HistoryReading
+from grimgep.grim.config import AlpEstimator, ClusterSampling, FitSample, GrimConfig, HistoryReading
 from grimgep.grim.records import ClusterRecord, ClusterState
 from grimgep.imgep.samplers import EpochReport, GoalSampler, categorical_sample, check_sampler
 from grimgep.imgep.vae import LATENT_CHUNK
@@ -413,11 +413,17 @@ class Grimgep:
         n = len(images)
         self.n_stored = n
         cand = np.flatnonzero(self.candidates[:n])  # (Nc,) the goal candidates among the stored states
-        emb_stats = self.embedder.train(lambda bs: images[cand[np.sort(rng.integers(len(cand), size=bs))]], cand)
+        m = min(len(cand), self.cfg.clustering.fit_max_states)
+        weights = self.fit_weights(cand)  # (Nc,) or None: uniform, the paper's
+        if weights is None:
+            emb_stats = self.embedder.train(lambda bs: images[cand[np.sort(rng.integers(len(cand), size=bs))]], cand)
+        else:  # the embedder's own fit (PCA) on a novelty-weighted draw too: it draws every candidate it is given
+            pick = cand[np.sort(rng.choice(len(cand), m, replace=False, p=weights))]
+            emb_stats = self.embedder.train(lambda bs: images[np.sort(rng.choice(cand, size=bs, p=weights))], pick)
         clock.lap("embedder_train")
         x = self.embedder.embed_stored(images, n)  # (N, d)
         clock.lap("embed_stored")
-        fit = x[cand[np.sort(rng.choice(len(cand), min(len(cand), self.cfg.clustering.fit_max_states), replace=False))]]
+        fit = x[cand[np.sort(rng.choice(len(cand), m, replace=False, p=weights))]]
         self.gmm, aics = fit_gmm(fit, self.cfg.clustering, rng, self.gmm_warm, self.embedder.drift())
         clock.lap("gmm_fit")
         self.labels[:] = -1
@@ -428,6 +434,17 @@ class Grimgep:
         self.fitted = True
         self._version += 1
         return emb_stats, aics
+
+    def fit_weights(self, cand: np.ndarray) -> np.ndarray | None:
+        """The fit sample's distribution over the candidates ``cand`` (Nc,): None for the uniform draw (the
+        paper's); for ``fit_sample = novelty`` the underlying sampler's ``p_imgep`` on them, renormalised
+        (uniform where it has fewer positive entries than the sample needs)."""
+        if self.cfg.clustering.fit_sample is not FitSample.novelty:
+            return None
+        p = np.asarray(self.inner.goal_probs(), np.float64)[cand]  # (Nc,)
+        if np.count_nonzero(p) < min(len(cand), self.cfg.clustering.fit_max_states):
+            return None
+        return p / p.sum()
 
     def _histories(self, reward_encode: Callable[[np.ndarray], np.ndarray], K: int, epoch: int = 0):
         """The ALP estimation component on the attempted pairs, under the current clustering and reward

@@ -13,7 +13,7 @@ import dataclasses
 import functools
 from collections.abc import Callable
 
-from grimgep.grim.config import AlpEstimator, ClusteringConfig, ClusterSampling, GrimConfig, HistoryReading
+from grimgep.grim.config import AlpEstimator, ClusteringConfig, ClusterSampling, FitSample, GrimConfig, HistoryReading
 from grimgep.imgep.config import SAMPLER_LABELS
 from grimgep.perf import Precision
 from grimgep.training import config as config_mod
@@ -43,6 +43,9 @@ class Method:
     oracle_lean: float = 0.0
     """A diagnostic, never a method (``TrainConfig.oracle_lean``): this share of GRIMGEP's cluster draws
     goes to the cluster holding the most stored states outside the start room, by ground truth."""
+    novelty_fit_k: int = 0
+    """Beyond the paper: GRIMGEP's clustering fitted on a novelty-weighted sample
+    (``ClusteringConfig.fit_sample`` `novelty`) with this many components; 0: the run's clustering."""
     name: SamplerName = dataclasses.field(init=False, compare=False, repr=False)
     """``sampler`` parsed once, at construction."""
 
@@ -58,6 +61,8 @@ class Method:
             raise ValueError(f"fair_start {self.fair_start} needs a GRIM-LP method, not {self.sampler!r}")
         if self.oracle_lean and not self.grim:
             raise ValueError(f"oracle_lean {self.oracle_lean} needs a GRIM method, not {self.sampler!r}")
+        if self.novelty_fit_k and not self.grim:
+            raise ValueError(f"novelty_fit_k {self.novelty_fit_k} needs a GRIM method, not {self.sampler!r}")
 
     @property
     def grim(self) -> bool:
@@ -83,6 +88,8 @@ class Method:
             name += ", oracle goals (probe)"
         if self.oracle_lean:
             name += f", {self.oracle_lean:.0%} of draws to the most-outside cluster (oracle lean)"
+        if self.novelty_fit_k:
+            name += f", novelty-weighted fit, k = {self.novelty_fit_k}"
         return name
 
     @property
@@ -101,6 +108,8 @@ class Method:
             key += f"-fair{self.fair_start}"
         if self.oracle_lean:
             key += f"-lean{self.oracle_lean:g}"
+        if self.novelty_fit_k:
+            key += f"-nov{self.novelty_fit_k}"
         return key
 
     @property
@@ -121,6 +130,8 @@ class Method:
             return None
         if self.oracle_lean:
             return dataclasses.replace(self, oracle_lean=0.0)
+        if self.novelty_fit_k:
+            return dataclasses.replace(self, novelty_fit_k=0)
         if self.fair_start:
             return dataclasses.replace(self, fair_start=0)
         if self.cluster_sampling is ClusterSampling.uni:
@@ -130,6 +141,11 @@ class Method:
     def apply(self, cfg: TrainConfig) -> TrainConfig:
         sampler = dataclasses.replace(cfg.sampler, name=self.sampler, alpha=self.alpha)
         grim = dataclasses.replace(cfg.grim, alp_estimator=self.alp_estimator, fair_start_goals=self.fair_start)
+        if self.novelty_fit_k:
+            clustering = dataclasses.replace(
+                grim.clustering, fit_sample=FitSample.novelty, n_clusters=self.novelty_fit_k
+            )
+            grim = dataclasses.replace(grim, clustering=clustering)
         return dataclasses.replace(
             cfg,
             sampler=sampler,
@@ -149,7 +165,9 @@ def method_of(cfg: TrainConfig) -> Method:
     estimator = AlpEstimator(cfg.grim.alp_estimator) if lp else AlpEstimator.paper
     fair = int(cfg.grim.fair_start_goals) if lp else 0
     lean = float(cfg.oracle_lean) if name.grim else 0.0
-    return Method(cfg.sampler.name, alpha, mode, estimator, fair, bool(cfg.probe), lean)
+    clustering = cfg.grim.clustering
+    novelty_k = int(clustering.n_clusters) if name.grim and FitSample(clustering.fit_sample) is FitSample.novelty else 0
+    return Method(cfg.sampler.name, alpha, mode, estimator, fair, bool(cfg.probe), lean, novelty_k)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -509,6 +527,15 @@ EXPERIMENTS: dict[str, Experiment] = {
             explore3d_horizon_short,
             (Method("grim-countbased", -1.0, oracle_lean=0.3),),
             seeds=1,
+        ),
+        Experiment(
+            "horizon-clusters",
+            "does a clustering that gives rare states their own clusters lead exploration out of the TV room? "
+            "GRIM-CountBased at horizon-3d's design with its clustering fitted on a novelty-weighted sample, k = 50 "
+            f"(beyond the paper), {HORIZON_SHORT_EPOCHS} epochs, 2 seeds",
+            explore3d_horizon_short,
+            (Method("grim-countbased", -1.0, novelty_fit_k=50),),
+            seeds=2,
         ),
         Experiment(
             "smoke-2d",
