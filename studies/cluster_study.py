@@ -16,8 +16,9 @@ the largest size that needs no repeat, at most the largest real buffer's).
 GRIMGEP's 3D runs cluster every epoch: EfficientNet-Lite0 features (96x96 input) of the goal candidates, PCA to 25
 dims fitted on 2,000 random candidates, a full-covariance GMM with k = 25 fitted on another 2,000, then every
 candidate labelled. In Explore3D about 1% of a run's candidates lie outside the TV room, and no cluster is made of
-them. Each candidate clustering below (:data:`CANDIDATES`, ``--list`` prints them) is refitted twice with
-different random draws, on one thread, and scored per refit:
+them. Each candidate clustering below (:data:`CANDIDATES`, ``--list`` prints them; the two ``oracle-init`` ones
+are diagnostics that read the ground truth, to tell a fit that cannot hold a cluster outside from one that does
+not find it) is refitted twice with different random draws, on one thread, and scored per refit:
 
 * ``held``: the share of out-of-room states in clusters whose majority (> 1/2) lies outside the start room;
 * those clusters, and their sizes;
@@ -29,7 +30,9 @@ different random draws, on one thread, and scored per refit:
 
 Per buffer it also prints its size, its states by room, and how far the embeddings separate the rooms at all: of
 the 10 nearest neighbours of (up to 2,000) out-of-room states, the share outside too (PCA-25 backbone features
-and reward-VAE latents; the base rate is the buffer's share outside).
+and reward-VAE latents; the base rate is the buffer's share outside), where CountBased's novelty lies, how many
+start-room frames show another room's objects (through the doors), and, for a GRIM run, its own last clustering
+scored the same way.
 """
 
 from __future__ import annotations
@@ -46,9 +49,10 @@ from collections.abc import Callable
 
 import numpy as np
 import torch
+from scipy.special import logsumexp
 from sklearn.cluster import KMeans
 from sklearn.decomposition import PCA
-from sklearn.mixture import BayesianGaussianMixture
+from sklearn.mixture import BayesianGaussianMixture, GaussianMixture
 from sklearn.neighbors import NearestNeighbors
 from threadpoolctl import threadpool_limits
 
@@ -88,7 +92,9 @@ class Buffer:
     start: int  # index of the start room in room_names
     tv_rows: np.ndarray  # (m,) rows rendered for the TV's ground truth
     tv_on: np.ndarray  # (m,) bool: the rendered state shows the active TV
+    looks_out: np.ndarray  # (m,) bool: the rendered state shows an object of another room than the start room
     origin: str = "goal candidates"  # what its states are, for the report
+    run_labels: np.ndarray | None = None  # (N,) a GRIM run's own last clustering of them (None: none)
 
     @property
     def outside(self) -> np.ndarray:
@@ -101,8 +107,10 @@ def draw(n: int, m: int, rng: np.random.Generator, weights: np.ndarray | None = 
     (successive draws, as ``Generator.choice``); ``m <= 0`` or ``m >= n``: every row."""
     if m <= 0 or m >= n:
         return np.arange(n)
-    p = None if weights is None else np.asarray(weights, np.float64) / np.sum(weights)
-    return np.sort(rng.choice(n, m, replace=False, p=p))
+    if weights is None:
+        return np.sort(rng.choice(n, m, replace=False))
+    w = np.asarray(weights, np.float64)  # summed in float64: a float32 sum is off by more than choice allows
+    return np.sort(rng.choice(n, m, replace=False, p=w / w.sum()))
 
 
 def candidate_rows(lengths: np.ndarray, states_per_episode: int) -> np.ndarray:
@@ -124,11 +132,12 @@ def novelty_weights(images: np.ndarray, sampler_cfg: SamplerConfig) -> np.ndarra
     return np.asarray(sampler.goal_probs(), np.float64)
 
 
-def tv_ground_truth(
-    vectors: np.ndarray, m: int, env_id: str, rng: np.random.Generator
-) -> tuple[np.ndarray, np.ndarray]:
-    """``(rows (m,), tv_on (m,) bool)``: m states of ``vectors`` (N, 4) drawn uniformly and rendered for the env's
-    ground truth, True where the frame shows the active TV (about 1 ms a state)."""
+def rendered_truth(
+    vectors: np.ndarray, m: int, env_id: str, start_room: str, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(rows (m,), tv_on (m,) bool, looks_out (m,) bool)``: m states of ``vectors`` (N, 4) drawn uniformly and
+    rendered for the env's ground truth (about 1 ms a state): the frame shows the active TV; it shows an object
+    of a room other than ``start_room`` (Explore3D's objects, placed in their rooms)."""
     import gymnasium as gym
 
     import grimgep  # noqa: F401  (registers the envs)
@@ -136,11 +145,14 @@ def tv_ground_truth(
     rows = draw(len(vectors), m, rng)
     env = gym.make(env_id).unwrapped
     try:
-        _, labels, _ = env.ground_truth(np.zeros(len(rows), np.int8), vectors[rows])
-        tv_on = labels[:, list(env.label_names).index(env.distractor_label)]
+        _, labels, _ = env.ground_truth(np.zeros(len(rows), np.int8), vectors[rows])  # (m, labels)
+        names = list(env.label_names)
+        room = [env.room_of(env.objects[n if n in env.objects else "tv"].pos) for n in names]  # tv_on/off: the TV
+        other = np.array([r != start_room for r in room])  # (labels,)
+        tv_on = labels[:, names.index(env.distractor_label)]
     finally:
         env.close()
-    return rows, np.asarray(tv_on, bool)
+    return rows, np.asarray(tv_on, bool), labels[:, other].any(1)
 
 
 def check_run(run: pathlib.Path) -> config_mod.TrainConfig:
@@ -163,18 +175,17 @@ def design_of(cfgs: list[config_mod.TrainConfig]) -> ClusteringConfig:
     return DESIGN
 
 
-def backbone_features_of(
-    ckpt: dict, cfg: config_mod.TrainConfig, rows: np.ndarray, images: np.ndarray, design: ClusteringConfig
-) -> np.ndarray:
-    """Pooled backbone features (Nc, F) of the candidates at flat indices ``rows`` (Nc,), images (Nc, H, W, 3):
-    a GRIM run's cached ones when its embedder is the design's, else computed with the design's embedder."""
+def checkpoint_features(
+    ckpt: dict, cfg: config_mod.TrainConfig, rows: np.ndarray, design: ClusteringConfig
+) -> np.ndarray | None:
+    """A GRIM run's cached backbone features (Nc, F) of the candidates at flat indices ``rows`` (Nc,), when its
+    embedder is the design's; None otherwise (compute them: :meth:`PretrainedEmbedder.features_of`)."""
     c = cfg.grim.clustering
     cached = ckpt.get("sampler", {}).get("embedder", {}).get("features")
     same = (c.embedder, c.backbone, c.backbone_input) == ("pretrained", design.backbone, design.backbone_input)
-    if cached is not None and cfg.sampler.name.startswith("grim-") and same:
-        return np.ascontiguousarray(_array(cached)[rows])
-    embedder = PretrainedEmbedder(design, 1, images.shape[1:], torch.device("cpu"), cfg.seed)
-    return embedder.features_of(images)
+    if cached is None or not cfg.sampler.name.startswith("grim-") or not same:
+        return None
+    return np.ascontiguousarray(_array(cached)[rows])
 
 
 def reward_latents(ckpt: dict, cfg: config_mod.TrainConfig, images: np.ndarray) -> np.ndarray:
@@ -210,9 +221,14 @@ def load_buffer(
     start = start_room_of(cfg.env_id)
     key = hashlib.sha1(f"{run.resolve()}:{ckpt['epoch']}:{design.backbone}:{design.backbone_input}".encode())
     where = None if cache is None else cache / f"features-{key.hexdigest()[:16]}.npy"
-    features = _cached(where, lambda: backbone_features_of(ckpt, cfg, rows, images, design))
+    features = checkpoint_features(ckpt, cfg, rows, design)
+    if features is None:  # e.g. the probe: not a GRIM run
+        embedder = PretrainedEmbedder(design, 1, images.shape[1:], torch.device("cpu"), cfg.seed)
+        features = _cached(where, lambda: embedder.features_of(images))
     vectors = _array(ckpt["truth"]["vectors"])[rows]
-    tv_rows, tv_on = tv_ground_truth(vectors, tv_sample, cfg.env_id, rng)
+    tv_rows, tv_on, looks_out = rendered_truth(vectors, tv_sample, cfg.env_id, start, rng)
+    run_labels = ckpt.get("sampler", {}).get("labels")
+    run_labels = None if run_labels is None else _array(run_labels)[rows].astype(np.int64)
     return Buffer(
         name=f"{run.parent.name}/{run.name} (epoch {ckpt['epoch']})",
         images=images,
@@ -225,6 +241,8 @@ def load_buffer(
         start=names.index(start),
         tv_rows=tv_rows,
         tv_on=tv_on,
+        looks_out=looks_out,
+        run_labels=run_labels if run_labels is not None and np.all(run_labels >= 0) else None,
     )
 
 
@@ -264,7 +282,7 @@ def mixed_buffer(
     recomputed over the mix, its TV ground truth rendered anew)."""
     rows = mix_rows(np.flatnonzero(~src.outside), np.flatnonzero(src.outside), size, share, rng)
     images = src.images[rows]
-    tv_rows, tv_on = tv_ground_truth(src.vectors[rows], tv_sample, env_id, rng)
+    tv_rows, tv_on, looks_out = rendered_truth(src.vectors[rows], tv_sample, env_id, src.room_names[src.start], rng)
     return dataclasses.replace(
         src,
         name=f"mix {1 - share:.0%}/{share:.0%} of {src.name}",
@@ -281,6 +299,8 @@ def mixed_buffer(
         vectors=src.vectors[rows],
         tv_rows=tv_rows,
         tv_on=tv_on,
+        looks_out=looks_out,
+        run_labels=None,
     )
 
 
@@ -328,13 +348,19 @@ def gmm_fit(
     weighted: bool = False,
     source: str = "features",
     whiten: bool = False,
+    outlier: float = 0.0,
 ) -> np.ndarray:
     """The run's refit (:meth:`Grimgep._refit`, :func:`fit_gmm`, its GMM settings) with ``k`` components (0: the
-    design's) fitted on ``fit`` states (-1: the design's ``fit_max_states``; 0: all)."""
+    design's) fitted on ``fit`` states (-1: the design's ``fit_max_states``; 0: all). ``outlier`` > 0: that share
+    of the states, those of lowest likelihood under the fitted GMM, make one cluster more."""
     fit = design.fit_max_states if fit < 0 else fit
     x, rows = embedded(buf, design, rng, fit, weighted, source, whiten)
     gmm, _ = fit_gmm(x[rows], dataclasses.replace(design, n_clusters=k or design.n_clusters), rng)
-    return predict(gmm, x)
+    if not outlier:
+        return predict(gmm, x)
+    with blas_threads():
+        logp = gmm._estimate_weighted_log_prob(x)  # (N, K): what predict and score_samples both compute
+    return rare_cluster(np.argmax(logp, 1), -logsumexp(logp, 1), outlier)
 
 
 def information_criteria(gmm, x: np.ndarray, aic: float) -> dict[str, float]:
@@ -405,6 +431,59 @@ def weighted_rare_fit(
     return rare_cluster(gmm_fit(buf, design, rng, weighted=True), buf.novelty, top)
 
 
+def farthest_points(x: np.ndarray, m: int, rng: np.random.Generator) -> np.ndarray:
+    """Rows (m,) of ``x`` (n, d), sorted: greedy farthest-point (k-center) selection from a random first row."""
+    x = np.asarray(x, np.float64)
+    chosen = np.empty(min(m, len(x)), np.int64)
+    chosen[0] = rng.integers(len(x))
+    dist = np.sum((x - x[chosen[0]]) ** 2, 1)  # (n,) squared distance to the nearest chosen row
+    for i in range(1, len(chosen)):
+        chosen[i] = np.argmax(dist)
+        np.minimum(dist, np.sum((x - x[chosen[i]]) ** 2, 1), out=dist)
+    return np.sort(chosen)
+
+
+def coverage_fit(buf: Buffer, design: ClusteringConfig, rng: np.random.Generator, *, pool: int = 10_000) -> np.ndarray:
+    """The design's PCA and GMM, the GMM fitted on 2,000 states that cover the embedding (farthest points among
+    ``pool`` uniform ones) instead of 2,000 uniform ones: rare regions weigh by their extent, not their mass."""
+    x, _ = embedded(buf, design, rng, design.fit_max_states, False, "features")
+    pool_rows = draw(len(x), pool, rng)
+    rows = pool_rows[farthest_points(x[pool_rows], design.fit_max_states, rng)]
+    gmm, _ = fit_gmm(x[rows], design, rng)
+    return predict(gmm, x)
+
+
+def oracle_init_fit(buf: Buffer, design: ClusteringConfig, rng: np.random.Generator, *, fit: int = -1) -> np.ndarray:
+    """A diagnostic, not a candidate (it reads the ground truth): the design's fit with one of its k components
+    started on the out-of-room states (their mean and covariance, from every one of them), the others on k-means
+    of the fit sample's start-room states; then EM as the design's. If EM keeps that component, a GMM of this k
+    and sample can hold such a cluster and the runs' fit only fails to find it; if EM dissolves it, it cannot.
+    ``fit``: states the PCA and the GMM are fitted on (-1: the design's; 0: all)."""
+    x, rows = embedded(buf, design, rng, design.fit_max_states if fit < 0 else fit, False, "features")
+    k, d, out = design.n_clusters, x.shape[1], buf.outside
+    inside_rows = rows[~out[rows]]
+    with threadpool_limits(torch.get_num_threads()):
+        km = KMeans(k - 1, n_init=1, random_state=int(rng.integers(2**31))).fit(x[inside_rows])
+    groups = [x[inside_rows][km.labels_ == c] for c in range(k - 1)] + [x[out]]  # k groups (n_c, d)
+    cov = np.stack([np.cov(g.T) if len(g) > 1 else np.zeros((d, d)) for g in groups]) + 1e-4 * np.eye(d)  # (k, d, d)
+    chol = np.linalg.cholesky(cov)
+    prec_chol = np.linalg.inv(chol)  # (k, d, d) L^-1
+    weights = np.array([len(g) for g in groups[:-1]] + [max(int(out[rows].sum()), 1)], np.float64)
+    gmm = GaussianMixture(
+        k,
+        covariance_type="full",
+        max_iter=design.gmm_max_iter,
+        reg_covar=1e-4,
+        random_state=int(rng.integers(2**31)),
+        weights_init=weights / weights.sum(),
+        means_init=np.stack([g.mean(0) for g in groups]),
+        precisions_init=np.transpose(prec_chol, (0, 2, 1)) @ prec_chol,
+    )
+    with blas_threads():
+        gmm.fit(x[rows])
+    return predict(gmm, x)
+
+
 IC_GRID = (10, 25, 50, 75, 100)
 
 #: name -> (what it is, the refit). ``paper`` first: the others' cost is given relative to it.
@@ -428,6 +507,23 @@ CANDIDATES: dict[str, tuple[str, Candidate]] = {
     ),
     "rare": ("the runs' fit + a 26th cluster: the 1% rarest states by CountBased novelty", rare_fit),
     "novelty+rare": ("the novelty-weighted fit + the 1% rarest cluster", weighted_rare_fit),
+    "novelty-k50": (
+        "novelty-weighted fit sample and k = 50 (both levers)",
+        functools.partial(gmm_fit, weighted=True, k=50),
+    ),
+    "coverage": ("GMM fitted on 2,000 farthest points among 10,000 uniform (k-center coverage)", coverage_fit),
+    "outlier": (
+        "the runs' fit + a 26th cluster: the 1% of states of lowest likelihood under that fit",
+        functools.partial(gmm_fit, outlier=0.01),
+    ),
+    "oracle-init": (
+        "diagnostic (reads the ground truth): the runs' fit with one component started on the out-of-room states",
+        oracle_init_fit,
+    ),
+    "oracle-init-all": (
+        "diagnostic: the same, PCA and GMM fitted on every state",
+        functools.partial(oracle_init_fit, fit=0),
+    ),
 }
 
 
@@ -542,14 +638,33 @@ def _sizes(sizes: list[int], most: int = 8) -> str:
 
 
 def buffer_header(buf: Buffer, separation: dict[str, float]) -> str:
-    """The buffer's size, its states by room, its TV sample and the embeddings' separation of the rooms."""
+    """The buffer's size, its states by room, its TV sample, the embeddings' separation of the rooms and where
+    CountBased's novelty lies."""
     by_room = ", ".join(f"{r} {int(np.sum(buf.rooms == i))}" for i, r in enumerate(buf.room_names))
     sep = ", ".join(f"{k} {v:.3f}" for k, v in separation.items())
+    rarest = rare_cluster(np.zeros(len(buf.rooms), np.int64), buf.novelty, 0.01) == 1  # (N,) the 1% rarest
+    rare_tv = buf.tv_on[rarest[buf.tv_rows]]  # (r,) of the rendered states among them
+    rare_tv = f"{rare_tv.mean():.3f}" if len(rare_tv) else "-"
+    inside = ~buf.outside[buf.tv_rows]  # (m,) the rendered states in the start room
+    look = float(buf.looks_out[inside].mean()) if inside.any() else float("nan")
+    look_out = buf.looks_out[~inside].mean() if (~inside).any() else float("nan")
+    own = ""
+    if buf.run_labels is not None:  # the clustering the run itself last fitted, scored as the refits are
+        o = score(buf.run_labels, buf, float("nan"), float("nan"))
+        own = (
+            f" The run's own last clustering ({o.clusters} clusters): out-of-room states held {o.held:.3f}, "
+            f"clusters outside {len(o.out_sizes)} ({_sizes(o.out_sizes)}), tv_isolation {o.tv_isolation:.3f}."
+        )
     return (
         f"### {buf.name}\n\n{len(buf.rooms)} {buf.origin}: {by_room} (outside `{buf.room_names[buf.start]}`: "
         f"{int(buf.outside.sum())}, {buf.outside.mean():.4f}). TV ground truth rendered on {len(buf.tv_rows)} of "
         f"them ({int(buf.tv_on.sum())} show the active TV). Of the 10 nearest neighbours of out-of-room states, "
-        f"the share outside: {sep} (base rate {buf.outside.mean():.4f}).\n"
+        f"the share outside: {sep} (base rate {buf.outside.mean():.4f}). CountBased novelty: the out-of-room "
+        f"states hold {buf.novelty[buf.outside].sum():.3f} of its mass; of the 1% rarest states, "
+        f"{buf.outside[rarest].mean():.3f} lie outside and {rare_tv} of the rendered ones show the TV. Of the "
+        f"rendered start-room states, {look:.3f} show an object of another room (about "
+        f"{look * np.sum(~buf.outside):.0f} states of the buffer, against its {int(buf.outside.sum())} outside; of the "
+        f"rendered outside states, {look_out:.3f} do).{own}\n"
     )
 
 
@@ -625,6 +740,11 @@ def main(argv: list[str] | None = None) -> None:
         f"# Cluster study\n\nDesign (the runs' clustering): k = {design.n_clusters}, PCA {design.pca_dim}, fit on "
         f"{design.fit_max_states}, {design.gmm_covariance} covariances, {design.gmm_max_iter} EM iterations, "
         f"{design.backbone} at {design.backbone_input} px. Seed {a.seed}; one thread.\n\n"
+        "Each candidate is refitted twice with different draws; `a / b` is refit 1 / refit 2. *Held*: the share of "
+        "the out-of-room states in clusters more than half outside. *Kept*: refit 1's clusters outside that some "
+        "cluster of refit 2, mostly outside too, holds at least half of. *tv_isolation*: the share of the rendered "
+        "TV-on states in clusters at least 80% TV-on. *CPU s*: mean CPU seconds of a refit on one thread (the "
+        "cores are shared, so wall seconds overstate it); *x paper*: relative to `paper` on the same buffer.\n\n"
         + "\n".join(f"* `{n}`: {CANDIDATES[n][0]}" for n in names)
         + "\n"
     ]

@@ -50,6 +50,7 @@ def _buffer(seed: int = 0):
         start=0,
         tv_rows=np.arange(len(blob)),
         tv_on=blob == 1,
+        looks_out=np.zeros(len(blob), bool),
     )
 
 
@@ -67,6 +68,7 @@ def test_the_paper_fit_merges_the_rare_blob_into_a_start_room_cluster() -> None:
     [
         ("more components, on every state", lambda s: functools.partial(s.gmm_fit, k=6, fit=0)),
         ("a novelty-weighted fit sample", lambda s: functools.partial(s.gmm_fit, weighted=True)),
+        ("a coverage fit sample", lambda s: s.coverage_fit),
         ("k by BIC", lambda s: functools.partial(s.ic_fit, grid=(3, 6, 9), criterion="bic")),
         ("the rarest states' cluster", lambda s: s.rare_fit),
         ("k-means++ with k = 6", lambda s: lambda b, d, r: s.kmeans_fit(b, dataclasses.replace(d, n_clusters=6), r)),
@@ -75,16 +77,24 @@ def test_the_paper_fit_merges_the_rare_blob_into_a_start_room_cluster() -> None:
 )
 def test_candidates_meant_to_give_the_rare_blob_a_cluster_give_it_one(name: str, fn) -> None:
     study, buf = _study(), _buffer()
-    design = DESIGN if "weighted" in name or "rarest" in name else dataclasses.replace(DESIGN, fit_max_states=3000)
+    at_k5 = "fit sample" in name  # k = 5, fit on 500: the sample alone gives the rare blob its component
+    design = DESIGN if at_k5 or "rarest" in name else dataclasses.replace(DESIGN, fit_max_states=3000)
     candidate = fn(study)
     a, b = (candidate(buf, design, np.random.default_rng(i)) for i in range(2))
     s = study.score(a, buf, 0.0, 0.0)
     assert s.held == 1.0 and s.out_sizes == [30], name
     assert study.kept(a, b, buf.outside) == (1, 1), name
-    if "weighted" in name:  # k = 5 still: the rare blob's component is taken from the start room, two blobs merge
+    if at_k5:  # k = 5 still: the rare blob's component is taken from the start room, two blobs merge
         assert s.clusters == 5 and len(np.unique(a[~buf.outside])) == 4
     else:
         assert s.tv_isolation == 1.0, name
+
+
+def test_the_oracle_started_component_holds_the_rare_blob_when_k_has_room_for_it() -> None:
+    study, buf = _study(), _buffer()
+    design = dataclasses.replace(DESIGN, n_clusters=6, fit_max_states=3000)  # room for the rare blob; fit on all
+    s = study.score(study.oracle_init_fit(buf, design, np.random.default_rng(0)), buf, 0.0, 0.0)
+    assert s.held == 1.0 and s.out_sizes == [30] and s.clusters == 6 and s.tv_isolation == 1.0
 
 
 def test_rare_cluster_moves_the_top_share_by_novelty_to_a_new_cluster() -> None:
@@ -128,6 +138,14 @@ def test_mix_rows_give_exactly_the_asked_mix_without_repeats() -> None:
     assert size == 83_838  # 838 outside, 83,000 inside: one more would need a start-room state twice
     assert study.largest_mix(83_000, 500, 0.05, 98_000) == 10_010  # 500 outside (round(500.5) = 500), 9,510 inside
     assert study.largest_mix(83_000, 14_000, 0.01, 50_000) == 50_000
+
+
+def test_farthest_points_take_one_point_of_each_far_group_first() -> None:
+    x = np.array([[0.0], [0.1], [10.0], [10.1], [20.0], [20.2]])
+    for seed in range(4):
+        rows = _study().farthest_points(x, 3, np.random.default_rng(seed))
+        assert sorted(np.round(x[rows, 0] / 10).astype(int).tolist()) == [0, 1, 2]
+    assert _study().farthest_points(x, 9, np.random.default_rng(0)).tolist() == [0, 1, 2, 3, 4, 5]
 
 
 def test_candidate_rows_skip_reset_frames_and_padding() -> None:

@@ -60,7 +60,7 @@ def test_novelty_weights_are_the_inner_distribution_and_uniform_is_the_papers_dr
     cand = np.arange(len(LEVELS))
     np.testing.assert_allclose(g.fit_weights(cand), g.inner.goal_probs())
     assert fitted(FitSample.uniform, 0).fit_weights(cand) is None
-    with pytest.raises(ValueError, match="unknown fit_sample 'weighted'"):
+    with pytest.raises(ValueError, match="fit_sample must be one of \\['uniform', 'novelty'\\], got 'weighted'"):
         ClusteringConfig(fit_sample="weighted").validate()
 
 

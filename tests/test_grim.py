@@ -154,7 +154,7 @@ def test_grim_names_and_validation():
         cfg.validate()
     cfg = config_mod.tiny()
     cfg.cluster_sampling = "bandit"
-    with pytest.raises(ValueError, match="'lp' or 'uni'"):
+    with pytest.raises(ValueError, match="cluster_sampling must be one of \\['lp', 'uni'\\]"):
         cfg.validate()
     p = config_mod.paper()
     assert (p.grim.temperature, p.grim.uniform_share, p.grim.window) == (5.0, 0.2, 50)

@@ -127,7 +127,7 @@ def test_plain_sac_config_and_its_refusal_of_bf16(tmp_path):
     from grimgep.training import config as config_mod
     from grimgep.training.loop import Trainer
 
-    with pytest.raises(ValueError, match="SACConfig.impl='nope'"):
+    with pytest.raises(ValueError, match="SACConfig.impl must be one of .*got 'nope'"):
         SACConfig(impl="nope").validate()
     cfg = config_mod.tiny()
     cfg.sac.impl, cfg.precision = "plain", "bf16"

@@ -64,3 +64,12 @@ def new_states(flat_idx, images, capacity: int) -> tuple[np.ndarray, np.ndarray]
         raise ValueError(f"images must be uint8 (n, H, W, C), got {images.dtype} of shape {images.shape}")
     idx = indices("flat_idx", flat_idx, capacity, length=len(images))
     return idx, images
+
+
+def choice(kind: type, value, name: str):
+    """``value`` as a member of the enum ``kind`` (a member, or its string), else ``ValueError``
+    "``name`` must be one of [...], got ..." (a closed choice, typed once at the boundary)."""
+    try:
+        return kind(value)
+    except ValueError:
+        raise ValueError(f"{name} must be one of {[m.value for m in kind]}, got {value!r}") from None

@@ -450,12 +450,18 @@ def report_main(argv: list[str]) -> None:
 
     cmd = tyro.cli(ReportCommand, args=argv, prog="grimgep report")
     text = report.report(list(cmd.paths), cmd.start_room, cmd.last, cmd.room, cmd.recent)
+    _print_and_write(text, cmd.out, "statements.md", cmd.overwrite)
+
+
+def _print_and_write(text: str, out: pathlib.Path | None, name: str, overwrite: bool) -> None:
+    """Print a report's Markdown, and write it as ``out/name`` when ``out`` is given (refused over a file
+    unless ``overwrite``)."""
     print(text, end="")
-    if cmd.out is not None:
-        _check_out([cmd.out / "statements.md"], cmd.overwrite)
-        cmd.out.mkdir(parents=True, exist_ok=True)
-        (cmd.out / "statements.md").write_text(text)
-        print(f"wrote {cmd.out / 'statements.md'}")
+    if out is not None:
+        _check_out([out / name], overwrite)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / name).write_text(text)
+        print(f"wrote {out / name}")
 
 
 @dataclasses.dataclass
@@ -480,13 +486,7 @@ def chain_main(argv: list[str]) -> None:
     from grimgep.suite import chain
 
     cmd = tyro.cli(ChainCommand, args=argv, prog="grimgep chain")
-    text = chain.chain(list(cmd.paths), cmd.window, cmd.start_room)
-    print(text, end="")
-    if cmd.out is not None:
-        _check_out([cmd.out / "chain.md"], cmd.overwrite)
-        cmd.out.mkdir(parents=True, exist_ok=True)
-        (cmd.out / "chain.md").write_text(text)
-        print(f"wrote {cmd.out / 'chain.md'}")
+    _print_and_write(chain.chain(list(cmd.paths), cmd.window, cmd.start_room), cmd.out, "chain.md", cmd.overwrite)
 
 
 @dataclasses.dataclass

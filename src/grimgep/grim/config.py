@@ -8,6 +8,7 @@ from __future__ import annotations
 import dataclasses
 import enum
 
+from grimgep import checks
 from grimgep.imgep.config import VAEConfig, clustering_vae_config
 
 
@@ -138,12 +139,7 @@ class ClusteringConfig:
             ("backbone_runtime", BackboneRuntime),
             ("fit_sample", FitSample),
         ):
-            try:
-                setattr(self, name, kind(getattr(self, name)))  # typed from here on
-            except ValueError:
-                raise ValueError(
-                    f"unknown {name} {getattr(self, name)!r}; choose one of {[k.value for k in kind]}"
-                ) from None
+            setattr(self, name, checks.choice(kind, getattr(self, name), name))  # typed from here on
         if self.backbone_input < 0 or 0 < self.backbone_input < 32:
             raise ValueError(f"backbone_input must be 0 (frames as they are) or >= 32, got {self.backbone_input}")
         self.vae.validate()
@@ -185,18 +181,8 @@ class GrimConfig:
     """Embedder and GMM."""
 
     def validate(self) -> None:
-        try:
-            self.alp_estimator = AlpEstimator(self.alp_estimator)  # typed from here on
-        except ValueError:
-            raise ValueError(
-                f"alp_estimator must be one of {[e.value for e in AlpEstimator]}, got {self.alp_estimator!r}"
-            ) from None
-        try:
-            self.history_reading = HistoryReading(self.history_reading)  # typed from here on
-        except ValueError:
-            raise ValueError(
-                f"history_reading must be one of {[h.value for h in HistoryReading]}, got {self.history_reading!r}"
-            ) from None
+        self.alp_estimator = checks.choice(AlpEstimator, self.alp_estimator, "alp_estimator")  # typed from here on
+        self.history_reading = checks.choice(HistoryReading, self.history_reading, "history_reading")
         check_bandit(self.temperature, self.uniform_share)
         if self.window < 2:
             raise ValueError(f"grim window must be >= 2 (ALP compares two halves of it), got {self.window}")

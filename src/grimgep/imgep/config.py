@@ -9,6 +9,8 @@ import dataclasses
 import enum
 import math
 
+from grimgep import checks
+
 RECON_REDUCTIONS = ("mean", "sum")
 
 
@@ -133,10 +135,7 @@ class SACConfig:
             raise ValueError(f"SACConfig.batch_size={self.batch_size}: the batch size must be a positive integer")
         if self.target_entropy is not None and not math.isfinite(self.target_entropy):
             raise ValueError(f"SACConfig.target_entropy={self.target_entropy}: give a finite float or None (-act_dim)")
-        try:
-            self.impl = SACImpl(self.impl)  # typed from here on
-        except ValueError:
-            raise ValueError(f"SACConfig.impl={self.impl!r}: choose one of {[i.value for i in SACImpl]}") from None
+        self.impl = checks.choice(SACImpl, self.impl, "SACConfig.impl")  # typed from here on
         if not math.isfinite(self.init_log_alpha):
             raise ValueError(f"SACConfig.init_log_alpha={self.init_log_alpha}: give a finite float, e.g. 0.0")
 

@@ -40,7 +40,7 @@ import numpy as np
 
 from grimgep.grim.records import ClusterRecord
 from grimgep.suite import analysis
-from grimgep.suite.report import UNKNOWN, cluster_sides, start_room_of
+from grimgep.suite.report import UNKNOWN, cluster_sides, runs_in_rooms
 from grimgep.training import columns as C
 from grimgep.training import runs
 from grimgep.training.ground_truth import TV_CLUSTER_THRESHOLD
@@ -281,11 +281,7 @@ def chain(paths: list[pathlib.Path], window: int, start_room: str | None = None)
     if window <= 0:
         raise ValueError(f"--window must be > 0, got {window}")
     notes: list[str] = []
-    groups = analysis.group_by_method(analysis.find_runs(paths, notes))
-    first = next(iter(groups.values()))[0]
-    start_room = start_room or start_room_of(first.cfg.env_id)
-    if start_room is None:
-        raise ValueError(f"no start room known for {first.cfg.env_id}; give --start-room")
+    groups, start_room = runs_in_rooms(paths, start_room, notes)
     lines = [
         f"Runs under {', '.join(map(str, paths))}; start room `{start_room}`; windows of {window} epochs. "
         "Links: 1 stored states outside the start room; 2 the share of them in clusters whose majority is "

@@ -367,6 +367,17 @@ def per_seed_measure_lines(groups: dict, epoch: int, test_set: str) -> list[str]
     return lines
 
 
+def runs_in_rooms(paths, start_room: str | None, notes: list[str]) -> tuple[dict, str]:
+    """The runs under ``paths`` by method, and the room their episodes start in (``start_room``, else the
+    env's: :data:`START_ROOMS`); what a reader of their rooms starts from (the report, the chain)."""
+    groups = analysis.group_by_method(analysis.find_runs(paths, notes))
+    first = next(iter(groups.values()))[0]
+    start_room = start_room or start_room_of(first.cfg.env_id)
+    if start_room is None:
+        raise ValueError(f"no start room known for {first.cfg.env_id}; give --start-room")
+    return groups, start_room
+
+
 def report(
     paths: list[pathlib.Path], start_room: str | None, last: int, rooms: tuple[str, ...] = (), recent: int = 10
 ) -> str:
@@ -376,11 +387,8 @@ def report(
     if recent <= 0:
         raise ValueError(f"--recent must be > 0, got {recent}")
     notes: list[str] = []
-    groups = analysis.group_by_method(analysis.find_runs(paths, notes))
+    groups, start_room = runs_in_rooms(paths, start_room, notes)
     first = next(iter(groups.values()))[0]
-    start_room = start_room or start_room_of(first.cfg.env_id)
-    if start_room is None:
-        raise ValueError(f"no start room known for {first.cfg.env_id}; give --start-room")
     epoch = analysis.table_epoch(groups)
     sets = first.test_sets  # every test set, the table's (the first) included
     per_run = {m: [run_measures(r, epoch, start_room, last, rooms, recent) for r in rs] for m, rs in groups.items()}

@@ -11,6 +11,7 @@ import types
 import typing
 from typing import Any
 
+from grimgep import checks
 from grimgep.grim.config import ClusteringConfig, ClusterSampling, GrimConfig
 from grimgep.imgep.config import BUILTIN_SAMPLERS, HERConfig, SACConfig, SamplerConfig, VAEConfig, clustering_vae_config
 from grimgep.perf import Precision
@@ -189,16 +190,8 @@ class TrainConfig:
             import_modules(self.imports)  # they may register the sampler named next
         name = SamplerName.parse(self.sampler.name) if sampler_by_name else None
         self.sampler.validate()
-        try:
-            self.precision = Precision(self.precision)  # typed from here on
-        except ValueError:
-            raise ValueError(
-                f"precision must be one of {[p.value for p in Precision]}, got {self.precision!r}"
-            ) from None
-        try:
-            self.cluster_sampling = ClusterSampling(self.cluster_sampling)  # typed from here on
-        except ValueError:
-            raise ValueError(f"cluster_sampling must be 'lp' or 'uni', got {self.cluster_sampling!r}") from None
+        self.precision = checks.choice(Precision, self.precision, "precision")  # typed from here on
+        self.cluster_sampling = checks.choice(ClusterSampling, self.cluster_sampling, "cluster_sampling")
         if self.probe and name is not None and name.grim:
             raise ValueError(
                 f"--probe replaces the exploration goals, so GRIMGEP ({self.sampler.name}) would learn nothing "
