@@ -227,7 +227,7 @@ def test_warm_state_survives_a_checkpoint(tmp_path, monkeypatch):
         sa = a.update(stored, encode, np.random.default_rng(10 + i))
         sb = b.update(stored, encode, np.random.default_rng(10 + i))
         assert a.embedder.drift() is not None
-        assert sa["aic"] == sb["aic"] and sa["sizes"] == sb["sizes"]
+        assert sa.aic == sb.aic and sa.sizes == sb.sizes
         np.testing.assert_array_equal(a.labels, b.labels)
     assert len(carried) == 2 * 2 * 3 and all(c is not None for c in carried)  # 2 runs, 2 epochs, 3 k: all warm
     # a checkpoint of before the warm start (no gmm_warm, no drift state) loads: a cold start
