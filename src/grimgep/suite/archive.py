@@ -3,7 +3,7 @@
     grimgep archive SWEEP DEST            # finished runs and the sweep's own files -> DEST
     grimgep archive DEST SWEEP --restore  # DEST's runs -> SWEEP, then `grimgep sweep` skips them
 
-A long sweep outlives a session; a session's machine may not outlive it. What a finished run's
+A long sweep may outlive the machine it runs on. What a finished run's
 figures and tables need is small (``config.json``, ``metrics.csv``, ``clusters.jsonl``, ``DONE``,
 its PNGs): the checkpoints (tens of MB each: the replay buffer's images) are what make a folder
 large, and a finished run needs them only for ``grimgep eval`` and ``grimgep gallery``.

@@ -352,9 +352,9 @@ def explore3d_horizon(sac_updates: int) -> TrainConfig:
 
 #: SAC updates per epoch of `horizon-3d`, chosen by the horizon pilot (``docs/horizon``).
 HORIZON_UPDATES = 200
-#: Epochs of `horizon-3d`: the longest horizon whose GRIM runs finish inside one 3-hour session of
-#: a 2-core machine, two runs at a time, on the slowest CPU measured (``docs/horizon``): a run in
-#: progress is lost with the machine, and a GRIM run's checkpoint (over 1 GB) cannot be kept.
+#: Epochs of `horizon-3d`: the longest horizon whose GRIM runs finish within about 3 hours of a
+#: 2-core machine, two runs at a time (``docs/horizon``); a GRIM run's checkpoint (over 1 GB) is too
+#: large to archive, so a run must end before the machine it runs on is given back.
 HORIZON_3D_EPOCHS = 750
 
 
