@@ -119,21 +119,23 @@ class EpochRecorder:
         t0 = time.perf_counter()
         quality = self.cluster_truth(r.report)
         times = dataclasses.replace(r.times, log=time.perf_counter() - t0)
-        row = self.row(r, quality, times)
+        tests = {name: float(t.success.mean()) for name, t in r.tests.items()}  # test set -> mean score
+        row = self.row(r, quality, times, tests)
         frames = {}
         if self.tensorboard:
             frames = {name: (t.goal_images[:EVAL_FRAMES], t.final_images[:EVAL_FRAMES]) for name, t in r.tests.items()}
-        tests = {name: float(t.success.mean()) for name, t in r.tests.items()}
         record = r.report.record
         if isinstance(record, ClusterRecord) and record.categories is None:  # no ground truth: none named
             record = dataclasses.replace(record, categories=[])
         return EpochLog(row, record, r.collected.goal_images, frames, times, tests)
 
-    def row(self, r: EpochResult, quality: dict[str, float], times: PhaseTimes) -> dict[str, float]:
+    def row(
+        self, r: EpochResult, quality: dict[str, float], times: PhaseTimes, test: dict[str, float]
+    ) -> dict[str, float]:
         """The epoch's ``metrics.csv`` row, column by column (:mod:`grimgep.training.columns`;
-        ``wall_time`` is the logger's). A sampler's metric named as a loop column is refused."""
+        ``wall_time`` is the logger's); ``test``: each evaluated test set's mean score. A sampler's
+        metric named as a loop column is refused."""
         row: dict[str, float] = {C.EPOCH.name(): r.epoch, C.ENV_STEPS.name(): r.env_steps}
-        test = {name: float(t.success.mean()) for name, t in r.tests.items()}
         if self.evaluates:
             for k, name in enumerate(self.test_sets):
                 v = test.get(name, float("nan"))
