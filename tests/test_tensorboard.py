@@ -95,3 +95,45 @@ def test_tensorboard_may_be_turned_on_when_a_run_resumes(tmp_path):
     stored = config_mod.tiny()
     cfg, applied = resume_config(stored, dataclasses.replace(stored, tensorboard=True), tmp_path)
     assert cfg.tensorboard and applied == {"tensorboard": (False, True)}
+
+
+@pytest.mark.integration
+def test_tb_videos_are_read_back_as_gifs_of_the_test_episodes(tmp_path):
+    """``--tb-videos 2``: each evaluation writes one GIF per test set holding its first 2 episodes
+    side by side; read back with TensorBoard's own reader, its size, its length (frames times their
+    durations: Pillow merges repeated frames) and its last frame are the evaluation's."""
+    import io
+
+    from PIL import Image
+
+    from grimgep.suite import evaluation
+    from grimgep.training import episode_video as ev
+
+    run = tmp_path / "run"
+    train(tb_config(tb_videos=2), run, progress=False)
+    acc = events(run)
+    assert {"eval_video/object", "eval_video/start"} <= set(acc.Tags()["images"])
+    _, results = evaluation.evaluate_checkpoint(run, progress=False, keep=2)  # the last evaluation's episodes
+    for res in results:
+        shown = acc.Images(f"eval_video/{res.name}")
+        assert [e.step for e in shown] == [1, 2]  # tiny evaluates every epoch
+        clips = ev.test_clips(res)
+        cells = [ev.video_frames(c) for c in clips]
+        h, w = cells[0].shape[1:3]
+        gif = Image.open(io.BytesIO(shown[-1].encoded_image_string))
+        assert (shown[-1].width, shown[-1].height) == gif.size == (2 * w + 4, h)
+        durations, last = [], None
+        for k in range(gif.n_frames):
+            gif.seek(k)
+            durations.append(gif.info["duration"])
+            last = np.asarray(gif.convert("RGB"))
+        assert sum(durations) == max(len(c) for c in cells) * round(1000 / ev.FPS)
+        for k, cell in enumerate(cells):  # the last frame: each episode's end, its score shown (palette: near)
+            got = last[:, k * (w + 4) : k * (w + 4) + w].astype(int)
+            assert np.abs(got - cell[-1].astype(int)).mean() < 6
+
+
+def test_tb_videos_need_tensorboard():
+    cfg = dataclasses.replace(config_mod.tiny(), tb_videos=2)
+    with pytest.raises(ValueError, match="add --tensorboard"):
+        cfg.validate()

@@ -332,7 +332,9 @@ def bandit_main(argv: list[str]) -> None:
 
 @dataclasses.dataclass
 class EvalCommand:
-    """Evaluate a checkpoint on the env's test goals; save each final frame next to its goal image (PNG)."""
+    """Evaluate a checkpoint on the env's test goals; save each final frame next to its goal image
+    (PNG). With --video: a video of each episode (the goal beside the agent's view at each step),
+    a contact sheet and a JSON index of the results."""
 
     run_dir: Annotated[pathlib.Path, tyro.conf.Positional]
     """A run folder with a checkpoint."""
@@ -341,15 +343,30 @@ class EvalCommand:
     device: str | None = None
     """Override the run's device (`cpu`, `cuda`, `auto`)."""
     out: pathlib.Path | None = None
-    """Folder of the PNGs (default: the run folder), named eval-epoch<E>-<set>.png."""
+    """Folder of the PNGs and videos (default: the run folder), named eval-epoch<E>-<set>*."""
     overwrite: bool = False
-    """Replace existing PNGs."""
+    """Replace existing PNGs and videos."""
+    video: bool = False
+    """Write a video of each test episode (or of the first --first): eval-epoch<E>-<set>-goal<i>.mp4 and
+    .webp, a contact sheet eval-epoch<E>-<set>-sheet.png and eval-epoch<E>-<set>-videos.json (every
+    episode's score, length and latent distances). Needs the `video` extra for MP4."""
+    first: int | None = None
+    """With --video: the first N goals of each test set only (default: all)."""
+    goals: str = "test"
+    """With --video: `test` (the test sets' goals), or `buffer:K`: K goals the run's own sampler draws at its
+    checkpoint, with the episodes the run's next epoch would collect towards them (TV goals included)."""
+    video_formats: tuple[str, ...] = ("mp4", "webp")
+    """With --video: `mp4` (H.264), `webp` and/or `gif` (half size, every second step: for pages)."""
 
 
 def eval_main(argv: list[str]) -> None:
     from grimgep.suite import evaluation
 
     cmd = tyro.cli(EvalCommand, args=argv, prog="grimgep eval")
+    if cmd.video:
+        return _eval_videos(cmd)
+    if cmd.first is not None or cmd.goals != "test" or cmd.video_formats != ("mp4", "webp"):
+        raise ValueError("--first, --goals and --video-formats choose videos: add --video")
     epoch, results = evaluation.evaluate_checkpoint(cmd.run_dir, cmd.test_sets, cmd.device)
     out = cmd.out or cmd.run_dir
     paths = [out / f"eval-epoch{epoch}-{r.name}.png" for r in results]
@@ -358,6 +375,19 @@ def eval_main(argv: list[str]) -> None:
     for r, path in zip(results, paths, strict=True):
         evaluation.pairs_image(r).save(path)
         print(f"{r.name}: success {r.success.mean():.3f} over {len(r.success)} goals (epoch {epoch}); wrote {path}")
+
+
+def _eval_videos(cmd: EvalCommand) -> None:
+    from grimgep.suite import video
+
+    goals = video.GoalSource.parse(cmd.goals)  # the one place the option's text is read
+    epoch, sets, results = video.eval_videos(
+        cmd.run_dir, cmd.out, goals, cmd.first, cmd.test_sets, cmd.video_formats, cmd.device, overwrite=cmd.overwrite
+    )
+    for r in results:
+        print(f"{r.name}: success {r.success.mean():.3f} over {len(r.success)} goals (epoch {epoch})")
+    for vs in sets:
+        print(f"{vs.name}: {len(vs.clips)} videos (epoch {epoch}); contact sheet {vs.sheet}; index {vs.index}")
 
 
 @dataclasses.dataclass
@@ -560,7 +590,9 @@ def subcommands() -> dict[str, Subcommand]:
         "bandit": Subcommand(
             "figure of a GRIMGEP run's cluster ALPs and bandit probabilities over epochs", bandit_main
         ),
-        "eval": Subcommand("evaluate a checkpoint on the test goals; final frames next to goals (PNG)", eval_main),
+        "eval": Subcommand(
+            "evaluate a checkpoint on the test goals; final frames next to goals (PNG), --video: videos", eval_main
+        ),
         "rollout": Subcommand("random-policy rollout: PNG strip and goal-category counts", rollout_main),
         "upgrade": Subcommand("rewrite the checkpoints of run folders from before grimgep 0.2 (--trust)", upgrade_main),
         "archive": Subcommand(

@@ -13,6 +13,7 @@ EXTRAS: dict[str, str] = {
     "sweep": "`grimgep sweep --backend ray`",
     "plots": "figures (`grimgep plot`, `gallery`, `bandit`)",
     "tensorboard": "`grimgep train --tensorboard` (TensorBoard event files)",
+    "video": "MP4 videos (`grimgep eval --video`)",
 }
 
 

@@ -13,16 +13,24 @@ import pathlib
 import numpy as np
 from PIL import Image
 
+from grimgep.envs.adapters import EnvFactory
 from grimgep.training import config as config_mod
 from grimgep.training import runs
 from grimgep.training.collect import TestSetResult
 
 
 def evaluate_checkpoint(
-    run_dir: pathlib.Path, test_sets: tuple[str, ...] = (), device: str | None = None, progress: bool = True
+    run_dir: pathlib.Path,
+    test_sets: tuple[str, ...] = (),
+    device: str | None = None,
+    progress: bool = True,
+    keep: int = 0,
+    env: EnvFactory | None = None,
 ) -> tuple[int, list[TestSetResult]]:
     """``(epoch, results)`` of the run's checkpoint on ``test_sets`` (default: the run's). Builds the
-    checkpoint's policy and the evaluation envs only (no buffer, sampler or training envs)."""
+    checkpoint's policy and the evaluation envs only (no buffer, sampler or training envs).
+    ``keep``: each set's first ``keep`` episodes are kept step by step (``episodes``, for videos);
+    ``env``: the factory of the user's env the run was trained with in Python (default: its ``env_id``)."""
     from tqdm import tqdm
 
     from grimgep.training.policy import GoalPolicy, build_agent, build_evaluation
@@ -37,7 +45,7 @@ def evaluate_checkpoint(
     cfg = config_mod.load(run_dir / runs.CONFIG, validate=False)  # resolve() validates it
     if device is not None:
         cfg = dataclasses.replace(cfg, device=device)
-    run = resolve(dataclasses.replace(cfg, test_sets=test_sets or cfg.test_sets))  # names the bad option
+    run = resolve(dataclasses.replace(cfg, test_sets=test_sets or cfg.test_sets), env)  # names the bad option
     evaluation = None
     try:
         snapshot = Snapshot.from_dict(runs.load_checkpoint(run_dir, "cpu"))  # before any env starts
@@ -55,11 +63,14 @@ def evaluate_checkpoint(
         evaluation = build_evaluation(run, policy.encode)
         if evaluation is None:
             raise ValueError(
-                f"{cfg.env_id} offers no test goals (grimgep.envs.protocol.Evaluator): nothing to evaluate"
+                f"{cfg.env_id} offers no test goals (grimgep.envs.protocol.Evaluator): nothing to evaluate; "
+                "`grimgep eval RUN --video --goals buffer:K` shows K goals the run's own sampler draws"
             )
         out = []
         for name, goals in tqdm(evaluation.test_goals.items(), desc="eval", unit="set", disable=not progress):
-            out.append(evaluation.evaluate_set(name, goals, lambda images: policy.towards(images, deterministic=True)))
+            out.append(
+                evaluation.evaluate_set(name, goals, lambda images: policy.towards(images, deterministic=True), keep)
+            )
         return snapshot.epoch, out
     finally:
         if evaluation is not None:

@@ -119,6 +119,18 @@ class Rollouts:
 
 
 @dataclasses.dataclass
+class EpisodeFrames:
+    """What the agent saw in k evaluation episodes, step by step (for videos)."""
+
+    obs: np.ndarray  # (k, T+1, H, W, 3) uint8; past an episode's end its last observation
+    lengths: np.ndarray  # (k,) int64 transitions of each episode
+    distances: np.ndarray  # (k, T+1) float32: latent distance of each observation to the episode's goal
+
+    def __len__(self) -> int:
+        return len(self.obs)
+
+
+@dataclasses.dataclass
 class TestSetResult:
     """One test set's evaluation: per-goal scores, the goal images and final frames, and, where the
     env describes them (:class:`~grimgep.envs.protocol.OutcomeDescriber`), where each episode ended."""
@@ -130,6 +142,7 @@ class TestSetResult:
     goal_images: np.ndarray  # (G, H, W, 3) uint8
     final_images: np.ndarray  # (G, H, W, 3) uint8, the last observation of each episode
     outcomes: GoalOutcomes | None = None  # rooms, distances, heading errors of the G episodes
+    episodes: EpisodeFrames | None = None  # the first goals' episodes, step by step (``keep`` of evaluate_set)
 
 
 class Evaluation:
@@ -153,14 +166,22 @@ class Evaluation:
             self._goal_images[key] = np.stack(images)
         return self._goal_images[key]
 
-    def evaluate_set(self, name: str, goals: list, goal_policy: Callable[[np.ndarray], Policy]) -> TestSetResult:
-        """One test set: ``goal_policy(goal_images)`` gives the deterministic policy towards those goals."""
+    def evaluate_set(
+        self, name: str, goals: list, goal_policy: Callable[[np.ndarray], Policy], keep: int = 0
+    ) -> TestSetResult:
+        """One test set: ``goal_policy(goal_images)`` gives the deterministic policy towards those goals;
+        ``keep``: also keep the first ``keep`` goals' episodes step by step (``episodes``), for videos.
+        Keeping them changes nothing else."""
         n = self.rollouts.n
         scores, goal_imgs, finals, final_states = [], [], [], []
+        kept: list[EpisodeFrames] = []
         for i in range(0, len(goals), n):
             chunk = goals[i : i + n]
             images = self.goal_images(name, i, chunk + [chunk[-1]] * (n - len(chunk)))  # padded to n
             ep = self.rollouts.run(goal_policy(images), np.arange(n) + 10_000)
+            k = min(len(chunk), keep - i)
+            if k > 0:
+                kept.append(episode_frames(ep, self.rollouts.encode(images), k))
             final_states += ep.final_states[: len(chunk)]
             scores.append(self.evaluator.evaluate(chunk, ep.final_states[: len(chunk)]))
             goal_imgs.append(images[: len(chunk)])
@@ -169,7 +190,21 @@ class Evaluation:
         if isinstance(self.evaluator, OutcomeDescriber):
             outcomes = self.evaluator.goal_outcomes(goals, final_states)
         scores_g = np.concatenate(scores).astype(float)
-        return TestSetResult(name, scores_g, np.concatenate(goal_imgs), np.concatenate(finals), outcomes)
+        frames = None
+        if kept:
+            frames = EpisodeFrames(
+                *(np.concatenate([getattr(e, f) for e in kept]) for f in ("obs", "lengths", "distances"))
+            )
+        return TestSetResult(name, scores_g, np.concatenate(goal_imgs), np.concatenate(finals), outcomes, frames)
+
+
+def episode_frames(ep: Episodes, z_goal: np.ndarray, k: int) -> EpisodeFrames:
+    """The first ``k`` of a batch's episodes, step by step, with each observation's latent distance
+    to its goal (``z_goal`` (n, L): the goals' latents, by the encoder that gave ``ep.latents``)."""
+    if ep.latents is None:
+        raise ValueError("random-action episodes have no latents: nothing to measure distances with")
+    dist = np.linalg.norm(ep.latents[:k] - z_goal[:k, None, :], axis=-1).astype(np.float32)  # (k, T+1)
+    return EpisodeFrames(ep.obs[:k].copy(), ep.lengths[:k].copy(), dist)
 
 
 def outcome_columns(res: TestSetResult) -> dict[str, float]:

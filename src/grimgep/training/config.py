@@ -157,6 +157,11 @@ class TrainConfig:
     column as a scalar, the epoch's goal images and the test goals' final frames as images, and for
     GRIMGEP runs the bandit's cluster probabilities (`tensorboard --logdir RUN_OR_SWEEP`). Needs the
     `tensorboard` extra. Logging only: the run trains the same either way, and it may change on --resume."""
+    tb_videos: int = 0
+    """With `tensorboard`: at every evaluation, the first N episodes of each test set as one video per test set
+    (tag `eval_video/<set>`: the N episodes side by side, each the goal beside the agent's view, step by step,
+    with the latent distance and the score), played in TensorBoard's image panel. Logging only, like
+    `tensorboard`; 0: none."""
     ground_truth: bool = True
     """Log the env's ground truth where it offers it (`grimgep.envs.protocol`): test evaluation, goal shares
     per category and label, cluster composition and quality. Off: training is the same, the logs poorer."""
@@ -177,9 +182,11 @@ class TrainConfig:
         ):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
-        for name in ("warmup_steps", "sac_updates_per_epoch", "start_exploration", "torch_threads"):
+        for name in ("warmup_steps", "sac_updates_per_epoch", "start_exploration", "torch_threads", "tb_videos"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
+        if self.tb_videos and not self.tensorboard:
+            raise ValueError(f"--tb-videos {self.tb_videos} writes videos into TensorBoard's events: add --tensorboard")
         if self.image_size < 8:
             raise ValueError(f"image_size must be >= 8 (the envs' smallest observation), got {self.image_size}")
         if self.max_episode_steps < 0:

@@ -191,7 +191,8 @@ class EpochPhases:
                 f"{self.resolved.source.name} offers no test goals (grimgep.envs.protocol.Evaluator): "
                 "nothing to evaluate"
             )
-        return evaluation.evaluate_set(name, goals, lambda images: self.goal_policy(images, deterministic=True))
+        keep = self.cfg.tb_videos  # the first episodes kept for TensorBoard's videos (0: none)
+        return evaluation.evaluate_set(name, goals, lambda images: self.goal_policy(images, deterministic=True), keep)
 
     # -- the phases ----------------------------------------------------------------------------
     def warmup(self) -> None:

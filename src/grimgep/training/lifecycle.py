@@ -36,7 +36,7 @@ def check_runnable(
 #: Options a resumed run may be given with other values than it was started with: how long it
 #: runs, where and on how many threads (no effect on what an epoch computes on one device), and
 #: whether it also writes TensorBoard events (logging only).
-RESUMABLE = ("epochs", "device", "torch_threads", "tensorboard")
+RESUMABLE = ("epochs", "device", "torch_threads", "tensorboard", "tb_videos")
 
 
 def resume_config(

@@ -35,6 +35,8 @@ class EpochLog:
     """The seconds of each phase, the log's own included (the ETA's input; the row's ``time_*``)."""
     tests: dict[str, float] = dataclasses.field(default_factory=dict)
     """Test set -> mean success, at evaluation epochs (the progress bar's; the row's ``test_*``)."""
+    eval_videos: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
+    """Test set -> (F, H, W, 3) uint8: its first episodes side by side (``--tb-videos``), at evaluation epochs."""
 
 
 class RunLogger:
@@ -65,7 +67,7 @@ class RunLogger:
             self.clusters.write({"epoch": row["epoch"], "categories": self.categories, **record})
         if self.tb is not None:
             probs = record.probs if isinstance(record, ClusterRecord) else (record or {}).get("probs")
-            self.tb.epoch(epoch, row, log.goal_images, log.eval_frames, probs)
+            self.tb.epoch(epoch, row, log.goal_images, log.eval_frames, probs, log.eval_videos)
         return row
 
     def close(self) -> None:

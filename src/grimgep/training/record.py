@@ -15,6 +15,7 @@ import numpy as np
 from grimgep.grim.records import ClusterRecord
 from grimgep.imgep.samplers import EpochReport
 from grimgep.training import columns as C
+from grimgep.training import episode_video as ev
 from grimgep.training.collect import outcome_columns
 from grimgep.training.epoch import EpochResult, PhaseTimes
 from grimgep.training.ground_truth import composition
@@ -121,13 +122,18 @@ class EpochRecorder:
         times = dataclasses.replace(r.times, log=time.perf_counter() - t0)
         tests = {name: float(t.success.mean()) for name, t in r.tests.items()}  # test set -> mean score
         row = self.row(r, quality, times, tests)
-        frames = {}
+        frames, videos = {}, {}
         if self.tensorboard:
             frames = {name: (t.goal_images[:EVAL_FRAMES], t.final_images[:EVAL_FRAMES]) for name, t in r.tests.items()}
+            videos = {  # --tb-videos: the kept episodes, side by side, one video per test set
+                name: ev.grid_frames([ev.video_frames(c) for c in ev.test_clips(t)])
+                for name, t in r.tests.items()
+                if t.episodes is not None
+            }
         record = r.report.record
         if isinstance(record, ClusterRecord) and record.categories is None:  # no ground truth: none named
             record = dataclasses.replace(record, categories=[])
-        return EpochLog(row, record, r.collected.goal_images, frames, times, tests)
+        return EpochLog(row, record, r.collected.goal_images, frames, times, tests, videos)
 
     def row(
         self, r: EpochResult, quality: dict[str, float], times: PhaseTimes, test: dict[str, float]

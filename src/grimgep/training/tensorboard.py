@@ -8,6 +8,8 @@ Into ``RUN/tb/``, one step per epoch:
 * ``goals``: the epoch's exploration goal images, one grid;
 * ``eval/<test set>``: at evaluation epochs, the first test goals (top row) above the final frames
   the deterministic policy reached for them (bottom row);
+* ``eval_video/<test set>`` (``--tb-videos N``): at evaluation epochs, the set's first N episodes
+  side by side as one animated GIF (the goal beside the agent's view, step by step);
 * GRIMGEP runs: ``bandit/cluster_KK``, the bandit's probability of each cluster, and its
   histogram ``bandit/probs``.
 
@@ -23,6 +25,7 @@ import pathlib
 import numpy as np
 
 from grimgep.extras import require
+from grimgep.training.episode_video import gif_bytes
 
 #: The run folder's TensorBoard subfolder.
 TB_DIR = "tb"
@@ -71,6 +74,7 @@ class TensorBoardLog:
         goal_images: np.ndarray | None = None,  # (n, H, W, 3) uint8
         eval_frames: dict[str, tuple[np.ndarray, np.ndarray]] | None = None,  # set -> (goals, finals)
         bandit_probs: list[float] | None = None,  # (K,)
+        eval_videos: dict[str, np.ndarray] | None = None,  # set -> (F, H, W, 3) uint8
     ) -> None:
         w = self.writer
         for k, v in row.items():
@@ -83,12 +87,26 @@ class TensorBoardLog:
             w.add_image("goals", image_grid([goal_images]), epoch, dataformats="HWC")
         for name, (goals, finals) in (eval_frames or {}).items():
             w.add_image(f"eval/{name}", image_grid([goals, finals]), epoch, dataformats="HWC")
+        for name, frames in (eval_videos or {}).items():
+            self.video(f"eval_video/{name}", frames, epoch)
         if bandit_probs is not None and len(bandit_probs):
             probs = np.asarray(bandit_probs, np.float64)
             for k, p in enumerate(probs):
                 w.add_scalar(f"bandit/cluster_{k:02d}", float(p), epoch)
             w.add_histogram("bandit/probs", probs, epoch)
         w.flush()
+
+    def video(self, tag: str, frames: np.ndarray, step: int) -> None:
+        """``frames`` (F, H, W, 3) uint8 as an animated GIF in an image summary: what
+        ``SummaryWriter.add_video`` writes, without its moviepy dependency (TensorBoard's image panel
+        plays it)."""
+        from tensorboard.compat.proto.summary_pb2 import Summary
+
+        image = Summary.Image(
+            height=frames.shape[1], width=frames.shape[2], colorspace=3, encoded_image_string=gif_bytes(frames)
+        )
+        summary = Summary(value=[Summary.Value(tag=tag, image=image)])
+        self.writer._get_file_writer().add_summary(summary, step)  # add_video's own path to the event file
 
     def close(self) -> None:
         self.writer.close()
