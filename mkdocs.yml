@@ -59,9 +59,20 @@ plugins:
             members_order: source
             heading_level: 2
             show_attribute_values: false
+  # docs/tutorial.ipynb as a page (nbconvert renders it as it is committed: without outputs).
+  # execute false: tests/test_tutorial.py runs it; include only notebooks, since the plugin's
+  # default also turns docs/**/*.py into pages; cache false: no .cache/ in the checkout;
+  # ignore_h1_titles: the nav's title, not the notebook's first heading
+  - mkdocs-jupyter:
+      include: ["*.ipynb"]
+      execute: false
+      cache: false
+      ignore_h1_titles: true
 nav:
   - Home: index.md
   - Getting started: getting-started.md
+  - Tutorial (notebook): tutorial.ipynb
+  - What the agent does: agent.md
   - Concepts:
       - Algorithm 2, line by line: concepts.md
       - GRIMGEP: grimgep.md

@@ -325,3 +325,12 @@ def test_a_foreign_env_gets_videos_of_test_and_buffer_goals(tmp_path):
     assert not (tmp_path / "v").exists()
     _, sets, _ = video.eval_videos(tmp_path / "plain", tmp_path / "v", video.GoalSource(2), progress=False, env=plain)
     assert len(sets[0].clips) == 2
+
+
+def test_long_titles_are_cut_to_fit():
+    from PIL import ImageDraw
+
+    draw, font = ImageDraw.Draw(Image.new("RGB", (10, 10))), ev._font(12)
+    assert ev.fit_text(draw, "short", font, 200) == "short"
+    cut = ev.fit_text(draw, "buffer goal 0 (state 57219, barrel, starry_night, bench, room tv_room)", font, 120)
+    assert cut.endswith("…") and draw.textlength(cut, font=font) <= 120 < draw.textlength(cut + "xx", font=font)

@@ -66,6 +66,15 @@ def _font(size: int) -> ImageFont.ImageFont:
         return ImageFont.load_default()
 
 
+def fit_text(draw: ImageDraw.ImageDraw, text: str, font: ImageFont.ImageFont, width: float) -> str:
+    """``text``, cut with an ellipsis to fit ``width`` pixels."""
+    if draw.textlength(text, font=font) <= width:
+        return text
+    while text and draw.textlength(text + "…", font=font) > width:
+        text = text[:-1]
+    return text + "…"
+
+
 def _upscale(img: np.ndarray, s: int) -> np.ndarray:
     return img.repeat(s, axis=0).repeat(s, axis=1) if s > 1 else img
 
@@ -86,7 +95,7 @@ def video_frames(clip: EpisodeClip, scale: int | None = None, hold: int | None =
     font, small = _font(14), _font(12)
     base = Image.new("RGB", (width, height), WHITE)
     draw = ImageDraw.Draw(base)
-    draw.text((gap, 2), clip.title, fill=GREY, font=small)
+    draw.text((gap, 2), fit_text(draw, clip.title, small, width - 2 * gap), fill=GREY, font=small)
     draw.text((gap, 19), "goal", fill=BLACK, font=small)
     draw.text((2 * gap + w * s, 19), "agent's view", fill=BLACK, font=small)
     canvas = np.asarray(base).copy()
@@ -225,8 +234,8 @@ def contact_sheet(clips: list[EpisodeClip], per_row: int = 5, scale: int = 2) ->
         draw.rectangle([x, y, x + cell_w - 1, y + ph + 7], fill=color)
         sheet.paste(Image.fromarray(_upscale(clip.goal, scale)), (x + 4, y + 4))
         sheet.paste(Image.fromarray(_upscale(clip.frames[clip.length], scale)), (x + 8 + pw, y + 4))
-        draw.text((x, y + ph + 12), clip.title, fill=BLACK, font=font)
-        draw.text((x, y + ph + 27), clip.result, fill=color, font=font)
+        draw.text((x, y + ph + 12), fit_text(draw, clip.title, font, cell_w), fill=BLACK, font=font)
+        draw.text((x, y + ph + 27), fit_text(draw, clip.result, font, cell_w), fill=color, font=font)
     return sheet
 
 
