@@ -96,6 +96,7 @@ nav:
       - The paper's horizon: horizon/README.md
       - "horizon: the pilot": horizon/pilot.md
       - "horizon: clusters and rooms": horizon/clusters.md
+      - "horizon: the novelty-fit pilot": horizon/novelty-pilot.md
       - fp32 vs bf16: precision/README.md
   - Benchmarks:
       - Overview: benchmarks/README.md
