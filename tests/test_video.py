@@ -229,6 +229,14 @@ def test_bad_input_is_refused_and_leaves_nothing(grim_run, tmp_path, monkeypatch
     shutil.copy(grim_run / runs.CONFIG, no_ckpt / runs.CONFIG)
     r = cli(no_ckpt, "--video")
     assert r.returncode != 0 and "has no checkpoint.pt" in r.stderr and "needs the trained agent" in r.stderr
+    no_env = tmp_path / "no_env"  # a run whose env cannot be made here (its package missing, say)
+    shutil.copytree(grim_run, no_env, ignore=shutil.ignore_patterns(runs.LOCK))
+    cfg = json.loads((no_env / runs.CONFIG).read_text())
+    (no_env / runs.CONFIG).write_text(json.dumps({**cfg, "env_id": "NoSuchEnv-v0"}))
+    for goals in ("test", "buffer:2"):
+        r = cli(no_env, "--video", "--goals", goals, "--out", tmp_path / "e")
+        assert r.returncode != 0 and "unknown env id 'NoSuchEnv-v0'" in r.stderr, r.stderr
+    assert not (tmp_path / "e").exists()
     for args, says in [
         (("--video", "--goals", "buffer:0"), "buffer:K"),
         (("--video", "--first", "0"), "--first 0"),
