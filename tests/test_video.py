@@ -175,6 +175,7 @@ def test_videos_results_are_evals_and_the_logged_metric(grim_run, tmp_path):
         assert len(ep) == len(res.success)
         np.testing.assert_array_equal(ep.obs[np.arange(len(ep)), ep.lengths], res.final_images)  # the episodes scored
         assert Image.open(vs.sheet).size[0] > 5 * 2 * 48
+        assert [c.result for c in vs.clips] == [ev.score_text(s, "success") for s in scores]  # the env's name
         for c, files in zip(index["clips"][:2], vs.files[:2]):  # two decoded in full
             frames, _, codec = ev.read_mp4(files["mp4"])
             assert codec == "h264" and len(frames) == c["length"] + 1 + round(ev.HOLD_SECONDS * ev.FPS)
@@ -324,6 +325,7 @@ def test_a_foreign_env_gets_videos_of_test_and_buffer_goals(tmp_path):
     epoch, sets, results = video.eval_videos(tmp_path / "lamp", progress=False, env=lamp)
     assert [len(s.clips) for s in sets] == [2] and sets[0].scores == results[0].success.tolist()
     assert all(c.frames.shape[1:] == (48, 48, 3) for c in sets[0].clips)  # what the policy saw (resized)
+    assert sets[0].clips[0].result.startswith("score ")  # an env without a score_name
     _, sets, _ = video.eval_videos(tmp_path / "lamp", goals=video.GoalSource(3), progress=False, env=lamp)
     assert len(sets[0].clips) == 3
     cfg = dataclasses.replace(cfg, test_sets=())

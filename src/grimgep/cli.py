@@ -374,7 +374,7 @@ def eval_main(argv: list[str]) -> None:
     out.mkdir(parents=True, exist_ok=True)
     for r, path in zip(results, paths, strict=True):
         evaluation.pairs_image(r).save(path)
-        print(f"{r.name}: success {r.success.mean():.3f} over {len(r.success)} goals (epoch {epoch}); wrote {path}")
+        print(f"{r.name}: {r.score_name} {r.success.mean():.3f} over {len(r.success)} goals (epoch {epoch}); wrote {path}")
 
 
 def _eval_videos(cmd: EvalCommand) -> None:
@@ -385,7 +385,7 @@ def _eval_videos(cmd: EvalCommand) -> None:
         cmd.run_dir, cmd.out, goals, cmd.first, cmd.test_sets, cmd.video_formats, cmd.device, overwrite=cmd.overwrite
     )
     for r in results:
-        print(f"{r.name}: success {r.success.mean():.3f} over {len(r.success)} goals (epoch {epoch})")
+        print(f"{r.name}: {r.score_name} {r.success.mean():.3f} over {len(r.success)} goals (epoch {epoch})")
     for vs in sets:
         print(f"{vs.name}: {len(vs.clips)} videos (epoch {epoch}); contact sheet {vs.sheet}; index {vs.index}")
 

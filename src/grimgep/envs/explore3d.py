@@ -194,6 +194,7 @@ class Explore3DEnv(mw.MiniWorldEnv):
     label_names = LABELS
     distractor_label = "tv_on"  # cluster quality: how well clusters isolate the states showing the active TV
     test_set_names = ("objects",)
+    score_name = "F1"  # what evaluate() scores (grimgep.envs.protocol.score_name_of)
 
     def __init__(
         self,

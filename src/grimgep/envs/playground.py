@@ -423,6 +423,7 @@ class PlaygroundRGBEnv(gym.Env):
 
     categories = CATEGORIES
     test_set_names = tuple(TEST_SETS)
+    score_name = "success"  # what evaluate() scores (grimgep.envs.protocol.score_name_of)
     #: Rooms, and the room of each category (what cluster-quality logging asks of an env).
     room_names = ROOM_NAMES
     room_of_category = {"start": START, "object": OBJECT, "tv_off": TV, "tv_on": TV}

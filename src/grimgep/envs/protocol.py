@@ -44,6 +44,13 @@ class Evaluator(Protocol):
         """The env's current state, in the form :meth:`evaluate` scores."""
 
 
+def score_name_of(evaluator: Evaluator) -> str:
+    """What an evaluator's score is called (``success``, ``F1``): its optional ``score_name``
+    attribute, ``score`` without one. Shown in videos; not part of the protocol, so an env without
+    it is still an :class:`Evaluator`."""
+    return str(getattr(evaluator, "score_name", "score"))
+
+
 @runtime_checkable
 class Annotator(Protocol):
     """An env that labels its states: ground truth the loop's logger compares goals and clusters with."""

@@ -20,7 +20,7 @@ import gymnasium as gym
 import numpy as np
 
 from grimgep.envs.adapters import resize_image
-from grimgep.envs.protocol import Evaluator, GoalOutcomes, OutcomeDescriber
+from grimgep.envs.protocol import Evaluator, GoalOutcomes, OutcomeDescriber, score_name_of
 from grimgep.training import columns as C
 from grimgep.training.ground_truth import StepRecord, StoredGroundTruth
 
@@ -143,6 +143,7 @@ class TestSetResult:
     final_images: np.ndarray  # (G, H, W, 3) uint8, the last observation of each episode
     outcomes: GoalOutcomes | None = None  # rooms, distances, heading errors of the G episodes
     episodes: EpisodeFrames | None = None  # the first goals' episodes, step by step (``keep`` of evaluate_set)
+    score_name: str = "score"  # what ``success`` holds (``success``, ``F1``: the env's ``score_name``)
 
 
 class Evaluation:
@@ -195,7 +196,8 @@ class Evaluation:
             frames = EpisodeFrames(
                 *(np.concatenate([getattr(e, f) for e in kept]) for f in ("obs", "lengths", "distances"))
             )
-        return TestSetResult(name, scores_g, np.concatenate(goal_imgs), np.concatenate(finals), outcomes, frames)
+        images, last = np.concatenate(goal_imgs), np.concatenate(finals)
+        return TestSetResult(name, scores_g, images, last, outcomes, frames, score_name_of(self.evaluator))
 
 
 def episode_frames(ep: Episodes, z_goal: np.ndarray, k: int) -> EpisodeFrames:

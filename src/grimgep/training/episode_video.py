@@ -178,9 +178,9 @@ def gif_bytes(frames: np.ndarray, fps: int = FPS, every: int = 1, shrink: int = 
     return buf.getvalue()
 
 
-def score_text(score: float) -> str:
-    """A test episode's score as its video shows it."""
-    return f"score {score:.2f}" + (" (reached)" if score >= 1.0 else "")
+def score_text(score: float, name: str = "score") -> str:
+    """A test episode's score as its video shows it (``name``: the env's, ``success`` or ``F1``)."""
+    return f"{name} {score:.2f}" + (" (reached)" if score >= 1.0 else "")
 
 
 def test_clips(res: TestSetResult) -> list[EpisodeClip]:
@@ -195,7 +195,7 @@ def test_clips(res: TestSetResult) -> list[EpisodeClip]:
             ep.obs[i],
             int(ep.lengths[i]),
             ep.distances[i],
-            score_text(float(res.success[i])),
+            score_text(float(res.success[i]), res.score_name),
             bool(res.success[i] >= 0.5),
         )
         for i in range(len(ep))
