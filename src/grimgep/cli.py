@@ -374,7 +374,8 @@ def eval_main(argv: list[str]) -> None:
     out.mkdir(parents=True, exist_ok=True)
     for r, path in zip(results, paths, strict=True):
         evaluation.pairs_image(r).save(path)
-        print(f"{r.name}: {r.score_name} {r.success.mean():.3f} over {len(r.success)} goals (epoch {epoch}); wrote {path}")
+        score = f"{r.score_name} {r.success.mean():.3f}"
+        print(f"{r.name}: {score} over {len(r.success)} goals (epoch {epoch}); wrote {path}")
 
 
 def _eval_videos(cmd: EvalCommand) -> None:
