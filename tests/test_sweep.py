@@ -232,15 +232,17 @@ def test_tensorboard_passes_through_a_sweep_and_may_change_on_resume(tmp_path: p
     """--tensorboard reaches every run's config; a sweep started without it may be resumed with it
     (logging only), while any other difference is still refused."""
     exp = experiments.get("smoke-2d")
-    specs = sweep.plan(exp, tmp_path, seeds=1, tensorboard=True)
-    assert specs and all(s.cfg.tensorboard for s in specs)
+    specs = sweep.plan(exp, tmp_path, seeds=1, tensorboard=True, tb_videos=3)
+    assert specs and all(s.cfg.tensorboard and s.cfg.tb_videos == 3 for s in specs)
+    with pytest.raises(ValueError, match="add --tensorboard"):
+        sweep.plan(exp, tmp_path, seeds=1, tb_videos=3)
     plain = sweep.plan(exp, tmp_path, seeds=1)[0]
     assert not plain.cfg.tensorboard
     plain.path.mkdir(parents=True)
     from grimgep.training import config as config_mod
 
     config_mod.save(plain.cfg, plain.path / runs.CONFIG)
-    sweep.check_config(specs[0])  # the same run, now with TensorBoard: accepted
+    sweep.check_config(specs[0])  # the same run, now with TensorBoard and its videos: accepted
     longer = dataclasses.replace(specs[0], cfg=dataclasses.replace(specs[0].cfg, epochs=9))
     with pytest.raises(ValueError, match="holds a different config"):
         sweep.check_config(longer)

@@ -126,6 +126,9 @@ class SweepCommand:
     tensorboard: bool = False
     """Every run also writes TensorBoard events into its tb/ (`tensorboard --logdir` the sweep folder compares
     them all); may be turned on or off when a sweep is resumed."""
+    tb_videos: int = 0
+    """With --tensorboard: each evaluation also writes its first N episodes of each test set as a video
+    (`grimgep train --tb-videos`); may change when a sweep is resumed."""
 
 
 SweepCommand.__doc__ = (
@@ -157,6 +160,7 @@ def sweep_main(argv: list[str]) -> None:
         imports=cmd.imports,
         tensorboard=cmd.tensorboard,
         methods=cmd.methods,
+        tb_videos=cmd.tb_videos,
     )
     n = len(result.done) + len(result.failed) + len(result.locked)
     print(

@@ -72,7 +72,7 @@ def run_state(spec: RunSpec) -> str:
 
 
 #: Config fields a resumed sweep may change: they change what is logged, not what is trained.
-LOGGING_ONLY = ("tensorboard",)
+LOGGING_ONLY = ("tensorboard", "tb_videos")
 
 
 def check_config(spec: RunSpec) -> None:
@@ -320,15 +320,19 @@ def plan(
     imports: tuple[str, ...] = (),
     tensorboard: bool = False,
     methods: tuple[str, ...] = (),
+    tb_videos: int = 0,
 ) -> list[RunSpec]:
     """Every run of ``exp``; ``imports`` are added to each run's ``--imports`` (its worker imports them);
-    ``tensorboard``: every run also writes TensorBoard events into its ``tb/``."""
+    ``tensorboard``: every run also writes TensorBoard events into its ``tb/``, with ``tb_videos``
+    test episodes as videos at each evaluation."""
     specs = []
     for m, s, cfg in exp.runs(seeds, epochs, methods):
         if imports:
             cfg = dataclasses.replace(cfg, imports=tuple(dict.fromkeys(cfg.imports + tuple(imports))))
         if tensorboard:
-            cfg = dataclasses.replace(cfg, tensorboard=True)
+            cfg = dataclasses.replace(cfg, tensorboard=True, tb_videos=tb_videos)
+        elif tb_videos:
+            raise ValueError(f"--tb-videos {tb_videos} writes videos into TensorBoard's events: add --tensorboard")
         specs.append(RunSpec(m, s, cfg, out / m.key / f"seed{s}"))
     return specs
 
@@ -360,17 +364,18 @@ def run_sweep(
     imports: tuple[str, ...] = (),
     tensorboard: bool = False,
     methods: tuple[str, ...] = (),
+    tb_videos: int = 0,
 ) -> SweepResult:
     """Run (or continue) every run of ``exp`` under ``out``; see the module docstring. ``imports``:
     modules every run imports first (where its samplers and envs are registered); ``tensorboard``:
-    every run also writes TensorBoard events (``tensorboard --logdir out`` shows them all);
-    ``methods``: only the methods of these folder keys."""
+    every run also writes TensorBoard events (``tensorboard --logdir out`` shows them all), with
+    ``tb_videos`` test episodes as videos; ``methods``: only the methods of these folder keys."""
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {sorted(BACKENDS)}, got {backend!r}")
     if retries < 0:
         raise ValueError(f"--retries must be >= 0, got {retries}")
     out = pathlib.Path(out)
-    specs = plan(exp, out, seeds, epochs, imports, tensorboard, methods)
+    specs = plan(exp, out, seeds, epochs, imports, tensorboard, methods, tb_videos)
     from grimgep.training.lifecycle import check_runnable
 
     for spec in specs:
