@@ -19,6 +19,16 @@ from grimgep.training import runs
 from grimgep.training.collect import TestSetResult
 
 
+def run_folder(run_dir: pathlib.Path) -> pathlib.Path:
+    """``run_dir`` as a path, or a clear error if it is not the folder of a grimgep run."""
+    run_dir = pathlib.Path(run_dir)
+    if not run_dir.exists():
+        raise FileNotFoundError(f"{run_dir} does not exist: give the folder of a grimgep run")
+    if not (run_dir / runs.CONFIG).exists():
+        raise FileNotFoundError(f"{run_dir} holds no {runs.CONFIG}: give the folder of a grimgep run")
+    return run_dir
+
+
 def evaluate_checkpoint(
     run_dir: pathlib.Path,
     test_sets: tuple[str, ...] = (),
@@ -37,11 +47,7 @@ def evaluate_checkpoint(
     from grimgep.training.resolve import resolve
     from grimgep.training.snapshot import Snapshot
 
-    run_dir = pathlib.Path(run_dir)
-    if not run_dir.exists():
-        raise FileNotFoundError(f"{run_dir} does not exist: give the folder of a grimgep run")
-    if not (run_dir / runs.CONFIG).exists():
-        raise FileNotFoundError(f"{run_dir} holds no {runs.CONFIG}: give the folder of a grimgep run")
+    run_dir = run_folder(run_dir)
     cfg = config_mod.load(run_dir / runs.CONFIG, validate=False)  # resolve() validates it
     if device is not None:
         cfg = dataclasses.replace(cfg, device=device)

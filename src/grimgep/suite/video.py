@@ -26,6 +26,7 @@ import numpy as np
 from grimgep.envs.adapters import EnvFactory
 from grimgep.extras import require
 from grimgep.training import episode_video as ev
+from grimgep.training import runs
 from grimgep.training.collect import EpisodeFrames, TestSetResult, episode_frames
 from grimgep.training.episode_video import test_clips
 
@@ -101,7 +102,6 @@ def buffer_clips(
     from tqdm import tqdm
 
     from grimgep.training import config as config_mod
-    from grimgep.training import runs
     from grimgep.training.loop import Trainer
     from grimgep.training.resolve import resolve
 
@@ -143,14 +143,11 @@ def buffer_clip(n: int, goal_idx, goal_images, frames: EpisodeFrames, i: int, tr
 
 
 def check_run_dir(run_dir: pathlib.Path) -> pathlib.Path:
-    """A run folder with a config and a checkpoint, or a clear error saying what to do."""
-    from grimgep.training import runs
+    """A run folder (:func:`grimgep.suite.evaluation.run_folder`) that holds a checkpoint, or a clear
+    error saying what to do."""
+    from grimgep.suite.evaluation import run_folder
 
-    run_dir = pathlib.Path(run_dir)
-    if not run_dir.is_dir():
-        raise FileNotFoundError(f"{run_dir} does not exist: give the folder of a grimgep run")
-    if not (run_dir / runs.CONFIG).exists():
-        raise FileNotFoundError(f"{run_dir} holds no {runs.CONFIG}: give the folder of a grimgep run")
+    run_dir = run_folder(run_dir)
     if not (run_dir / runs.CHECKPOINT).exists():
         raise FileNotFoundError(
             f"{run_dir} has no {runs.CHECKPOINT}: a video needs the trained agent; train (or resume) the run "
@@ -174,15 +171,6 @@ def planned_files(out: pathlib.Path, stem: str, n: int, formats: tuple[str, ...]
     return [*clips, out / f"{stem}-sheet.png", out / f"{stem}-videos.json"]
 
 
-def check_free(paths: list[pathlib.Path], overwrite: bool) -> None:
-    """Refuse to replace a file unless ``overwrite``: nothing a user has is replaced silently."""
-    taken = [p for p in paths if p.exists()]
-    if taken and not overwrite:
-        raise FileExistsError(
-            f"{taken[0]} exists ({len(taken)} of the files to write do): pass --overwrite or another --out"
-        )
-
-
 def write_set(
     name: str,
     clips: list[ev.EpisodeClip],
@@ -196,7 +184,7 @@ def write_set(
     """Write one set's clips (each format), contact sheet and JSON index into ``out``, all or none."""
     from tqdm import tqdm
 
-    check_free(planned_files(out, stem, len(clips), formats), overwrite)
+    runs.refuse_existing(planned_files(out, stem, len(clips), formats), overwrite)
     out.mkdir(parents=True, exist_ok=True)
     tmp = pathlib.Path(tempfile.mkdtemp(prefix=f".{stem}-", dir=out))
     try:
@@ -266,7 +254,7 @@ def eval_videos(
             return f"eval-epoch{epoch}-{goals.name}"
 
         def free(epoch: int) -> None:  # the files are free before any episode runs
-            check_free(planned_files(out, stem_of(epoch), goals.buffer, formats), overwrite)
+            runs.refuse_existing(planned_files(out, stem_of(epoch), goals.buffer, formats), overwrite)
 
         epoch, clips = buffer_clips(run_dir, goals.buffer, device, progress, env, before=free)
         stem = stem_of(epoch)
@@ -275,7 +263,7 @@ def eval_videos(
     epoch, results = evaluation.evaluate_checkpoint(run_dir, test_sets, device, progress, keep=keep, env=env)
     stems = {res.name: f"eval-epoch{epoch}-{res.name}" for res in results}
     for res in results:  # every set's files are free before any is written
-        check_free(planned_files(out, stems[res.name], len(res.episodes), formats), overwrite)
+        runs.refuse_existing(planned_files(out, stems[res.name], len(res.episodes), formats), overwrite)
     sets = []
     for res in results:
         scores = [float(s) for s in res.success[: len(res.episodes)]]
